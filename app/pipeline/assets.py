@@ -1,0 +1,16 @@
+"""Where the files shipped with the package live."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
+MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
+DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
+
+
+def haar_cascade() -> Path:
+    import cv2
+
+    return Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"

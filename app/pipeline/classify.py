@@ -1,0 +1,104 @@
+"""Per-face emotion classifiers. The only pipeline module that imports torch."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from app.pipeline.assets import MINIXCEPTION_WEIGHTS
+from app.pipeline.crops import to_input
+from app.pipeline.protocols import EmotionClassifier
+from app.pipeline.types import EMOTIONS, Image
+
+# ---- the mini-Xception network (Arriaga et al. 2017), as trained on FER2013 ----------------------
+
+
+class _MaxPoolSame(nn.Module):
+    """3x3/2 max pooling with TensorFlow's 'same' padding (extra padding goes bottom/right)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        pad_h = max((-(-h // 2) - 1) * 2 + 3 - h, 0)
+        pad_w = max((-(-w // 2) - 1) * 2 + 3 - w, 0)
+        x = F.pad(x, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2), value=float("-inf"))
+        return F.max_pool2d(x, 3, 2)
+
+
+def _bn(channels: int) -> nn.BatchNorm2d:
+    return nn.BatchNorm2d(channels, eps=1e-3, momentum=0.01)
+
+
+class _SeparableConv(nn.Module):
+    def __init__(self, cin: int, cout: int) -> None:
+        super().__init__()
+        self.depthwise = nn.Conv2d(cin, cin, 3, padding=1, groups=cin, bias=False)
+        self.pointwise = nn.Conv2d(cin, cout, 1, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.pointwise(self.depthwise(x))
+
+
+class _ResidualBlock(nn.Module):
+    def __init__(self, cin: int, cout: int) -> None:
+        super().__init__()
+        self.shortcut = nn.Conv2d(cin, cout, 1, stride=2, bias=False)
+        self.shortcut_bn = _bn(cout)
+        self.sep1, self.bn1 = _SeparableConv(cin, cout), _bn(cout)
+        self.sep2, self.bn2 = _SeparableConv(cout, cout), _bn(cout)
+        self.pool = _MaxPoolSame()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        residual = self.shortcut_bn(self.shortcut(x))
+        y = F.relu(self.bn1(self.sep1(x)))
+        y = self.pool(self.bn2(self.sep2(y)))
+        return y + residual
+
+
+class MiniXception(nn.Module):
+    def __init__(self, num_classes: int = len(EMOTIONS)) -> None:
+        super().__init__()
+        self.conv1, self.bn1 = nn.Conv2d(1, 8, 3, bias=False), _bn(8)
+        self.conv2, self.bn2 = nn.Conv2d(8, 8, 3, bias=False), _bn(8)
+        self.blocks = nn.Sequential(*(_ResidualBlock(c, 2 * c if c > 8 else 16) for c in (8, 16, 32, 64)))
+        self.head = nn.Conv2d(128, num_classes, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Logits; softmax gives the probabilities the Keras model outputs."""
+        x = F.relu(self.bn1(self.conv1(x)))
+        x = F.relu(self.bn2(self.conv2(x)))
+        x = self.blocks(x)
+        return self.head(x).mean(dim=(2, 3))
+
+
+class TorchEmotionClassifier:
+    """Runs a face-emotion network on batches of grayscale crops on the CPU."""
+
+    def __init__(self, net: nn.Module, *, name: str, labels: tuple[str, ...] = EMOTIONS) -> None:
+        self.net = net.eval()
+        self.name = name
+        self.labels = labels
+
+    @classmethod
+    def minixception(cls, weights: Path = MINIXCEPTION_WEIGHTS) -> TorchEmotionClassifier:
+        net = MiniXception()
+        net.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+        return cls(net, name="minixception")
+
+    @torch.inference_mode()
+    def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        if not crops:
+            return np.zeros((0, len(self.labels)), dtype=np.float32)
+        logits = self.net(torch.from_numpy(to_input(crops)))
+        return torch.softmax(logits, dim=1).numpy()
+
+
+def make_classifier(model: str) -> EmotionClassifier:
+    if model == "minixception":
+        return TorchEmotionClassifier.minixception()
+    raise ValueError(f"unknown emotion model {model!r}; available: minixception")

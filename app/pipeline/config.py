@@ -1,0 +1,99 @@
+"""The engine's settings, one frozen value handed to every stage."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from enum import StrEnum
+
+
+class Method(StrEnum):
+    DEFAULT = "default"  # YuNet, tracking, temporal smoothing, quality filter
+    PAPER = "paper"  # Quiroz et al. 2022: Viola-Jones, no tracking or smoothing, predominant fusion
+
+
+class Fusion(StrEnum):
+    PREDOMINANT = "predominant"
+    AREA = "area"
+    MEAN = "mean"
+
+
+class DetectorName(StrEnum):
+    YUNET = "yunet"
+    HAAR = "haar"
+
+
+@dataclass(frozen=True, slots=True)
+class PipelineConfig:
+    """Every knob of the engine. Build one with :meth:`for_method`, then override."""
+
+    method: Method = Method.DEFAULT
+    detector: DetectorName = DetectorName.YUNET
+    model: str = "minixception"
+    fusion: Fusion = Fusion.PREDOMINANT
+    #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).
+    beta: int = 10
+    #: Fraction the biggest face must shrink between blocks to cut a scene (0 = the paper's rule).
+    scene_min_drop: float = 0.25
+    #: Weight of a positive or negative face against a neutral one in predominant fusion.
+    polar_weight: float = 1.5
+    #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
+    score_threshold: float = 0.6
+    min_face_px: int = 20
+    #: Frames are scaled so their longer side is at most this before detection (0: never).
+    detect_max_side: int = 640
+    #: Relative margin added around a face box before it is cropped for the classifier.
+    crop_margin: float = 0.1
+    #: Tracking: IoU to continue a track, frames a lost track is kept.
+    tracking: bool = True
+    track_iou: float = 0.3
+    track_max_age: int = 5
+    #: Exponential smoothing of each track's probabilities (weight of the newest frame; 1 = off).
+    smoothing_alpha: float = 0.35
+    #: Faces whose normalised Laplacian variance is below this are too blurred to judge (0 = off).
+    min_sharpness: float = 0.0
+    #: How many frames are classified together in one batch.
+    batch_frames: int = 8
+
+    @classmethod
+    def for_method(cls, method: Method | str, **overrides: object) -> PipelineConfig:
+        method = Method(method)
+        if method is Method.PAPER:
+            base = cls(
+                method=method,
+                detector=DetectorName.HAAR,
+                fusion=Fusion.PREDOMINANT,
+                tracking=False,
+                smoothing_alpha=1.0,
+                min_sharpness=0.0,
+                scene_min_drop=0.0,
+            )
+        else:
+            base = cls(method=method)
+        clean = {k: v for k, v in overrides.items() if v is not None}
+        return replace(base, **clean)  # type: ignore[arg-type]
+
+    def __post_init__(self) -> None:
+        if self.beta < 1:
+            raise ValueError(f"beta must be at least 1, got {self.beta}")
+        if not 0.0 < self.smoothing_alpha <= 1.0:
+            raise ValueError(f"smoothing_alpha must be in (0, 1], got {self.smoothing_alpha}")
+        if not 0.0 <= self.scene_min_drop < 1.0:
+            raise ValueError(f"scene_min_drop must be in [0, 1), got {self.scene_min_drop}")
+        if self.polar_weight <= 0:
+            raise ValueError(f"polar_weight must be positive, got {self.polar_weight}")
+        object.__setattr__(self, "method", Method(self.method))
+        object.__setattr__(self, "detector", DetectorName(self.detector))
+        object.__setattr__(self, "fusion", Fusion(self.fusion))
+
+    def summary(self) -> dict[str, str | int]:
+        """The settings block of the JSON contract."""
+        return {
+            "beta": self.beta,
+            "detector": str(self.detector),
+            "model": self.model,
+            "fusion": str(self.fusion),
+            "method": str(self.method),
+        }
+
+    def as_dict(self) -> dict[str, object]:
+        return {k: (str(v) if isinstance(v, StrEnum) else v) for k, v in asdict(self).items()}

@@ -1,0 +1,33 @@
+"""Face crops and the classifier's input preprocessing (numpy only)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from app.pipeline.types import FaceBox, Image
+
+INPUT_SIZE = 64
+
+
+def crop_face(gray: Image, box: FaceBox, margin: float) -> Image:
+    """The face box grown by ``margin`` on each side, clipped to the image."""
+    height, width = gray.shape[:2]
+    dx, dy = box.w * margin, box.h * margin
+    x0, y0 = max(0, int(box.x - dx)), max(0, int(box.y - dy))
+    x1, y1 = min(width, int(round(box.x + box.w + dx))), min(height, int(round(box.y + box.h + dy)))
+    return gray[y0:y1, x0:x1]
+
+
+def to_input(crops: Sequence[Image], size: int = INPUT_SIZE) -> npt.NDArray[np.float32]:
+    """Grayscale crops -> (n, 1, size, size) float32 in [-1, 1] (the FER2013 preprocessing)."""
+    batch = np.empty((len(crops), 1, size, size), dtype=np.float32)
+    for i, crop in enumerate(crops):
+        resized = cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
+        batch[i, 0] = resized
+    batch *= 2.0 / 255.0
+    batch -= 1.0
+    return batch

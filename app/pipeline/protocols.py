@@ -1,0 +1,28 @@
+"""The two model interfaces the engine depends on; tests pass fakes that follow them."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from app.pipeline.types import FaceBox, Image
+
+
+class FaceDetector(Protocol):
+    name: str
+
+    def detect(self, image: Image) -> list[FaceBox]:
+        """Faces in a BGR image, boxes in that image's pixel coordinates."""
+        ...
+
+
+class EmotionClassifier(Protocol):
+    name: str
+    labels: tuple[str, ...]
+
+    def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        """Probabilities (n, len(labels)) for n grayscale face crops of any size."""
+        ...

@@ -1,0 +1,18 @@
+"""Is a face crop good enough to judge its expression?"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from app.pipeline.types import Image
+
+_PROBE = 64
+
+
+def sharpness(gray_crop: Image) -> float:
+    """Variance of the Laplacian of the crop scaled to 64x64: comparable across face sizes."""
+    if gray_crop.size == 0:
+        return 0.0
+    small = cv2.resize(gray_crop, (_PROBE, _PROBE), interpolation=cv2.INTER_AREA)
+    return float(np.var(cv2.Laplacian(small, cv2.CV_32F)))

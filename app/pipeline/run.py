@@ -1,0 +1,174 @@
+"""The engine's entry points: frames in, per-face/frame/scene/video emotions out."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from app.pipeline.config import PipelineConfig
+from app.pipeline.crops import crop_face
+from app.pipeline.fuse import fuse_faces, predominant
+from app.pipeline.protocols import EmotionClassifier, FaceDetector
+from app.pipeline.quality import sharpness
+from app.pipeline.scenes import SceneSpan, segment_scenes
+from app.pipeline.sources import FrameSource
+from app.pipeline.track import IoUTracker
+from app.pipeline.types import Analysis, Face, FaceBox, Frame, FrameResult, Scene, SourceInfo, Valence
+
+Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
+
+
+@dataclass(slots=True)
+class StageTimes:
+    detect: float = 0.0
+    classify: float = 0.0
+    fuse: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+class FrameAnalyzer:
+    """Per-frame analysis with the state a stream needs (tracks, smoothing). One per recording."""
+
+    def __init__(self, config: PipelineConfig, detector: FaceDetector, classifier: EmotionClassifier) -> None:
+        self.config = config
+        self.detector = detector
+        self.classifier = classifier
+        self.tracker = IoUTracker(min_iou=config.track_iou, max_age=config.track_max_age) if config.tracking else None
+        self.times = StageTimes()
+
+    def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
+        """Analyse frames in order; all their faces go through the classifier in one batch."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        boxes_per_frame: list[list[FaceBox]] = []
+        crops = []
+        for frame in frames:
+            gray = cv2.cvtColor(frame.image, cv2.COLOR_BGR2GRAY)
+            kept = []
+            for box in self.detector.detect(frame.image):
+                crop = crop_face(gray, box, cfg.crop_margin)
+                if crop.size == 0 or (cfg.min_sharpness > 0 and sharpness(crop) < cfg.min_sharpness):
+                    continue
+                kept.append(box)
+                crops.append(crop)
+            boxes_per_frame.append(kept)
+        t1 = time.perf_counter()
+        probs = self.classifier.predict(crops)
+        t2 = time.perf_counter()
+        results = []
+        row = 0
+        for frame, boxes in zip(frames, boxes_per_frame, strict=True):
+            frame_probs = probs[row : row + len(boxes)].astype(np.float64)
+            row += len(boxes)
+            results.append(self._fuse_frame(frame, boxes, frame_probs))
+        t3 = time.perf_counter()
+        self.times.detect += t1 - t0
+        self.times.classify += t2 - t1
+        self.times.fuse += t3 - t2
+        return results
+
+    def _fuse_frame(self, frame: Frame, boxes: list[FaceBox], probs: np.ndarray) -> FrameResult:
+        cfg = self.config
+        tracks: list[int | None] = [None] * len(boxes)
+        if self.tracker is not None:
+            tracks = list(self.tracker.update(frame.number, boxes))
+            if cfg.smoothing_alpha < 1.0:
+                probs = (
+                    np.stack(
+                        [self.tracker.smooth(t, p, cfg.smoothing_alpha) for t, p in zip(tracks, probs, strict=True)]
+                    )
+                    if len(boxes)
+                    else probs
+                )
+        faces = tuple(
+            Face(box, tuple(round(float(p), 5) for p in pr), track)
+            for box, pr, track in zip(boxes, probs, tracks, strict=True)
+        )
+        emotion, mass = fuse_faces(faces, fusion=cfg.fusion, polar_weight=cfg.polar_weight)
+        return FrameResult(frame.number, frame.time_s, frame.file, faces, emotion, mass)
+
+
+def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int) -> Iterator[FrameResult]:
+    """Analyse a stream of frames in batches of ``batch`` frames, yielding results in order."""
+    pending: list[Frame] = []
+    for frame in frames:
+        pending.append(frame)
+        if len(pending) >= batch:
+            yield from analyzer.process(pending)
+            pending = []
+    if pending:
+        yield from analyzer.process(pending)
+
+
+def scene_emotion(frames: Sequence[FrameResult], polar_weight: float) -> Valence | None:
+    """Predominant frame emotion, frames without a face left out (the paper's rule for scenes)."""
+    judged = [f for f in frames if f.emotion is not None]
+    return predominant(
+        [f.emotion for f in judged if f.emotion is not None],
+        polar_weight=polar_weight,
+        tiebreak=[f.valence_probs for f in judged],
+    )
+
+
+def key_frame(frames: Sequence[FrameResult]) -> int:
+    """The frame holding the biggest face (earliest on ties); the first frame if none has a face."""
+    best = max(frames, key=lambda f: (f.biggest_face_area, -f.number))
+    return best.number if best.biggest_face_area > 0 else frames[0].number
+
+
+def build_scenes(frames: Sequence[FrameResult], spans: Sequence[SceneSpan], polar_weight: float) -> list[Scene]:
+    scenes = []
+    for span in spans:
+        members = frames[span.start_frame - 1 : span.end_frame]
+        scenes.append(
+            Scene(
+                span.number, span.start_frame, span.end_frame, scene_emotion(members, polar_weight), key_frame(members)
+            )
+        )
+    return scenes
+
+
+def summarise(
+    info: SourceInfo, config: PipelineConfig, frames: Sequence[FrameResult], timings: dict[str, float] | None = None
+) -> Analysis:
+    """Scenes (Algorithm 1), scene and video emotions for analysed frames."""
+    spans = segment_scenes([f.biggest_face_area for f in frames], config.beta, config.scene_min_drop)
+    scenes = build_scenes(frames, spans, config.polar_weight)
+    video = scene_emotion(frames, config.polar_weight)
+    return Analysis(info, config.summary(), tuple(frames), tuple(scenes), video, timings or {})
+
+
+def analyze(
+    source: FrameSource,
+    config: PipelineConfig,
+    detector: FaceDetector,
+    classifier: EmotionClassifier,
+    *,
+    progress: Progress | None = None,
+) -> Analysis:
+    """Run the whole engine over a source."""
+    analyzer = FrameAnalyzer(config, detector, classifier)
+    started = time.perf_counter()
+    results: list[FrameResult] = []
+    expected = source.info.frames or None
+    for result in iter_results(source, analyzer, batch=config.batch_frames):
+        results.append(result)
+        if progress is not None:
+            progress(len(results), expected)
+    wall = time.perf_counter() - started
+    info = SourceInfo(
+        source.info.path, len(results), source.info.fps, source.info.width, source.info.height, source.decode_errors
+    )
+    t = analyzer.times
+    timings = {
+        "wall_s": wall,
+        "decode_s": float(getattr(source, "decode_seconds", 0.0)),
+        "detect_s": t.detect,
+        "classify_s": t.classify,
+        "fuse_s": t.fuse,
+    }
+    return summarise(info, config, results, timings)

@@ -1,0 +1,149 @@
+"""Scene segmentation: the paper's Algorithm 1, offline and online.
+
+The n frames are split into k blocks of frames (BOF) of ``beta`` frames; the last block may be
+shorter and is a block like the others. In each block the biggest face area ``bf[j]`` and the
+frame holding it are found. Walking the blocks in order, when ``bf[j] > bf[j+1]`` the faces got
+smaller: the robot has left the group, so the scene ends at the frame holding ``bf[j]`` and the
+next one starts on the frame after it.
+
+Rules the paper leaves open, fixed here:
+
+- **Blocks with no face** take no part in the comparison: a block is compared with the next block
+  that has a face. A detector miss in the middle of an approach therefore does not cut a scene.
+- **Ties**: within a block the earliest frame holding the maximum is used; between blocks the
+  comparison is strict (``bf[j] == bf[j+1]`` is no cut), as in the paper.
+- Scenes are contiguous, do not overlap and cover frames 1..n; a video with no face at all is one
+  scene.
+- **Key frame**: the frame holding the biggest face of the scene (its first frame if it has none).
+
+Beyond the paper, ``min_drop`` asks the biggest face to shrink by that fraction before a scene is
+cut (``bf[j+1] < (1 - min_drop) * bf[j]``), so that the jitter of one group's face size does not
+cut it into many scenes. ``min_drop = 0`` is the paper's rule exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Block:
+    index: int  # 1-based
+    start: int  # first frame number
+    end: int  # last frame number
+    biggest_area: float  # 0 when the block has no face
+    biggest_frame: int | None  # frame number holding biggest_area; None when no face
+
+
+@dataclass(frozen=True, slots=True)
+class SceneSpan:
+    number: int
+    start_frame: int
+    end_frame: int
+
+
+def biggest_face_per_block(areas: Sequence[float], beta: int) -> list[Block]:
+    """``areas[i]`` is the biggest face area of frame i+1 (0 for no face)."""
+    blocks = []
+    for b, start in enumerate(range(0, len(areas), beta), start=1):
+        chunk = areas[start : start + beta]
+        best = max(chunk)
+        frame = start + list(chunk).index(best) + 1 if best > 0 else None
+        blocks.append(Block(b, start + 1, start + len(chunk), float(best), frame))
+    return blocks
+
+
+def is_cut(previous: Block, block: Block, min_drop: float) -> bool:
+    """Did the biggest face shrink from ``previous`` to ``block`` (both with faces)?"""
+    return previous.biggest_area * (1.0 - min_drop) > block.biggest_area
+
+
+def scene_cuts(blocks: Iterable[Block], min_drop: float = 0.0) -> list[int]:
+    """Frame numbers at which a scene ends (each starts a new one on the next frame)."""
+    cuts: list[int] = []
+    previous: Block | None = None
+    for block in blocks:
+        if block.biggest_frame is None:
+            continue
+        if previous is not None and is_cut(previous, block, min_drop):
+            assert previous.biggest_frame is not None
+            cuts.append(previous.biggest_frame)
+        previous = block
+    return cuts
+
+
+def spans_from_cuts(cuts: Sequence[int], n_frames: int) -> list[SceneSpan]:
+    spans = []
+    start = 1
+    for number, end in enumerate([*cuts, n_frames], start=1):
+        spans.append(SceneSpan(number, start, end))
+        start = end + 1
+    return spans
+
+
+def segment_scenes(areas: Sequence[float], beta: int, min_drop: float = 0.0) -> list[SceneSpan]:
+    """Offline Algorithm 1 over the biggest face area of every frame."""
+    if not areas:
+        return []
+    return spans_from_cuts(scene_cuts(biggest_face_per_block(areas, beta), min_drop), len(areas))
+
+
+class OnlineSegmenter:
+    """Algorithm 1 computed frame by frame, for live streams.
+
+    Feed each frame's biggest face area to :meth:`push`; it returns the scenes closed by that
+    frame (a scene closes when the block after it is complete). :meth:`finish` closes the rest.
+    The spans produced are identical to :func:`segment_scenes` on the same input.
+    """
+
+    def __init__(self, beta: int, min_drop: float = 0.0) -> None:
+        self.beta = beta
+        self.min_drop = min_drop
+        self.frames = 0
+        self._scene_start = 1
+        self._scene_number = 1
+        self._block_best = 0.0
+        self._block_frame: int | None = None
+        self._block_start = 1
+        self._previous: Block | None = None
+
+    @property
+    def current_scene(self) -> int:
+        return self._scene_number
+
+    @property
+    def current_scene_start(self) -> int:
+        return self._scene_start
+
+    def push(self, area: float) -> list[SceneSpan]:
+        self.frames += 1
+        if area > self._block_best:
+            self._block_best, self._block_frame = area, self.frames
+        if self.frames - self._block_start + 1 < self.beta:
+            return []
+        return self._close_block()
+
+    def finish(self) -> list[SceneSpan]:
+        closed = []
+        if self.frames >= self._block_start:
+            closed = self._close_block()
+        if self.frames >= self._scene_start:
+            closed.append(SceneSpan(self._scene_number, self._scene_start, self.frames))
+            self._scene_start = self.frames + 1
+            self._scene_number += 1
+        return closed
+
+    def _close_block(self) -> list[SceneSpan]:
+        index = (self._block_start - 1) // self.beta + 1
+        block = Block(index, self._block_start, self.frames, self._block_best, self._block_frame)
+        self._block_start, self._block_best, self._block_frame = self.frames + 1, 0.0, None
+        closed = []
+        if block.biggest_frame is not None:
+            prev = self._previous
+            if prev is not None and is_cut(prev, block, self.min_drop):
+                closed.append(SceneSpan(self._scene_number, self._scene_start, prev.biggest_frame))
+                self._scene_start = prev.biggest_frame + 1
+                self._scene_number += 1
+            self._previous = block
+        return closed

@@ -1,0 +1,147 @@
+"""Frozen dataclasses passed between the pipeline stages."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+
+#: The classifier's seven labels, in the order of its output vector.
+EMOTIONS: tuple[str, ...] = ("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral")
+
+
+class Valence(StrEnum):
+    POSITIVE = "positive"
+    NEUTRAL = "neutral"
+    NEGATIVE = "negative"
+
+
+#: Valence order used for 3-vectors of valence probabilities.
+VALENCES: tuple[Valence, ...] = (Valence.POSITIVE, Valence.NEUTRAL, Valence.NEGATIVE)
+
+#: The paper's Table 3.
+VALENCE_OF: dict[str, Valence] = {
+    "happy": Valence.POSITIVE,
+    "surprise": Valence.NEUTRAL,
+    "neutral": Valence.NEUTRAL,
+    "sad": Valence.NEGATIVE,
+    "fear": Valence.NEGATIVE,
+    "disgust": Valence.NEGATIVE,
+    "angry": Valence.NEGATIVE,
+}
+
+Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One decoded frame. ``number`` is 1-based, every frame of the source once, in order."""
+
+    number: int
+    image: Image  # BGR, H x W x 3
+    time_s: float | None = None
+    file: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class FaceBox:
+    x: float
+    y: float
+    w: float
+    h: float
+    score: float
+
+    @property
+    def area(self) -> float:
+        return self.w * self.h
+
+
+@dataclass(frozen=True, slots=True)
+class Face:
+    """A detected face with its emotion probabilities (in :data:`EMOTIONS` order)."""
+
+    box: FaceBox
+    probs: tuple[float, ...]
+    track: int | None = None
+
+    @property
+    def label(self) -> str:
+        return EMOTIONS[int(np.argmax(self.probs))]
+
+    @property
+    def valence(self) -> Valence:
+        return VALENCE_OF[self.label]
+
+    @property
+    def valence_probs(self) -> tuple[float, float, float]:
+        return valence_mass(self.probs)
+
+
+def valence_mass(probs: tuple[float, ...] | npt.NDArray[np.float64]) -> tuple[float, float, float]:
+    """Sum a 7-label probability vector into (positive, neutral, negative)."""
+    mass = dict.fromkeys(VALENCES, 0.0)
+    for label, p in zip(EMOTIONS, probs, strict=True):
+        mass[VALENCE_OF[label]] += float(p)
+    return (mass[Valence.POSITIVE], mass[Valence.NEUTRAL], mass[Valence.NEGATIVE])
+
+
+@dataclass(frozen=True, slots=True)
+class FrameResult:
+    """A frame after fusion. ``emotion`` is None when the frame has no face."""
+
+    number: int
+    time_s: float | None
+    file: str | None
+    faces: tuple[Face, ...]
+    emotion: Valence | None
+    #: Fused (positive, neutral, negative) mass, used to break ties between frames.
+    valence_probs: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def biggest_face_area(self) -> float:
+        return max((f.box.area for f in self.faces), default=0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    number: int
+    start_frame: int
+    end_frame: int
+    emotion: Valence | None
+    key_frame: int
+
+    @property
+    def frame_count(self) -> int:
+        return self.end_frame - self.start_frame + 1
+
+
+@dataclass(frozen=True, slots=True)
+class SourceInfo:
+    path: str
+    frames: int
+    fps: float | None
+    width: int
+    height: int
+    decode_errors: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Analysis:
+    """Everything the engine knows about one recording."""
+
+    source: SourceInfo
+    settings: dict[str, str | int]
+    frames: tuple[FrameResult, ...]
+    scenes: tuple[Scene, ...]
+    emotion: Valence | None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def scene_of(self) -> list[int]:
+        """Scene number of each frame, indexed by frame number - 1."""
+        out = [0] * len(self.frames)
+        for s in self.scenes:
+            for n in range(s.start_frame, s.end_frame + 1):
+                out[n - 1] = s.number
+        return out
