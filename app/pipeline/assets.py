@@ -13,4 +13,4 @@ DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
 def haar_cascade() -> Path:
     import cv2
 
-    return Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"
+    return Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"  # type: ignore[attr-defined]

@@ -27,7 +27,8 @@ class _MaxPoolSame(nn.Module):
         pad_h = max((-(-h // 2) - 1) * 2 + 3 - h, 0)
         pad_w = max((-(-w // 2) - 1) * 2 + 3 - w, 0)
         x = F.pad(x, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2), value=float("-inf"))
-        return F.max_pool2d(x, 3, 2)
+        out: torch.Tensor = F.max_pool2d(x, 3, 2)
+        return out
 
 
 def _bn(channels: int) -> nn.BatchNorm2d:
@@ -41,7 +42,8 @@ class _SeparableConv(nn.Module):
         self.pointwise = nn.Conv2d(cin, cout, 1, bias=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.pointwise(self.depthwise(x))
+        out: torch.Tensor = self.pointwise(self.depthwise(x))
+        return out
 
 
 class _ResidualBlock(nn.Module):
@@ -57,7 +59,8 @@ class _ResidualBlock(nn.Module):
         residual = self.shortcut_bn(self.shortcut(x))
         y = F.relu(self.bn1(self.sep1(x)))
         y = self.pool(self.bn2(self.sep2(y)))
-        return y + residual
+        out: torch.Tensor = y + residual
+        return out
 
 
 class MiniXception(nn.Module):
@@ -73,7 +76,8 @@ class MiniXception(nn.Module):
         x = F.relu(self.bn1(self.conv1(x)))
         x = F.relu(self.bn2(self.conv2(x)))
         x = self.blocks(x)
-        return self.head(x).mean(dim=(2, 3))
+        out: torch.Tensor = self.head(x).mean(dim=(2, 3))
+        return out
 
 
 class TorchEmotionClassifier:

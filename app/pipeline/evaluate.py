@@ -118,14 +118,14 @@ def evaluate(analysis: Analysis, labels: dict[int, Valence], *, polar_weight: fl
     predicted = {f.number: f.emotion for f in analysis.frames}
     keys = [str(v) for v in VALENCES]
     confusion = {t: dict.fromkeys([*keys, "none"], 0) for t in keys}
-    for number, truth in labels.items():
+    for number, label in labels.items():
         guess = predicted.get(number)
-        confusion[str(truth)]["none" if guess is None else str(guess)] += 1
+        confusion[str(label)]["none" if guess is None else str(guess)] += 1
     scores = []
     for s in analysis.scenes:
         frames = [n for n in range(s.start_frame, s.end_frame + 1) if n in labels]
         correct = sum(1 for n in frames if predicted.get(n) == labels[n])
-        truth = predominant([labels[n] for n in frames], polar_weight=polar_weight)
+        truth: Valence | None = predominant([labels[n] for n in frames], polar_weight=polar_weight)
         scores.append(SceneScore(s.number, s.start_frame, s.end_frame, s.emotion, truth, len(frames), correct))
     total_correct = sum(1 for n, v in labels.items() if predicted.get(n) == v)
     return Evaluation(

@@ -75,7 +75,7 @@ def render(
                     video_path.parent.mkdir(parents=True, exist_ok=True)
                     h, w = frame.image.shape[:2]
                     fps = analysis.source.fps or 10.0
-                    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
                 writer.write(annotate(frame.image, result, scene))
             if keyframes_dir is not None and frame.number in scene_for:
                 path = keyframes_dir / f"scene_{scene_for[frame.number].number:03d}.jpg"

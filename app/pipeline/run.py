@@ -75,15 +75,11 @@ class FrameAnalyzer:
         cfg = self.config
         tracks: list[int | None] = [None] * len(boxes)
         if self.tracker is not None:
-            tracks = list(self.tracker.update(frame.number, boxes))
-            if cfg.smoothing_alpha < 1.0:
-                probs = (
-                    np.stack(
-                        [self.tracker.smooth(t, p, cfg.smoothing_alpha) for t, p in zip(tracks, probs, strict=True)]
-                    )
-                    if len(boxes)
-                    else probs
-                )
+            ids = self.tracker.update(frame.number, boxes)
+            tracks = list(ids)
+            if cfg.smoothing_alpha < 1.0 and boxes:
+                smoothed = [self.tracker.smooth(t, p, cfg.smoothing_alpha) for t, p in zip(ids, probs, strict=True)]
+                probs = np.stack(smoothed)
         faces = tuple(
             Face(box, tuple(round(float(p), 5) for p in pr), track)
             for box, pr, track in zip(boxes, probs, tracks, strict=True)

@@ -141,7 +141,7 @@ class OnlineSegmenter:
         closed = []
         if block.biggest_frame is not None:
             prev = self._previous
-            if prev is not None and is_cut(prev, block, self.min_drop):
+            if prev is not None and prev.biggest_frame is not None and is_cut(prev, block, self.min_drop):
                 closed.append(SceneSpan(self._scene_number, self._scene_start, prev.biggest_frame))
                 self._scene_start = prev.biggest_frame + 1
                 self._scene_number += 1

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Protocol
 
 import cv2
+import numpy as np
 
 from app.pipeline.types import Frame, Image, SourceInfo
 
@@ -108,7 +109,7 @@ class VideoFileSource:
                 if ok:
                     decoded += 1
                     failures = 0
-                    out.put(image)
+                    out.put(np.asarray(image, dtype=np.uint8))
                     continue
                 # A failed read at the end is the end; before the announced length it is a bad frame.
                 if decoded == 0 or decoded + self._errors >= self._expected - 1:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -32,7 +33,8 @@ VALENCE_OF: dict[str, Valence] = {
     "angry": Valence.NEGATIVE,
 }
 
-Image = npt.NDArray[np.uint8]
+#: A decoded picture: BGR (H, W, 3) or grayscale (H, W), uint8.
+Image = npt.NDArray[Any]
 
 
 @dataclass(frozen=True, slots=True)

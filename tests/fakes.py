@@ -1,0 +1,46 @@
+"""Fakes that follow the detector and classifier protocols, for tests without model weights."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from app.pipeline.types import EMOTIONS, FaceBox, Image
+
+
+def one_hot(label: str, confidence: float = 0.9) -> tuple[float, ...]:
+    rest = (1.0 - confidence) / (len(EMOTIONS) - 1)
+    return tuple(confidence if e == label else rest for e in EMOTIONS)
+
+
+class ScriptedDetector:
+    """Returns the boxes scripted for each call, in call order (one call per frame)."""
+
+    name = "scripted"
+
+    def __init__(self, per_frame: Sequence[Sequence[FaceBox]]) -> None:
+        self.per_frame = list(per_frame)
+        self.calls = 0
+
+    def detect(self, image: Image) -> list[FaceBox]:
+        boxes = list(self.per_frame[self.calls]) if self.calls < len(self.per_frame) else []
+        self.calls += 1
+        return boxes
+
+
+class BrightnessClassifier:
+    """Labels a crop from its mean brightness: the fake videos paint each face's emotion as a grey level."""
+
+    name = "brightness"
+    labels = EMOTIONS
+
+    def __init__(self, rule: Callable[[float], str] | None = None) -> None:
+        self.rule = rule or (lambda mean: "happy" if mean > 170 else ("sad" if mean < 85 else "neutral"))
+        self.batches: list[int] = []
+
+    def predict(self, crops: Sequence[Image]) -> np.ndarray:
+        self.batches.append(len(crops))
+        return np.asarray([one_hot(self.rule(float(c.mean()))) for c in crops], dtype=np.float32).reshape(
+            len(crops), len(EMOTIONS)
+        )

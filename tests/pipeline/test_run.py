@@ -1,0 +1,89 @@
+"""The engine end to end on painted frames, with fake detector and classifier."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.pipeline.config import Fusion, PipelineConfig
+from app.pipeline.run import FrameAnalyzer, analyze, iter_results
+from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
+from tests.fakes import BrightnessClassifier, ScriptedDetector
+
+HAPPY, SAD, NEUTRAL = 230, 30, 128
+
+
+def painted(boxes: list[tuple[FaceBox, int]], number: int) -> Frame:
+    image = np.full((240, 320, 3), NEUTRAL, np.uint8)
+    for b, grey in boxes:
+        image[int(b.y) : int(b.y + b.h), int(b.x) : int(b.x + b.w)] = grey
+    return Frame(number, image, (number - 1) / 10)
+
+
+class ListSource:
+    def __init__(self, frames: list[Frame]) -> None:
+        self.frames = frames
+        h, w = frames[0].image.shape[:2]
+        self.info = SourceInfo("painted", len(frames), 10.0, w, h)
+        self.decode_errors = 0
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.frames)
+
+
+def walk(groups: list[tuple[int, int]], frames_per_group: int) -> tuple[list[Frame], list[list[FaceBox]]]:
+    """Groups of faces growing as the robot approaches; each group painted with its grey levels."""
+    frames, boxes = [], []
+    for greys in groups:
+        for i in range(frames_per_group):
+            side = 20 + 3 * i
+            fb = [FaceBox(20 + 120 * k, 40, side, side, 0.9) for k in range(len(greys))]
+            frames.append(painted(list(zip(fb, greys, strict=True)), len(frames) + 1))
+            boxes.append(fb)
+    return frames, boxes
+
+
+def test_two_groups_make_two_scenes_with_their_emotions() -> None:
+    frames, boxes = walk([(HAPPY, HAPPY), (SAD, NEUTRAL)], 30)
+    config = PipelineConfig(beta=10, crop_margin=0.0)
+    analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+    assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]
+    assert [s.emotion for s in analysis.scenes] == [Valence.POSITIVE, Valence.NEGATIVE]
+    assert [s.key_frame for s in analysis.scenes] == [30, 60]
+    assert analysis.frames[0].emotion is Valence.POSITIVE
+    assert {f.track for f in analysis.frames[5].faces} == {1, 2}  # stable ids in group 1
+    assert {f.track for f in analysis.frames[35].faces} == {3, 4}  # new people, new ids
+    assert analysis.source.frames == 60
+
+
+def test_faces_of_several_frames_are_classified_in_one_batch() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 12)
+    classifier = BrightnessClassifier()
+    analyzer = FrameAnalyzer(PipelineConfig(batch_frames=5), ScriptedDetector(boxes), classifier)
+    results = list(iter_results(frames, analyzer, batch=5))
+    assert [r.number for r in results] == list(range(1, 13))
+    assert classifier.batches == [10, 10, 4]
+
+
+def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
+    frames, boxes = walk([(HAPPY,)], 10)
+    # frame 6 flickers to sad for the classifier
+    b = boxes[5][0]
+    frames[5] = painted([(b, SAD)], 6)
+    smooth = analyze(
+        ListSource(frames), PipelineConfig(smoothing_alpha=0.35), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    raw = analyze(
+        ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert raw.frames[5].emotion is Valence.NEGATIVE
+    assert smooth.frames[5].emotion is Valence.POSITIVE
+
+
+def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None:
+    frames, boxes = walk([(HAPPY,)], 6)
+    boxes[2] = []
+    analysis = analyze(
+        ListSource(frames), PipelineConfig(fusion=Fusion.AREA), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert analysis.frames[2].emotion is None and analysis.frames[2].faces == ()
+    assert analysis.emotion is Valence.POSITIVE

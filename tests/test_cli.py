@@ -1,0 +1,152 @@
+"""The groupmood command on the real shared videos, and on bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+
+from app.cli import main
+from app.pipeline.types import EMOTIONS
+from tests.conftest import VIDEOS
+
+
+def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
+    assert doc["schema"] == "groupmood.analysis/1"
+    assert set(doc) == {"schema", "source", "settings", "frames", "scenes", "video"}
+    assert set(doc["settings"]) == {"beta", "detector", "model", "fusion", "method"}
+    assert [f["number"] for f in doc["frames"]] == list(range(1, frames + 1))
+    scenes = doc["scenes"]
+    assert scenes[0]["start_frame"] == 1 and scenes[-1]["end_frame"] == frames
+    for a, b in zip(scenes, scenes[1:], strict=False):
+        assert a["end_frame"] + 1 == b["start_frame"]
+    for s in scenes:
+        assert s["start_frame"] <= s["key_frame"] <= s["end_frame"]
+    for f in doc["frames"]:
+        assert set(f) == {"number", "time_s", "file", "emotion", "scene", "faces"}
+        scene = scenes[f["scene"] - 1]
+        assert scene["start_frame"] <= f["number"] <= scene["end_frame"]
+        assert (f["emotion"] is None) == (not f["faces"])
+        for face in f["faces"]:
+            assert set(face["probs"]) == set(EMOTIONS)
+            assert abs(sum(face["probs"].values()) - 1) < 1e-3
+            assert face["label"] == max(face["probs"], key=face["probs"].get)
+
+
+def test_analyze_one_face_video_writes_every_output(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "a.json"
+    code = main(
+        [
+            "analyze",
+            str(VIDEOS / "single_face.mp4"),
+            "--json",
+            str(out),
+            "--csv",
+            str(tmp_path / "a.csv"),
+            "--keyframes",
+            str(tmp_path / "kf"),
+            "--annotate",
+            str(tmp_path / "a.mp4"),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "video emotion:" in printed and "72 frames" in printed
+    doc = json.loads(out.read_text())
+    check_contract(doc, 72)
+    assert doc["settings"]["method"] == "default" and doc["settings"]["detector"] == "yunet"
+    with_face = [f for f in doc["frames"] if f["faces"]]
+    assert len(with_face) >= 60  # one clearly visible face through the clip
+    assert all(face["track"] == with_face[0]["faces"][0]["track"] for f in with_face for face in f["faces"][:1])
+    with (tmp_path / "a.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 72 and rows[0]["number"] == "1"
+    assert int(rows[10]["faces"]) == len(doc["frames"][10]["faces"])
+    keyframes = sorted((tmp_path / "kf").glob("scene_*.jpg"))
+    assert len(keyframes) == len(doc["scenes"])
+    assert cv2.imread(str(keyframes[0])).shape == (360, 640, 3)
+    video = cv2.VideoCapture(str(tmp_path / "a.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 72
+
+
+def test_face_then_no_face(tmp_path: Path, shared: Path) -> None:
+    out = tmp_path / "b.json"
+    assert main(["analyze", str(VIDEOS / "face_noface.mov"), "--json", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    check_contract(doc, doc["source"]["frames"])
+    emotions = [f["emotion"] for f in doc["frames"]]
+    assert emotions[0] is not None and emotions[-1] is None  # a face first, none at the end
+
+
+def test_no_face_video_has_no_emotion(tmp_path: Path, shared: Path) -> None:
+    out = tmp_path / "c.json"
+    assert main(["analyze", str(VIDEOS / "no_face.mp4"), "--json", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["video"]["emotion"] is None and len(doc["scenes"]) == 1
+
+
+def test_paper_method_uses_haar_and_no_tracks(tmp_path: Path, shared: Path) -> None:
+    out = tmp_path / "d.json"
+    assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--method", "paper", "--json", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    check_contract(doc, 1)
+    assert doc["settings"]["detector"] == "haar"
+    assert len(doc["frames"][0]["faces"]) >= 2  # a group photo
+    assert all(face["track"] is None for face in doc["frames"][0]["faces"])
+
+
+def test_group_photo_default_method_finds_the_group(tmp_path: Path, shared: Path) -> None:
+    out = tmp_path / "e.json"
+    assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--json", str(out), "--quiet"]) == 0
+    assert len(json.loads(out.read_text())["frames"][0]["faces"]) >= 3
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "reason"),
+    [
+        ("missing.mp4", None, "no such file"),
+        ("empty.mp4", b"", "empty"),
+        ("text.mp4", b"just some text\n" * 100, "decode"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_no_traceback(
+    tmp_path: Path, name: str, content: bytes | None, reason: str
+) -> None:
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    proc = subprocess.run(
+        [sys.executable, "-m", "app.cli", "analyze", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and reason in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_invalid_beta_is_a_usage_error(capsys, shared: Path) -> None:  # type: ignore[no-untyped-def]
+    assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--beta", "0", "--quiet"]) == 2
+    assert "beta" in capsys.readouterr().err
+
+
+def test_evaluate_with_csv_labels(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    labels = tmp_path / "labels.csv"
+    rows = ["Frame,Emotion"] + [f"{n},{'positive' if n <= 36 else ''}" for n in range(1, 73)] + ["200,negative"]
+    labels.write_text("\n".join(rows) + "\n")
+    assert main(["evaluate", str(VIDEOS / "single_face.mp4"), str(labels), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "37 labelled frames" in out  # 36 labelled + frame 200 (beyond the video: counts as wrong)
+    assert "per-frame accuracy" in out and "confusion" in out
+
+
+def test_evaluate_rejects_unknown_emotion(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    labels = tmp_path / "labels.csv"
+    labels.write_text("Frame,Emotion\n1,joyful\n")
+    assert main(["evaluate", str(VIDEOS / "single_face.mp4"), str(labels), "--quiet"]) == 2
+    assert "joyful" in capsys.readouterr().err
