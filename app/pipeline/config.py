@@ -40,7 +40,7 @@ class PipelineConfig:
     score_threshold: float = 0.6
     min_face_px: int = 20
     #: Frames are scaled so their longer side is at most this before detection (0: never).
-    detect_max_side: int = 640
+    detect_max_side: int = 512
     #: Relative margin added around a face box before it is cropped for the classifier.
     crop_margin: float = 0.1
     #: Tracking: IoU to continue a track, frames a lost track is kept.

@@ -1,0 +1,113 @@
+"""Speed and memory of the engine on 640x480 video with 2-4 faces (2 CPU cores, no GPU).
+
+    python -m benchmarks.speed                 # 1-minute video: decode / detect / full, per stage
+    python -m benchmarks.speed --minutes 1 10  # also checks peak RSS stays flat with video length
+
+Each measurement runs in a fresh process, so peak RSS is that of one analysis. The test video
+is made from the faces-dev photos (../shared, or --faces) and cached under benchmarks/out/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+OUT = Path(__file__).resolve().parent / "out"
+DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+FPS = 30.0
+
+
+def make_video(minutes: float, faces: Path) -> Path:
+    import numpy as np
+
+    from benchmarks.synth import load_people, make_groups, walk_frames, write_video
+
+    path = OUT / f"speed_{minutes:g}min.mp4"
+    if path.exists():
+        return path
+    frames = int(minutes * 60 * FPS)
+    per_group = 90
+    people = load_people(faces)
+    groups = make_groups(people, -(-frames // per_group), np.random.default_rng(7))
+    write_video(walk_frames(groups, frames_per_group=per_group, start_px=60, end_px=150), path, FPS)
+    return path
+
+
+def child(mode: str, video: Path, method: str) -> dict[str, float]:
+    """One measurement, in this process."""
+    from app.pipeline.classify import make_classifier
+    from app.pipeline.config import PipelineConfig
+    from app.pipeline.detect import make_detector
+    from app.pipeline.run import analyze
+    from app.pipeline.sources import open_source
+
+    config = PipelineConfig.for_method(method)
+    source = open_source(video)
+    result: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if mode == "decode":
+        n = sum(1 for _ in source)
+    elif mode == "detect":
+        detector = make_detector(config)
+        n = faces = 0
+        for frame in source:
+            faces += len(detector.detect(frame.image))
+            n += 1
+        result["faces_per_frame"] = faces / n
+    else:
+        analysis = analyze(source, config, make_detector(config), make_classifier(config.model))
+        n = analysis.source.frames
+        result.update({k: v for k, v in analysis.timings.items() if k != "wall_s"})
+        result["faces_per_frame"] = sum(len(f.faces) for f in analysis.frames) / n
+        result["scenes"] = len(analysis.scenes)
+    wall = time.perf_counter() - t0
+    result.update(frames=n, wall_s=wall, fps=n / wall, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    return result
+
+
+def measure(mode: str, video: Path, method: str) -> dict[str, float]:
+    cmd = [sys.executable, "-m", "benchmarks.speed", "--child", mode, str(video), "--method", method]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--minutes", type=float, nargs="+", default=[1.0])
+    parser.add_argument("--method", default="default")
+    parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
+    parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child(args.child[0], Path(args.child[1]), args.method)))
+        return
+    rows = []
+    for minutes in args.minutes:
+        video = make_video(minutes, args.faces)
+        modes = ["decode", "detect", "full"] if minutes == args.minutes[0] else ["full"]
+        for mode in modes:
+            r = measure(mode, video, args.method)
+            rows.append((minutes, mode, r))
+            print(f"{minutes:g} min  {mode:<7} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
+                  f"peak RSS {r['peak_rss_mb']:6.0f} MB", flush=True)
+            if mode == "full":
+                n = r["frames"]
+                print("         per frame: " + ", ".join(
+                    f"{k[:-2]} {1000 * r[k] / n:.2f} ms" for k in ("decode_s", "detect_s", "classify_s", "fuse_s")
+                ) + f"; {r['faces_per_frame']:.1f} faces/frame, {r['scenes']:.0f} scenes")
+    by = {(m, mode): r for m, mode, r in rows}
+    first = args.minutes[0]
+    ratio = by[(first, "full")]["fps"] / by[(first, "detect")]["fps"]
+    print(f"full / (decode + detect) = {ratio:.2f}")
+    if len(args.minutes) > 1:
+        rss = [by[(m, "full")]["peak_rss_mb"] for m in args.minutes]
+        print("peak RSS by length: " + ", ".join(f"{m:g} min {r:.0f} MB" for m, r in zip(args.minutes, rss, strict=True)))
+
+
+if __name__ == "__main__":
+    main()
