@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from app.pipeline.config import DetectorName, Fusion, Method, PipelineConfig
 from app.pipeline.types import Analysis
@@ -94,6 +95,22 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("labels", type=Path)
     _add_engine_options(e)
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    s = sub.add_parser(
+        "serve",
+        help="start the web dashboard, REST API, live websocket and worker",
+        description="Start groupmood on this machine: web server, analysis worker and SQLite database "
+        "under --data. Open http://HOST:PORT/ in a browser; the API is at /docs.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    s.add_argument("--host", default=None, help="address to bind (default 127.0.0.1; others require an API token)")
+    s.add_argument("--port", type=int, default=None, help="port (default 8000)")
+    s.add_argument("--data", type=Path, default=None, help="data folder (default ./groupmood-data)")
+    s.add_argument("--demo", action="store_true", help="load a sample video at first start")
+    s.add_argument("--no-worker", action="store_true", help="do not start a worker (run `groupmood worker` yourself)")
+
+    w = sub.add_parser("worker", help="run the analysis worker alone (serve starts one for you)")
+    w.add_argument("--data", type=Path, default=None, help="data folder (default ./groupmood-data)")
     return parser
 
 
@@ -218,12 +235,40 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _service_settings(args: argparse.Namespace) -> Any:
+    from app.settings import Settings
+
+    overrides = {
+        k: v
+        for k, v in {
+            "data_dir": args.data,
+            "host": getattr(args, "host", None),
+            "port": getattr(args, "port", None),
+        }.items()
+        if v is not None
+    }
+    return Settings(**overrides)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from app.service import serve
+
+    return serve(_service_settings(args), demo=args.demo, start_worker_process=not args.no_worker)
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from app.worker.main import run_worker
+
+    run_worker(_service_settings(args))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from app.pipeline.evaluate import LabelsError
     from app.pipeline.sources import SourceError
 
     args = build_parser().parse_args(argv)
-    commands = {"analyze": cmd_analyze, "evaluate": cmd_evaluate}
+    commands = {"analyze": cmd_analyze, "evaluate": cmd_evaluate, "serve": cmd_serve, "worker": cmd_worker}
     try:
         return commands[args.command](args)
     except (SourceError, LabelsError) as exc:

@@ -85,10 +85,38 @@ def make_groups(people: list[Person], n_groups: int, rng: np.random.Generator) -
 
 
 def _background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """A muted, cluttered hall: soft colour patches, then frames, shelves and signs with edges."""
     base = rng.integers(40, 200, (height // 40 + 1, width // 40 + 1, 3)).astype(np.uint8)
     bg = cv2.GaussianBlur(cv2.resize(base, (width, height), interpolation=cv2.INTER_CUBIC), (0, 0), 6)
     gray = cv2.cvtColor(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
-    return cv2.addWeighted(bg, 0.35, gray, 0.65, 0)  # muted colours, like a museum hall
+    bg = cv2.addWeighted(bg, 0.35, gray, 0.65, 0)
+    for _ in range(int(rng.integers(15, 30))):
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        w, h = int(rng.integers(10, 160)), int(rng.integers(10, 120))
+        colour = tuple(int(c) for c in rng.integers(20, 235, 3))
+        thickness = -1 if rng.random() < 0.5 else int(rng.integers(1, 5))
+        cv2.rectangle(bg, (x, y), (x + w, y + h), colour, thickness)
+    return cv2.GaussianBlur(bg, (3, 3), 0)
+
+
+def _paste(frame: np.ndarray, face: np.ndarray, cx: int, cy: int, angle: float) -> None:
+    """Paste a square face photo centred at (cx, cy), rotated by ``angle`` degrees (a head tilt)."""
+    side = face.shape[0]
+    canvas = int(side * 1.42) + 2
+    m = cv2.getRotationMatrix2D((side / 2, side / 2), angle, 1.0)
+    m[:, 2] += (canvas - side) / 2
+    rotated = cv2.warpAffine(face, m, (canvas, canvas))
+    mask = cv2.warpAffine(np.full((side, side), 255, np.uint8), m, (canvas, canvas))
+    x0, y0 = cx - canvas // 2, cy - canvas // 2
+    fx0, fy0 = max(0, -x0), max(0, -y0)
+    x0, y0 = max(0, x0), max(0, y0)
+    x1, y1 = min(frame.shape[1], x0 + canvas - fx0), min(frame.shape[0], y0 + canvas - fy0)
+    if x1 <= x0 or y1 <= y0:
+        return
+    region = (slice(y0, y1), slice(x0, x1))
+    src = (slice(fy0, fy0 + y1 - y0), slice(fx0, fx0 + x1 - x0))
+    keep = mask[src] > 127
+    frame[region][keep] = rotated[src][keep]
 
 
 @dataclass(frozen=True)
@@ -107,6 +135,7 @@ def walk_frames(
     end_px: int = 170,
     seed: int = 0,
     degrade: bool = True,
+    tilt_deg: float = 12.0,
 ) -> Iterator[tuple[np.ndarray, TruthFrame]]:
     """Frames of the robot walking up to each group in turn, with the ground truth of each."""
     rng = np.random.default_rng(seed)
@@ -117,19 +146,19 @@ def walk_frames(
         n = len(group.people)
         slots = [(k + 0.5) / n for k in range(n)]
         heights = [0.45 + 0.08 * float(rng.standard_normal()) for _ in range(n)]
+        tilts = [float(rng.normal(0, tilt_deg)) for _ in range(n)] if degrade else [0.0] * n
         for i in range(frames_per_group):
             number += 1
             t = i / max(1, frames_per_group - 1)
             side = int(start_px + (end_px - start_px) * t)
             frame = bg.copy()
             shake = rng.normal(0, 2.0, 2) if degrade else np.zeros(2)
-            for person, sx, sy in zip(group.people, slots, heights, strict=True):
+            for person, sx, sy, tilt in zip(group.people, slots, heights, tilts, strict=True):
                 face = cv2.resize(person.image, (side, side), interpolation=cv2.INTER_AREA)
-                cx = int(width / 2 + (sx - 0.5) * min(width - side, side * n * 1.25) + shake[0])
+                cx = int(width / 2 + (sx - 0.5) * min(width - side, side * n * 1.3) + shake[0])
                 cy = int(height * sy + shake[1])
-                x0, y0 = max(0, cx - side // 2), max(0, cy - side // 2)
-                x1, y1 = min(width, x0 + side), min(height, y0 + side)
-                frame[y0:y1, x0:x1] = face[: y1 - y0, : x1 - x0]
+                wobble = float(rng.normal(0, 2.0)) if degrade else 0.0
+                _paste(frame, face, cx, cy, tilt + wobble)
             if degrade:
                 frame = _degrade(frame, rng)
             yield frame, TruthFrame(number, gi, group.valence)

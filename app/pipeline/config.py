@@ -42,7 +42,7 @@ class PipelineConfig:
     #: Frames are scaled so their longer side is at most this before detection (0: never).
     detect_max_side: int = 512
     #: Relative margin added around a face box before it is cropped for the classifier.
-    crop_margin: float = 0.1
+    crop_margin: float = 0.2
     #: Tracking: IoU to continue a track, frames a lost track is kept.
     tracking: bool = True
     track_iou: float = 0.3

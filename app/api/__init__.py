@@ -1,0 +1,1 @@
+"""The REST API and the live websocket, versioned under /api/v1."""

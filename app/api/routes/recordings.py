@@ -1,0 +1,187 @@
+"""/api/v1/recordings: upload, list, read, export, delete, re-analyse."""
+
+from __future__ import annotations
+
+import shutil
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi.responses import FileResponse, JSONResponse, Response
+from pydantic import ValidationError
+
+from app.api.deps import QueueDep, SessionDep, SettingsDep
+from app.api.schemas import AnalysisSettings, FramesPublic, RecordingPublic, RecordingsPublic, ScenesPublic
+from app.api.upload import receive_upload, sniff_video, store_upload
+from app.api.views import analysis_document, frame_public, frames_csv, recording_public, scene_public
+from app.db import repository as repo
+from app.db.models import Recording, RecordingStatus
+
+router = APIRouter(prefix="/recordings", tags=["recordings"])
+
+
+def _get(session: Any, recording_id: int) -> Recording:
+    rec = repo.get_recording(session, recording_id=recording_id)
+    if rec is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no recording {recording_id}")
+    return rec
+
+
+def _public(session: Any, rec: Recording) -> RecordingPublic:
+    return recording_public(
+        rec, repo.latest_job(session, recording_id=rec.id), len(repo.scenes(session, recording_id=rec.id))
+    )
+
+
+def _settings(fields: dict[str, str]) -> dict[str, Any]:
+    raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
+    try:
+        return AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT, f"{first['loc'][0] if first['loc'] else 'settings'}: {first['msg']}"
+        ) from None
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=RecordingPublic,
+    summary="Upload a recording (multipart: file; optional site, title, beta, detector, fusion, method)",
+)
+async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
+    upload = await receive_upload(
+        request, tmp_dir=settings.uploads_dir, limit_bytes=settings.max_upload_mb * 1024 * 1024
+    )
+    assert upload.path is not None
+    try:
+        kind = sniff_video(upload.head)
+        if kind is None:
+            raise HTTPException(
+                status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...)",
+            )
+        engine_settings = _settings(upload.fields)
+        final = store_upload(upload, settings.uploads_dir, kind)
+    except BaseException:
+        upload.path.unlink(missing_ok=True)
+        raise
+    name = Path(upload.filename).name[:300]
+    rec = repo.create_recording(
+        session,
+        title=(upload.fields.get("title") or name or "recording")[:300],
+        kind="upload",
+        status=RecordingStatus.QUEUED,
+        site=upload.fields.get("site"),
+        robot=upload.fields.get("robot"),
+        original_name=name,
+        source_path=str(final),
+        settings=engine_settings,
+    )
+    job = repo.create_job(session, recording=rec, settings=engine_settings)
+    session.commit()
+    queue.enqueue(job.id)
+    return _public(session, rec)
+
+
+@router.get("", response_model=RecordingsPublic)
+def list_recordings(
+    session: SessionDep,
+    site: str | None = None,
+    status_: Annotated[str | None, Query(alias="status")] = None,
+    start: datetime | None = None,
+    end: datetime | None = None,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+) -> Any:
+    rows, count = repo.list_recordings(
+        session, site=site, status=status_, start=start, end=end, offset=offset, limit=limit
+    )
+    return RecordingsPublic(data=[_public(session, r) for r in rows], count=count)
+
+
+@router.get("/{recording_id}", response_model=RecordingPublic)
+def get_recording(recording_id: int, session: SessionDep) -> Any:
+    return _public(session, _get(session, recording_id))
+
+
+@router.get("/{recording_id}/frames", response_model=FramesPublic)
+def get_frames(
+    recording_id: int,
+    session: SessionDep,
+    start: Annotated[int | None, Query(ge=1)] = None,
+    end: Annotated[int | None, Query(ge=1)] = None,
+) -> Any:
+    _get(session, recording_id)
+    rows = repo.frames(session, recording_id=recording_id, start=start, end=end)
+    return FramesPublic(data=[frame_public(r) for r in rows], count=len(rows))
+
+
+@router.get("/{recording_id}/scenes", response_model=ScenesPublic)
+def get_scenes(recording_id: int, session: SessionDep) -> Any:
+    _get(session, recording_id)
+    rows = repo.scenes(session, recording_id=recording_id)
+    return ScenesPublic(data=[scene_public(r) for r in rows], count=len(rows))
+
+
+def _finished(rec: Recording) -> None:
+    if rec.status != RecordingStatus.DONE:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}, not done yet")
+
+
+@router.get("/{recording_id}/export.json", summary="The analysis as the engine's groupmood.analysis/1 document")
+def export_json(recording_id: int, session: SessionDep) -> JSONResponse:
+    rec = _get(session, recording_id)
+    _finished(rec)
+    doc = analysis_document(rec, repo.frames(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id))
+    return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.json"'})
+
+
+@router.get("/{recording_id}/export.csv", summary="One row per frame")
+def export_csv(recording_id: int, session: SessionDep) -> Response:
+    rec = _get(session, recording_id)
+    _finished(rec)
+    return Response(
+        frames_csv(repo.frames(session, recording_id=rec.id)),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.csv"'},
+    )
+
+
+@router.get("/{recording_id}/scenes/{number}/keyframe.jpg", response_class=FileResponse)
+def keyframe(recording_id: int, number: int, session: SessionDep) -> FileResponse:
+    row = repo.scene(session, recording_id=recording_id, number=number)
+    if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
+    return FileResponse(row.keyframe_path, media_type="image/jpeg")
+
+
+@router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_recording(recording_id: int, session: SessionDep, settings: SettingsDep) -> Response:
+    rec = _get(session, recording_id)
+    if rec.status in (RecordingStatus.RUNNING, RecordingStatus.LIVE):
+        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}; wait until it ends")
+    source = Path(rec.source_path) if rec.source_path else None
+    repo.delete_recording(session, recording=rec)
+    session.commit()
+    if source is not None and source.is_file() and settings.uploads_dir.resolve() in source.resolve().parents:
+        source.unlink()
+    shutil.rmtree(settings.keyframes_dir / str(recording_id), ignore_errors=True)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/{recording_id}/reanalyze", status_code=status.HTTP_202_ACCEPTED, response_model=RecordingPublic)
+def reanalyze(recording_id: int, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
+    rec = _get(session, recording_id)
+    if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
+        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} has no stored video to analyse again")
+    if rec.status in (RecordingStatus.QUEUED, RecordingStatus.RUNNING):
+        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
+    engine_settings = body.model_dump(exclude_none=True)
+    rec.settings = engine_settings
+    job = repo.create_job(session, recording=rec, settings=engine_settings)
+    session.commit()
+    queue.enqueue(job.id)
+    return _public(session, rec)

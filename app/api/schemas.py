@@ -1,0 +1,132 @@
+"""Pydantic v2 schemas of the REST API: a family per entity."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Emotion = Literal["positive", "neutral", "negative"]
+
+
+class Message(BaseModel):
+    detail: str
+
+
+class AnalysisSettings(BaseModel):
+    """Engine settings of a job; unset values take the method's defaults."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    beta: int | None = Field(None, ge=1, le=1000, description="frames per block for scene detection")
+    detector: Literal["yunet", "haar"] | None = None
+    fusion: Literal["predominant", "area", "mean"] | None = None
+    method: Literal["default", "paper"] = "default"
+    model: Literal["minixception"] | None = None
+
+
+class JobPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    status: str
+    attempt: int
+    progress: float
+    error: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class RecordingPublic(BaseModel):
+    id: int
+    title: str
+    kind: str
+    status: str
+    site: str | None
+    robot: str | None
+    original_name: str
+    settings: dict[str, Any]
+    frames: int
+    fps: float | None
+    width: int
+    height: int
+    duration_s: float | None
+    decode_errors: int
+    emotion: Emotion | None
+    error: str | None
+    progress: float
+    scenes: int
+    created_at: datetime
+    finished_at: datetime | None
+    job: JobPublic | None
+
+
+class RecordingsPublic(BaseModel):
+    data: list[RecordingPublic]
+    count: int
+
+
+class FacePublic(BaseModel):
+    x: float
+    y: float
+    w: float
+    h: float
+    score: float
+    track: int | None
+    label: str
+    valence: Emotion
+    probs: dict[str, float]
+
+
+class FramePublic(BaseModel):
+    number: int
+    time_s: float | None
+    file: str | None
+    emotion: Emotion | None
+    scene: int
+    faces: list[FacePublic]
+
+
+class FramesPublic(BaseModel):
+    data: list[FramePublic]
+    count: int
+
+
+class ScenePublic(BaseModel):
+    number: int
+    start_frame: int
+    end_frame: int
+    emotion: Emotion | None
+    key_frame: int
+    people: int
+    mix: dict[str, int]
+    start_s: float | None
+    end_s: float | None
+    keyframe_url: str | None
+
+
+class ScenesPublic(BaseModel):
+    data: list[ScenePublic]
+    count: int
+
+
+class SceneHistoryItem(ScenePublic):
+    recording_id: int
+    recording_title: str
+    site: str | None
+    recorded_at: datetime
+
+
+class SceneHistoryPublic(BaseModel):
+    data: list[SceneHistoryItem]
+    count: int
+
+
+class Health(BaseModel):
+    status: Literal["ok", "degraded"]
+    database: bool
+    queue: bool
+    worker: bool
+    detail: dict[str, str]

@@ -1,0 +1,165 @@
+"""Streaming multipart uploads: to a temporary file under the data dir, with a size limit that
+holds with or without Content-Length, a content signature check, and nothing left on failure."""
+
+from __future__ import annotations
+
+import os
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fastapi import HTTPException, Request, status
+from python_multipart.multipart import MultipartParser, parse_options_header
+
+MAX_FIELD_BYTES = 4096
+
+
+class UploadTooLarge(Exception):
+    pass
+
+
+def sniff_video(head: bytes) -> str | None:
+    """The container named by a file's first bytes, or None if it is not a video we know."""
+    if len(head) >= 12 and head[4:8] == b"ftyp":
+        return "mp4"  # MP4, MOV, 3GP, M4V
+    if len(head) >= 8 and head[4:8] in (b"moov", b"mdat", b"wide", b"free", b"skip"):
+        return "mov"
+    if head.startswith(b"\x1a\x45\xdf\xa3"):
+        return "mkv"  # Matroska, WebM
+    if head.startswith(b"RIFF") and head[8:12] == b"AVI ":
+        return "avi"
+    if head.startswith(b"\x30\x26\xb2\x75\x8e\x66\xcf\x11"):
+        return "wmv"
+    if head.startswith(b"FLV"):
+        return "flv"
+    if head.startswith(b"\x00\x00\x01\xba") or head.startswith(b"\x00\x00\x01\xb3"):
+        return "mpg"
+    if len(head) > 188 and head[0] == 0x47 and head[188] == 0x47:
+        return "ts"
+    if head.startswith(b"OggS"):
+        return "ogv"
+    return None
+
+
+@dataclass
+class ParsedUpload:
+    path: Path | None = None
+    filename: str = ""
+    size: int = 0
+    head: bytes = b""
+    fields: dict[str, str] = field(default_factory=dict)
+
+
+class _Receiver:
+    """python-multipart callbacks: the ``file`` part goes to disk, other parts are small fields."""
+
+    def __init__(self, tmp_dir: Path, limit: int) -> None:
+        self.tmp_dir, self.limit = tmp_dir, limit
+        self.result = ParsedUpload()
+        self._header_field = b""
+        self._header_value = b""
+        self._headers: dict[bytes, bytes] = {}
+        self._name = ""
+        self._value = bytearray()
+        self._file: Any = None
+
+    def callbacks(self) -> dict[str, Any]:
+        return {
+            "on_part_begin": self._part_begin,
+            "on_header_field": lambda d, s, e: setattr(self, "_header_field", self._header_field + d[s:e]),
+            "on_header_value": lambda d, s, e: setattr(self, "_header_value", self._header_value + d[s:e]),
+            "on_header_end": self._header_end,
+            "on_headers_finished": self._headers_finished,
+            "on_part_data": self._data,
+            "on_part_end": self._part_end,
+        }
+
+    def _part_begin(self) -> None:
+        self._headers, self._name, self._value = {}, "", bytearray()
+
+    def _header_end(self) -> None:
+        self._headers[self._header_field.lower()] = self._header_value
+        self._header_field, self._header_value = b"", b""
+
+    def _headers_finished(self) -> None:
+        _, params = parse_options_header(self._headers.get(b"content-disposition", b""))
+        self._name = params.get(b"name", b"").decode("utf-8", "replace")
+        if self._name == "file" and self._file is None:
+            self.result.filename = params.get(b"filename", b"").decode("utf-8", "replace")
+            path = self.tmp_dir / f".upload-{secrets.token_hex(8)}"
+            self.result.path = path
+            self._file = path.open("wb")
+
+    def _data(self, data: bytes, start: int, end: int) -> None:
+        chunk = data[start:end]
+        if self._name == "file" and self._file is not None and not self._file.closed:
+            self.result.size += len(chunk)
+            if self.result.size > self.limit:
+                raise UploadTooLarge
+            if len(self.result.head) < 512:
+                self.result.head += chunk[: 512 - len(self.result.head)]
+            self._file.write(chunk)
+        else:
+            self._value += chunk
+            if len(self._value) > MAX_FIELD_BYTES:
+                raise HTTPException(status.HTTP_400_BAD_REQUEST, f"form field {self._name!r} is too long")
+
+    def _part_end(self) -> None:
+        if self._name == "file" and self._file is not None:
+            self._file.close()
+        elif self._name:
+            self.result.fields[self._name] = self._value.decode("utf-8", "replace")
+
+    def discard(self) -> None:
+        if self._file is not None and not self._file.closed:
+            self._file.close()
+        if self.result.path is not None:
+            self.result.path.unlink(missing_ok=True)
+
+
+async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int) -> ParsedUpload:
+    """Parse a multipart body as it arrives. Raises 413 as soon as the file passes ``limit_bytes``."""
+    content_type, params = parse_options_header(request.headers.get("content-type", ""))
+    if content_type != b"multipart/form-data" or b"boundary" not in params:
+        raise HTTPException(
+            status.HTTP_415_UNSUPPORTED_MEDIA_TYPE, "send the video as multipart/form-data, field 'file'"
+        )
+    declared = request.headers.get("content-length")
+    too_large = HTTPException(
+        status.HTTP_413_CONTENT_TOO_LARGE,
+        f"the upload is larger than the limit of {limit_bytes // (1024 * 1024)} MB",
+    )
+    if declared and declared.isdigit() and int(declared) > limit_bytes + 64 * 1024:
+        raise too_large
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    receiver = _Receiver(tmp_dir, limit_bytes)
+    parser = MultipartParser(params[b"boundary"], receiver.callbacks())
+    try:
+        async for chunk in request.stream():
+            parser.write(chunk)
+        parser.finalize()
+    except UploadTooLarge:
+        receiver.discard()
+        raise too_large from None
+    except HTTPException:
+        receiver.discard()
+        raise
+    except BaseException:  # client went away, malformed body: leave nothing behind
+        receiver.discard()
+        raise
+    result = receiver.result
+    if result.path is None:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "the form has no 'file' field with a video")
+    if result.size == 0:
+        receiver.discard()
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "the uploaded file is empty")
+    return result
+
+
+def store_upload(upload: ParsedUpload, uploads_dir: Path, kind: str) -> Path:
+    """Move a checked upload to its generated, final name."""
+    assert upload.path is not None
+    final = uploads_dir / f"{secrets.token_hex(12)}.{kind}"
+    os.replace(upload.path, final)
+    return final

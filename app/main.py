@@ -1,0 +1,82 @@
+"""``create_app(settings, ...)`` -> FastAPI: every collaborator is handed in, so tests pass their own."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from fastapi import Depends, FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+from sqlalchemy.orm import Session, sessionmaker
+
+from app import __version__
+from app.api.deps import require_token
+from app.api.routes import health, recordings, scenes, stream
+from app.db.migrate import upgrade
+from app.db.session import make_engine, make_sessionmaker
+from app.settings import Settings
+from app.worker.queue import Queue, make_queue
+
+log = logging.getLogger("groupmood.web")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def create_app(
+    settings: Settings, *, sessions: sessionmaker[Session] | None = None, queue: Queue | None = None
+) -> FastAPI:
+    if sessions is None:
+        engine = make_engine(settings.db_url)
+        upgrade(engine)
+        sessions = make_sessionmaker(engine)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    settings.uploads_dir.mkdir(parents=True, exist_ok=True)
+    app = FastAPI(
+        title="groupmood",
+        version=__version__,
+        description="How groups felt in front of a social robot, and when: recordings, frames, scenes.",
+    )
+    app.state.settings = settings
+    app.state.sessions = sessions
+    app.state.queue = queue or make_queue(settings)
+    api = [Depends(require_token)]
+    app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
+    app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
+    app.include_router(health.router, prefix="/api/v1", dependencies=api)
+    app.include_router(stream.router, prefix="/api/v1")  # checks its token itself (query parameter)
+    _install_error_handlers(app)
+    static = ROOT / "static"
+    if static.is_dir():
+        app.mount("/static", StaticFiles(directory=static), name="static")
+    try:
+        from app.web.views import router as pages
+
+        app.include_router(pages)
+    except ImportError:  # the dashboard is optional for API-only deployments
+        pass
+    return app
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(HTTPException)
+    async def http_error(_request: Request, exc: HTTPException) -> JSONResponse:
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = exc.errors()
+        first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
+        where = ".".join(str(p) for p in first.get("loc", ()) if p not in ("body", "query", "path"))
+        return JSONResponse(
+            {
+                "detail": f"{where}: {first['msg']}" if where else first["msg"],
+                "errors": [{"loc": list(e.get("loc", ())), "msg": e.get("msg")} for e in errors],
+            },
+            status_code=422,
+        )
+
+    @app.exception_handler(Exception)
+    async def internal_error(_request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error")
+        return JSONResponse({"detail": "internal server error; see the server log"}, status_code=500)

@@ -1,0 +1,77 @@
+"""The service's settings: one pydantic BaseSettings, environment prefix ``GROUPMOOD_``."""
+
+from __future__ import annotations
+
+import secrets
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+LOOPBACK = {"127.0.0.1", "localhost", "::1"}
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="GROUPMOOD_", env_file=None, extra="ignore")
+
+    data_dir: Path = Path("groupmood-data")
+    #: any SQLAlchemy URL; empty = SQLite at DATA_DIR/groupmood.db
+    database_url: str = ""
+    #: empty = SqliteHuey at DATA_DIR/queue.db; or redis://host:port/db for RedisHuey
+    queue_url: str = ""
+    host: str = "127.0.0.1"
+    port: int = 8000
+    #: required for any bind other than loopback; generated and printed at first start if empty
+    api_token: str = ""
+    #: Origins the live websocket accepts (besides same-origin and clients sending none)
+    allowed_origins: list[str] = Field(default_factory=list)
+    max_upload_mb: int = 2048
+    #: a running job whose heartbeat is older than this is re-queued by the reaper
+    stale_after_s: float = 60.0
+    heartbeat_s: float = 5.0
+    reaper_every_s: float = 60.0
+    #: frames written to the database per transaction
+    frame_batch: int = 200
+    #: largest accepted websocket message (one JPEG frame)
+    ws_max_message_bytes: int = 4 * 1024 * 1024
+    #: frames waiting for analysis per live stream; older ones are dropped
+    ws_queue_frames: int = 2
+    #: SIGTERM: how long a running job may take to finish before it is re-queued
+    shutdown_grace_s: float = 20.0
+
+    @property
+    def db_url(self) -> str:
+        return self.database_url or f"sqlite:///{(self.data_dir / 'groupmood.db').resolve()}"
+
+    @property
+    def uploads_dir(self) -> Path:
+        return self.data_dir / "uploads"
+
+    @property
+    def keyframes_dir(self) -> Path:
+        return self.data_dir / "keyframes"
+
+    @property
+    def live_socket(self) -> Path:
+        return self.data_dir / "live.sock"
+
+    @property
+    def requires_token(self) -> bool:
+        return self.host not in LOOPBACK
+
+    def ensure_token(self) -> str | None:
+        """For a non-loopback bind: the token, created and stored under the data dir if unset.
+
+        Returns a newly generated token (to print once), else None.
+        """
+        if not self.requires_token or self.api_token:
+            return None
+        path = self.data_dir / "api_token"
+        if path.exists():
+            self.api_token = path.read_text().strip()
+            return None
+        self.api_token = secrets.token_urlsafe(32)
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.api_token + "\n")
+        path.chmod(0o600)
+        return self.api_token

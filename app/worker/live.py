@@ -1,0 +1,271 @@
+"""The live engine: analyses robot camera streams frame by frame, inside the worker process.
+
+The web process forwards each websocket's frames over a local socket (``DATA_DIR/live.sock``,
+authenticated with a key file only this user can read); this module answers each frame with its
+faces, the frame emotion and the scene events of the online Algorithm 1, and stores the stream
+as a recording through the worker's single writer.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import secrets
+import threading
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, Listener
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from app.db import repository as repo
+from app.db.models import RecordingStatus
+from app.pipeline.config import PipelineConfig
+from app.pipeline.detect import make_detector
+from app.pipeline.export import face_document
+from app.pipeline.render import annotate
+from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summarise
+from app.pipeline.scenes import OnlineSegmenter, SceneSpan
+from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo
+from app.worker import persist
+from app.worker.live_client import key_path
+from app.worker.runtime import WorkerContext
+
+log = logging.getLogger("groupmood.live")
+
+
+@dataclass
+class _Candidate:
+    area: float
+    number: int
+    jpeg: bytes
+
+
+class KeyFrames:
+    """The JPEG of the biggest-face frame of each scene, kept as a stream goes by.
+
+    A stack of suffix maxima (each entry bigger than every later one) holds the only frames that
+    can still become a scene's key frame; when a scene ends at frame c, its key frame is the first
+    entry at or before c, and entries up to c are dropped.
+    """
+
+    def __init__(self) -> None:
+        self._stack: list[_Candidate] = []
+
+    def push(self, area: float, number: int, jpeg: bytes) -> None:
+        if area <= 0:
+            return
+        while self._stack and self._stack[-1].area < area:
+            self._stack.pop()
+        self._stack.append(_Candidate(area, number, jpeg))
+
+    def close(self, end_frame: int) -> _Candidate | None:
+        best = next((c for c in self._stack if c.number <= end_frame), None)
+        self._stack = [c for c in self._stack if c.number > end_frame]
+        return best
+
+
+class LiveSession:
+    def __init__(self, ctx: WorkerContext, hello: dict[str, Any]) -> None:
+        self.ctx = ctx
+        self.config = PipelineConfig.for_method(hello.get("method") or "default", beta=hello.get("beta"))
+        self.fps = float(hello["fps"]) if hello.get("fps") else None
+        self.analyzer = FrameAnalyzer(self.config, make_detector(self.config), ctx.classifier(self.config.model))
+        self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop)
+        self.keyframes = KeyFrames()
+        self.frames: list[FrameResult] = []
+        self.scenes: list[Scene] = []
+        self.pending: list[dict[str, Any]] = []
+        self.last_flush = time.monotonic()
+        self.size = (0, 0)
+        self.started = time.monotonic()
+        settings = {**self.config.summary()}
+        title = hello.get("title") or f"Live {hello.get('robot') or 'stream'}"
+        self.recording_id: int = ctx.writer.call(
+            _create_live, title=title, site=hello.get("site"), robot=hello.get("robot"), settings=settings, fps=self.fps
+        )
+
+    def process(self, jpeg: bytes, client_ts: float | None) -> dict[str, Any]:
+        image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            return {"type": "error", "message": "the frame is not a JPEG or PNG image; it was skipped"}
+        number = len(self.frames) + 1
+        self.size = (image.shape[1], image.shape[0])
+        time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
+        result = self.analyzer.process([Frame(number, image, time_s)])[0]
+        self.frames.append(result)
+        events: list[dict[str, Any]] = []
+        if number == 1:
+            events.append({"type": "scene_started", "scene": 1, "start_frame": 1})
+        self.keyframes.push(result.biggest_face_area, number, jpeg)
+        for span in self.segmenter.push(result.biggest_face_area):
+            events += self._close(span)
+            events.append({"type": "scene_started", "scene": span.number + 1, "start_frame": span.end_frame + 1})
+        self.pending.append(persist.frame_row(result))
+        if len(self.pending) >= 15 or time.monotonic() - self.last_flush > 1.0:
+            self._flush()
+        current = self.frames[self.segmenter.current_scene_start - 1 :]
+        emotion = scene_emotion(current, self.config.polar_weight)
+        return {
+            "type": "frame",
+            "frame": number,
+            "time_s": round(time_s, 3),
+            "client_ts": client_ts,
+            "width": image.shape[1],
+            "height": image.shape[0],
+            "faces": [face_document(f) for f in result.faces],
+            "emotion": None if result.emotion is None else str(result.emotion),
+            "scene": self.segmenter.current_scene,
+            "scene_emotion": None if emotion is None else str(emotion),
+            "events": events,
+        }
+
+    def _close(self, span: SceneSpan) -> list[dict[str, Any]]:
+        (scene,) = build_scenes(self.frames, [span], self.config.polar_weight)
+        self.scenes.append(scene)
+        best = self.keyframes.close(span.end_frame)
+        path = None
+        if best is not None:
+            image = cv2.imdecode(np.frombuffer(best.jpeg, np.uint8), cv2.IMREAD_COLOR)
+            out = self.ctx.settings.keyframes_dir / str(self.recording_id) / f"scene_{scene.number:03d}.jpg"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(out), annotate(image, self.frames[best.number - 1], scene), [cv2.IMWRITE_JPEG_QUALITY, 88])
+            path = str(out)
+        self._flush()
+        row = persist.scene_row(scene, self.frames, path)
+        self.ctx.writer.submit(_add_scene, recording_id=self.recording_id, row=row)
+        return [
+            {
+                "type": "scene_ended",
+                "scene": scene.number,
+                "start_frame": scene.start_frame,
+                "end_frame": scene.end_frame,
+                "emotion": None if scene.emotion is None else str(scene.emotion),
+            }
+        ]
+
+    def _flush(self) -> None:
+        if self.pending:
+            self.ctx.writer.submit(
+                persist.write_frames, recording_id=self.recording_id, rows=self.pending, frames=len(self.frames)
+            )
+        self.pending, self.last_flush = [], time.monotonic()
+
+    def finish(self, dropped: int) -> dict[str, Any]:
+        events = []
+        for span in self.segmenter.finish():
+            events += self._close(span)
+        self._flush()
+        info = SourceInfo(f"live:{self.recording_id}", len(self.frames), self.fps, *self.size)
+        analysis = summarise(info, self.config, self.frames)
+        keyframes = {
+            s.number: str(self.ctx.settings.keyframes_dir / str(self.recording_id) / f"scene_{s.number:03d}.jpg")
+            for s in analysis.scenes
+        }
+        keyframes = {n: p for n, p in keyframes.items() if Path(p).exists()}
+        self.ctx.writer.call(
+            persist.write_analysis, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, job_id=None
+        )
+        self.ctx.writer.call(_note_dropped, recording_id=self.recording_id, dropped=dropped)
+        return {
+            "type": "closed",
+            "recording": self.recording_id,
+            "frames": len(self.frames),
+            "scenes": len(analysis.scenes),
+            "emotion": None if analysis.emotion is None else str(analysis.emotion),
+            "events": events,
+        }
+
+
+def _create_live(
+    session: Any, *, title: str, site: str | None, robot: str | None, settings: dict[str, Any], fps: float | None
+) -> int:
+    rec = repo.create_recording(
+        session, title=title, kind="live", status=RecordingStatus.LIVE, site=site, robot=robot, settings=settings
+    )
+    rec.fps = fps
+    return rec.id
+
+
+def _add_scene(session: Any, *, recording_id: int, row: dict[str, Any]) -> None:
+    from app.db.models import SceneRow
+
+    session.merge(SceneRow(recording_id=recording_id, **row))
+
+
+def _note_dropped(session: Any, *, recording_id: int, dropped: int) -> None:
+    from app.db.models import Recording
+
+    rec = session.get(Recording, recording_id)
+    if rec is not None:
+        rec.settings = {**rec.settings, "dropped_frames": dropped}
+
+
+def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
+    session: LiveSession | None = None
+    dropped = 0
+    try:
+        hello = conn.recv()
+        if hello.get("type") == "ping":
+            conn.send({"type": "pong", "worker": ctx.worker_id, "job": ctx.current_job})
+            return
+        session = LiveSession(ctx, hello)
+        conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary()})
+        while True:
+            message = conn.recv()
+            if message[0] == "frame":
+                _, jpeg, client_ts, dropped = message
+                conn.send(session.process(jpeg, client_ts))
+            elif message[0] == "end":
+                dropped = message[1]
+                break
+    except (EOFError, ConnectionError):
+        pass  # the web side went away: close the recording below
+    except Exception:
+        log.exception("live stream failed")
+    finally:
+        if session is not None:
+            try:
+                summary = session.finish(dropped)
+                with contextlib.suppress(OSError, ValueError):
+                    conn.send(summary)
+            except Exception:
+                log.exception("could not close live recording %s", session.recording_id)
+        conn.close()
+
+
+class LiveServer:
+    def __init__(self, ctx: WorkerContext) -> None:
+        self.ctx = ctx
+        settings = ctx.settings
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        key = key_path(settings)
+        key.write_bytes(secrets.token_bytes(32))
+        key.chmod(0o600)
+        settings.live_socket.unlink(missing_ok=True)
+        self.listener = Listener(str(settings.live_socket), family="AF_UNIX", authkey=key.read_bytes())
+        self.thread = threading.Thread(target=self._accept, name="live", daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def _accept(self) -> None:
+        while not self.ctx.stop.is_set():
+            try:
+                conn = self.listener.accept()
+            except OSError:
+                if self.ctx.stop.is_set():
+                    return
+                log.exception("live connection refused")
+                continue
+            except Exception:  # e.g. a client with the wrong key
+                log.warning("live connection failed authentication")
+                continue
+            threading.Thread(target=_serve_connection, args=(self.ctx, conn), daemon=True, name="live-stream").start()
+
+    def close(self) -> None:
+        self.listener.close()
+        self.ctx.settings.live_socket.unlink(missing_ok=True)

@@ -1,0 +1,123 @@
+"""Engine results -> database rows (used by the writer thread only)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.db import repository as repo
+from app.db.models import Job, JobStatus, Recording, RecordingStatus, utcnow
+from app.pipeline.export import face_document
+from app.pipeline.types import VALENCES, Analysis, FrameResult, Scene
+
+
+def frame_row(result: FrameResult, scene: int = 0) -> dict[str, Any]:
+    return {
+        "number": result.number,
+        "time_s": result.time_s,
+        "file": result.file,
+        "emotion": None if result.emotion is None else str(result.emotion),
+        "scene": scene,
+        "biggest_area": result.biggest_face_area,
+        "faces": [face_document(f) for f in result.faces],
+    }
+
+
+def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | None) -> dict[str, Any]:
+    members = frames[scene.start_frame - 1 : scene.end_frame]
+    mix = {str(v): sum(1 for f in members if f.emotion is v) for v in VALENCES}
+    mix["none"] = sum(1 for f in members if f.emotion is None)
+    tracks = {face.track for f in members for face in f.faces if face.track is not None}
+    people = len(tracks) if tracks else max((len(f.faces) for f in members), default=0)
+    return {
+        "number": scene.number,
+        "start_frame": scene.start_frame,
+        "end_frame": scene.end_frame,
+        "emotion": None if scene.emotion is None else str(scene.emotion),
+        "key_frame": scene.key_frame,
+        "keyframe_path": keyframe_path,
+        "people": people,
+        "mix": mix,
+        "start_s": members[0].time_s if members else None,
+        "end_s": members[-1].time_s if members else None,
+    }
+
+
+def write_frames(
+    session: Session,
+    *,
+    recording_id: int,
+    rows: list[dict[str, Any]],
+    job_id: int | None = None,
+    worker: str | None = None,
+    progress: float | None = None,
+    frames: int | None = None,
+) -> None:
+    repo.upsert_frames(session, recording_id=recording_id, rows=rows)
+    if job_id is not None and worker is not None:
+        repo.heartbeat(session, job_id=job_id, worker=worker, progress=progress)
+    if frames is not None:
+        rec = session.get(Recording, recording_id)
+        if rec is not None:
+            rec.frames = frames
+
+
+def write_analysis(
+    session: Session, *, recording_id: int, analysis: Analysis, keyframes: dict[int, str], job_id: int | None
+) -> None:
+    """Scenes, the frames' scene numbers, the video emotion and the job's end, in one transaction."""
+    repo.set_frame_scenes(
+        session, recording_id=recording_id, spans=[(s.number, s.start_frame, s.end_frame) for s in analysis.scenes]
+    )
+    repo.replace_scenes(
+        session,
+        recording_id=recording_id,
+        rows=[scene_row(s, analysis.frames, keyframes.get(s.number)) for s in analysis.scenes],
+    )
+    rec = session.get(Recording, recording_id)
+    assert rec is not None
+    src = analysis.source
+    rec.frames, rec.fps, rec.width, rec.height = src.frames, src.fps, src.width, src.height
+    rec.decode_errors = src.decode_errors
+    rec.emotion = None if analysis.emotion is None else str(analysis.emotion)
+    rec.settings = {**rec.settings, **analysis.settings}  # the settings actually used, defaults resolved
+    rec.status, rec.error, rec.finished_at = RecordingStatus.DONE, None, utcnow()
+    if job_id is not None:
+        job = session.get(Job, job_id)
+        assert job is not None
+        job.status, job.progress, job.finished_at = JobStatus.DONE, 1.0, utcnow()
+
+
+def fail(session: Session, *, recording_id: int, job_id: int | None, error: str) -> None:
+    rec = session.get(Recording, recording_id)
+    if rec is not None:
+        rec.status, rec.error, rec.finished_at = RecordingStatus.FAILED, error, utcnow()
+    if job_id is not None:
+        job = session.get(Job, job_id)
+        if job is not None:
+            job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
+
+
+def requeue(session: Session, *, job_id: int) -> None:
+    job = session.get(Job, job_id)
+    if job is not None and job.status == JobStatus.RUNNING:
+        job.status, job.worker, job.heartbeat_at = JobStatus.QUEUED, None, None
+        rec = session.get(Recording, job.recording_id)
+        if rec is not None:
+            rec.status = RecordingStatus.QUEUED
+
+
+def start(session: Session, *, job_id: int, worker: str, stale_before: Any) -> dict[str, Any] | None:
+    """Claim the job; returns what the runner needs, or None when someone else has it or it is done."""
+    job = repo.claim_job(session, job_id=job_id, worker=worker, stale_before=stale_before)
+    if job is None:
+        return None
+    rec = session.get(Recording, job.recording_id)
+    if rec is None:
+        job.status = JobStatus.CANCELLED
+        return None
+    rec.status, rec.error = RecordingStatus.RUNNING, None
+    repo.delete_frames(session, recording_id=rec.id)  # a fresh run; upserts keep it exact anyway
+    return {"recording_id": rec.id, "path": rec.source_path, "settings": dict(job.settings), "attempt": job.attempt}

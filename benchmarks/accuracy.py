@@ -1,0 +1,176 @@
+"""Accuracy of the engine: per face on faces-dev, per frame and per scene on robot-walk videos.
+
+    python -m benchmarks.accuracy                # both parts, default vs paper
+    python -m benchmarks.accuracy --videos 2     # fewer synthetic videos (faster)
+
+Part 1 classifies every faces-dev photo (the biggest detected face, or the whole photo when the
+detector finds none) and writes a confusion-matrix PNG. Part 2 makes "robot walks up to a group"
+videos from the same photos (benchmarks/synth.py) and scores per-frame valence like the paper's
+Tables 5/6, and the scene cuts against the true group changes. Figures go to benchmarks/out/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.pipeline.classify import make_classifier
+from app.pipeline.config import Fusion, PipelineConfig
+from app.pipeline.crops import crop_face
+from app.pipeline.detect import make_detector
+from app.pipeline.evaluate import evaluate
+from app.pipeline.run import analyze
+from app.pipeline.sources import open_source
+from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Analysis
+from benchmarks.synth import TruthFrame, load_people, make_groups, walk_frames, write_video
+
+OUT = Path(__file__).resolve().parent / "out"
+DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+
+
+def confusion_png(matrix: np.ndarray, labels: tuple[str, ...], title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
+    im = ax.imshow(rows, cmap="Blues", vmin=0, vmax=1)
+    ax.set_xticks(range(len(labels)), labels, rotation=40, ha="right")
+    ax.set_yticks(range(len(labels)), labels)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("labelled")
+    ax.set_title(title, fontsize=10)
+    for i in range(len(labels)):
+        for j in range(len(labels)):
+            ax.text(j, i, f"{int(matrix[i, j])}", ha="center", va="center", fontsize=8,
+                    color="white" if rows[i, j] > 0.5 else "black")
+    fig.colorbar(im, ax=ax, fraction=0.046, label="share of the row")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def faces_dev(faces: Path, method: str) -> dict[str, float]:
+    config = PipelineConfig.for_method(method)
+    detector, classifier = make_detector(replace(config, min_face_px=0)), make_classifier(config.model)
+    people = load_people(faces)
+    crops, found = [], 0
+    for person in people:
+        gray = cv2.cvtColor(person.image, cv2.COLOR_BGR2GRAY)
+        boxes = detector.detect(person.image)
+        found += bool(boxes)
+        crops.append(crop_face(gray, max(boxes, key=lambda b: b.area), config.crop_margin) if boxes else gray)
+    probs = np.concatenate([classifier.predict(crops[i : i + 64]) for i in range(0, len(crops), 64)])
+    predicted = [EMOTIONS[i] for i in probs.argmax(1)]
+    truth = [p.label for p in people]
+    matrix = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
+    for t, p in zip(truth, predicted, strict=True):
+        matrix[EMOTIONS.index(t), EMOTIONS.index(p)] += 1
+    acc7 = float(np.trace(matrix) / matrix.sum())
+    accv = float(np.mean([VALENCE_OF[t] is VALENCE_OF[p] for t, p in zip(truth, predicted, strict=True)]))
+    confusion_png(matrix, EMOTIONS, f"faces-dev, {method} ({config.detector} + {config.model}): "
+                  f"{acc7:.1%} 7-class, {accv:.1%} valence", OUT / f"confusion_faces_dev_{method}.png")
+    return {"faces": len(people), "face_found": found, "acc7": acc7, "acc_valence": accv}
+
+
+def scene_boundary_f1(analysis: Analysis, truth: list[TruthFrame], tolerance: int) -> tuple[float, float, float]:
+    """Precision, recall, F1 of predicted scene starts against true group changes (within tolerance)."""
+    true_cuts = [t.number for a, t in zip(truth, truth[1:], strict=False) if a.group != t.group]
+    pred_cuts = [s.start_frame for s in analysis.scenes[1:]]
+    matched, used = 0, set()
+    for p in pred_cuts:
+        best = min((abs(p - c), c) for c in true_cuts if c not in used) if len(used) < len(true_cuts) else None
+        if best is not None and best[0] <= tolerance:
+            used.add(best[1])
+            matched += 1
+    precision = matched / len(pred_cuts) if pred_cuts else 1.0
+    recall = matched / len(true_cuts) if true_cuts else 1.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    return precision, recall, f1
+
+
+def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dict[str, dict[str, float]]:
+    people = load_people(faces)
+    results: dict[str, dict[str, float]] = {}
+    videos = []
+    for v in range(n_videos):
+        path = OUT / f"walk_{v + 1}.mp4"
+        groups = make_groups(people, 6, np.random.default_rng(100 + v))
+        truth = write_video(walk_frames(groups, frames_per_group=75, seed=200 + v), path, 15.0)
+        videos.append((path, truth))
+    for name, config in configs.items():
+        detector, classifier = make_detector(config), make_classifier(config.model)
+        correct = labelled = scenes = groups = 0
+        scene_right = scene_total = 0
+        f1s = []
+        confusion = np.zeros((3, 4), dtype=int)
+        for path, truth in videos:
+            analysis = analyze(open_source(path), config, detector, classifier)
+            ev = evaluate(analysis, {t.number: t.valence for t in truth}, polar_weight=config.polar_weight)
+            correct += ev.frames_correct
+            labelled += ev.frames_labelled
+            scenes += len(analysis.scenes)
+            groups += truth[-1].group
+            f1s.append(scene_boundary_f1(analysis, truth, tolerance=config.beta)[2])
+            # scene emotion judged per true group: the predicted scene holding most of the group's frames
+            for g in range(1, truth[-1].group + 1):
+                members = [t.number for t in truth if t.group == g]
+                scene_of = analysis.scene_of()
+                majority = max(set(scene_of[n - 1] for n in members), key=[scene_of[n - 1] for n in members].count)
+                scene_total += 1
+                scene_right += analysis.scenes[majority - 1].emotion is truth[members[0] - 1].valence
+            for t, row in ev.confusion.items():
+                confusion[[str(v) for v in VALENCES].index(t)] += [row[c] for c in ("positive", "neutral", "negative", "none")]
+        results[name] = {
+            "frames": labelled,
+            "frame_acc": correct / labelled,
+            "scenes_found": scenes,
+            "true_groups": groups,
+            "boundary_f1": float(np.mean(f1s)),
+            "group_emotion_acc": scene_right / scene_total,
+            "confusion": confusion.tolist(),  # type: ignore[dict-item]
+        }
+        print(f"  {name:<22} per-frame {correct / labelled:6.1%}  scenes {scenes:>3} (true {groups})  "
+              f"cut F1 {np.mean(f1s):.2f}  group emotion {scene_right}/{scene_total}", flush=True)
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
+    parser.add_argument("--videos", type=int, default=4)
+    parser.add_argument("--ablation", action="store_true", help="also score each improvement on its own")
+    args = parser.parse_args()
+    report: dict[str, object] = {}
+    print("faces-dev, per face:")
+    for method in ("default", "paper"):
+        r = faces_dev(args.faces, method)
+        report[f"faces_dev_{method}"] = r
+        print(f"  {method:<8} {r['faces']} faces ({r['face_found']} detected): 7-class {r['acc7']:.1%}, "
+              f"valence {r['acc_valence']:.1%}")
+    default, paper = PipelineConfig.for_method("default"), PipelineConfig.for_method("paper")
+    configs = {"default": default, "paper": paper}
+    if args.ablation:
+        configs |= {
+            "default, area fusion": replace(default, fusion=Fusion.AREA),
+            "default, mean fusion": replace(default, fusion=Fusion.MEAN),
+            "default, no smoothing": replace(default, smoothing_alpha=1.0),
+            "default, paper scenes": replace(default, scene_min_drop=0.0),
+            "paper + yunet": replace(paper, detector=default.detector),
+        }
+    print(f"robot-walk videos ({args.videos} x 6 groups x 75 frames), per frame and per scene:")
+    report["walks"] = walks(args.faces, args.videos, configs)
+    (OUT / "accuracy.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {OUT / 'accuracy.json'} and the confusion matrices in {OUT}")
+
+
+if __name__ == "__main__":
+    main()
