@@ -26,12 +26,12 @@ ROOT = Path(__file__).resolve().parents[1]
 def create_app(
     settings: Settings, *, sessions: sessionmaker[Session] | None = None, queue: Queue | None = None
 ) -> FastAPI:
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    settings.uploads_dir.mkdir(parents=True, exist_ok=True)
     if sessions is None:
         engine = make_engine(settings.db_url)
         upgrade(engine)
         sessions = make_sessionmaker(engine)
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
-    settings.uploads_dir.mkdir(parents=True, exist_ok=True)
     app = FastAPI(
         title="groupmood",
         version=__version__,

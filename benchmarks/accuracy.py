@@ -49,8 +49,15 @@ def confusion_png(matrix: np.ndarray, labels: tuple[str, ...], title: str, path:
     ax.set_title(title, fontsize=10)
     for i in range(len(labels)):
         for j in range(len(labels)):
-            ax.text(j, i, f"{int(matrix[i, j])}", ha="center", va="center", fontsize=8,
-                    color="white" if rows[i, j] > 0.5 else "black")
+            ax.text(
+                j,
+                i,
+                f"{int(matrix[i, j])}",
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if rows[i, j] > 0.5 else "black",
+            )
     fig.colorbar(im, ax=ax, fraction=0.046, label="share of the row")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -76,8 +83,12 @@ def faces_dev(faces: Path, method: str) -> dict[str, float]:
         matrix[EMOTIONS.index(t), EMOTIONS.index(p)] += 1
     acc7 = float(np.trace(matrix) / matrix.sum())
     accv = float(np.mean([VALENCE_OF[t] is VALENCE_OF[p] for t, p in zip(truth, predicted, strict=True)]))
-    confusion_png(matrix, EMOTIONS, f"faces-dev, {method} ({config.detector} + {config.model}): "
-                  f"{acc7:.1%} 7-class, {accv:.1%} valence", OUT / f"confusion_faces_dev_{method}.png")
+    confusion_png(
+        matrix,
+        EMOTIONS,
+        f"faces-dev, {method} ({config.detector} + {config.model}): {acc7:.1%} 7-class, {accv:.1%} valence",
+        OUT / f"confusion_faces_dev_{method}.png",
+    )
     return {"faces": len(people), "face_found": found, "acc7": acc7, "acc_valence": accv}
 
 
@@ -128,7 +139,9 @@ def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dic
                 scene_total += 1
                 scene_right += analysis.scenes[majority - 1].emotion is truth[members[0] - 1].valence
             for t, row in ev.confusion.items():
-                confusion[[str(v) for v in VALENCES].index(t)] += [row[c] for c in ("positive", "neutral", "negative", "none")]
+                confusion[[str(v) for v in VALENCES].index(t)] += [
+                    row[c] for c in ("positive", "neutral", "negative", "none")
+                ]
         results[name] = {
             "frames": labelled,
             "frame_acc": correct / labelled,
@@ -138,8 +151,11 @@ def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dic
             "group_emotion_acc": scene_right / scene_total,
             "confusion": confusion.tolist(),  # type: ignore[dict-item]
         }
-        print(f"  {name:<22} per-frame {correct / labelled:6.1%}  scenes {scenes:>3} (true {groups})  "
-              f"cut F1 {np.mean(f1s):.2f}  group emotion {scene_right}/{scene_total}", flush=True)
+        print(
+            f"  {name:<22} per-frame {correct / labelled:6.1%}  scenes {scenes:>3} (true {groups})  "
+            f"cut F1 {np.mean(f1s):.2f}  group emotion {scene_right}/{scene_total}",
+            flush=True,
+        )
     return results
 
 
@@ -154,8 +170,10 @@ def main() -> None:
     for method in ("default", "paper"):
         r = faces_dev(args.faces, method)
         report[f"faces_dev_{method}"] = r
-        print(f"  {method:<8} {r['faces']} faces ({r['face_found']} detected): 7-class {r['acc7']:.1%}, "
-              f"valence {r['acc_valence']:.1%}")
+        print(
+            f"  {method:<8} {r['faces']} faces ({r['face_found']} detected): 7-class {r['acc7']:.1%}, "
+            f"valence {r['acc_valence']:.1%}"
+        )
     default, paper = PipelineConfig.for_method("default"), PipelineConfig.for_method("paper")
     configs = {"default": default, "paper": paper}
     if args.ablation:

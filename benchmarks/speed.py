@@ -66,7 +66,9 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
         result["faces_per_frame"] = sum(len(f.faces) for f in analysis.frames) / n
         result["scenes"] = len(analysis.scenes)
     wall = time.perf_counter() - t0
-    result.update(frames=n, wall_s=wall, fps=n / wall, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    result.update(
+        frames=n, wall_s=wall, fps=n / wall, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    )
     return result
 
 
@@ -93,20 +95,29 @@ def main() -> None:
         for mode in modes:
             r = measure(mode, video, args.method)
             rows.append((minutes, mode, r))
-            print(f"{minutes:g} min  {mode:<7} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
-                  f"peak RSS {r['peak_rss_mb']:6.0f} MB", flush=True)
+            print(
+                f"{minutes:g} min  {mode:<7} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
+                f"peak RSS {r['peak_rss_mb']:6.0f} MB",
+                flush=True,
+            )
             if mode == "full":
                 n = r["frames"]
-                print("         per frame: " + ", ".join(
-                    f"{k[:-2]} {1000 * r[k] / n:.2f} ms" for k in ("decode_s", "detect_s", "classify_s", "fuse_s")
-                ) + f"; {r['faces_per_frame']:.1f} faces/frame, {r['scenes']:.0f} scenes")
+                print(
+                    "         per frame: "
+                    + ", ".join(
+                        f"{k[:-2]} {1000 * r[k] / n:.2f} ms" for k in ("decode_s", "detect_s", "classify_s", "fuse_s")
+                    )
+                    + f"; {r['faces_per_frame']:.1f} faces/frame, {r['scenes']:.0f} scenes"
+                )
     by = {(m, mode): r for m, mode, r in rows}
     first = args.minutes[0]
     ratio = by[(first, "full")]["fps"] / by[(first, "detect")]["fps"]
     print(f"full / (decode + detect) = {ratio:.2f}")
     if len(args.minutes) > 1:
         rss = [by[(m, "full")]["peak_rss_mb"] for m in args.minutes]
-        print("peak RSS by length: " + ", ".join(f"{m:g} min {r:.0f} MB" for m, r in zip(args.minutes, rss, strict=True)))
+        print(
+            "peak RSS by length: " + ", ".join(f"{m:g} min {r:.0f} MB" for m, r in zip(args.minutes, rss, strict=True))
+        )
 
 
 if __name__ == "__main__":

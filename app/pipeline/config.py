@@ -49,8 +49,10 @@ class PipelineConfig:
     track_max_age: int = 5
     #: Exponential smoothing of each track's probabilities (weight of the newest frame; 1 = off).
     smoothing_alpha: float = 0.35
-    #: Faces whose normalised Laplacian variance is below this are too blurred to judge (0 = off).
-    min_sharpness: float = 0.0
+    #: Faces smaller than this (pixels) or whose normalised Laplacian variance is below
+    #: ``min_sharpness`` are too small or blurred to judge: they keep their track's last reading.
+    min_judge_px: int = 24
+    min_sharpness: float = 60.0
     #: How many frames are classified together in one batch.
     batch_frames: int = 8
 
@@ -65,6 +67,7 @@ class PipelineConfig:
                 tracking=False,
                 smoothing_alpha=1.0,
                 min_sharpness=0.0,
+                min_judge_px=0,
                 scene_min_drop=0.0,
             )
         else:

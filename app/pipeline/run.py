@@ -17,7 +17,7 @@ from app.pipeline.quality import sharpness
 from app.pipeline.scenes import SceneSpan, segment_scenes
 from app.pipeline.sources import FrameSource
 from app.pipeline.track import IoUTracker
-from app.pipeline.types import Analysis, Face, FaceBox, Frame, FrameResult, Scene, SourceInfo, Valence
+from app.pipeline.types import Analysis, Face, FaceBox, Frame, FrameResult, Image, Scene, SourceInfo, Valence
 
 Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
 
@@ -41,51 +41,69 @@ class FrameAnalyzer:
         self.times = StageTimes()
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
-        """Analyse frames in order; all their faces go through the classifier in one batch."""
+        """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
         cfg = self.config
         t0 = time.perf_counter()
-        boxes_per_frame: list[list[FaceBox]] = []
+        per_frame: list[tuple[list[FaceBox], list[bool]]] = []
         crops = []
         for frame in frames:
             gray = cv2.cvtColor(frame.image, cv2.COLOR_BGR2GRAY)
-            kept = []
+            boxes, judged = [], []
             for box in self.detector.detect(frame.image):
                 crop = crop_face(gray, box, cfg.crop_margin)
-                if crop.size == 0 or (cfg.min_sharpness > 0 and sharpness(crop) < cfg.min_sharpness):
+                if crop.size == 0:
                     continue
-                kept.append(box)
-                crops.append(crop)
-            boxes_per_frame.append(kept)
+                ok = self._judgeable(box, crop)
+                boxes.append(box)
+                judged.append(ok)
+                if ok:
+                    crops.append(crop)
+            per_frame.append((boxes, judged))
         t1 = time.perf_counter()
-        probs = self.classifier.predict(crops)
+        probs = self.classifier.predict(crops).astype(np.float64)
         t2 = time.perf_counter()
         results = []
         row = 0
-        for frame, boxes in zip(frames, boxes_per_frame, strict=True):
-            frame_probs = probs[row : row + len(boxes)].astype(np.float64)
-            row += len(boxes)
-            results.append(self._fuse_frame(frame, boxes, frame_probs))
+        for frame, (boxes, judged) in zip(frames, per_frame, strict=True):
+            n = sum(judged)
+            results.append(self._fuse_frame(frame, boxes, judged, probs[row : row + n]))
+            row += n
         t3 = time.perf_counter()
         self.times.detect += t1 - t0
         self.times.classify += t2 - t1
         self.times.fuse += t3 - t2
         return results
 
-    def _fuse_frame(self, frame: Frame, boxes: list[FaceBox], probs: np.ndarray) -> FrameResult:
+    def _judgeable(self, box: FaceBox, crop: Image) -> bool:
+        """Big and sharp enough for its expression to be read (always, with the paper's method)."""
         cfg = self.config
-        tracks: list[int | None] = [None] * len(boxes)
-        if self.tracker is not None:
-            ids = self.tracker.update(frame.number, boxes)
-            tracks = list(ids)
-            if cfg.smoothing_alpha < 1.0 and boxes:
-                smoothed = [self.tracker.smooth(t, p, cfg.smoothing_alpha) for t, p in zip(ids, probs, strict=True)]
-                probs = np.stack(smoothed)
-        faces = tuple(
-            Face(box, tuple(round(float(p), 5) for p in pr), track)
-            for box, pr, track in zip(boxes, probs, tracks, strict=True)
+        if min(box.w, box.h) < cfg.min_judge_px:
+            return False
+        return not (cfg.min_sharpness > 0 and sharpness(crop) < cfg.min_sharpness)
+
+    def _fuse_frame(self, frame: Frame, boxes: list[FaceBox], judged: list[bool], probs: np.ndarray) -> FrameResult:
+        """Track, smooth and fuse. A face too small or blurred to judge keeps its track's last
+        reading; an unjudgeable face with no history is left out of the frame."""
+        cfg = self.config
+        ids: list[int | None] = (
+            list(self.tracker.update(frame.number, boxes)) if self.tracker is not None else [None] * len(boxes)
         )
+        faces = []
+        readings = iter(probs)
+        for box, ok, track in zip(boxes, judged, ids, strict=True):
+            p: np.ndarray | None = next(readings) if ok else None
+            if self.tracker is not None and track is not None:
+                if p is not None and cfg.smoothing_alpha < 1.0:
+                    p = self.tracker.smooth(track, p, cfg.smoothing_alpha)
+                elif p is not None:
+                    self.tracker.remember(track, p)
+                else:
+                    p = self.tracker.last(track)
+            if p is None:
+                continue
+            faces.append(Face(box, tuple(round(float(v), 5) for v in p), track))
         emotion, mass = fuse_faces(faces, fusion=cfg.fusion, polar_weight=cfg.polar_weight)
-        return FrameResult(frame.number, frame.time_s, frame.file, faces, emotion, mass)
+        return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass)
 
 
 def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int) -> Iterator[FrameResult]:

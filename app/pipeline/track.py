@@ -64,8 +64,18 @@ class IoUTracker:
                 ids[bi] = track.id
         return [i for i in ids if i is not None]
 
+    def _track(self, track_id: int) -> _Track:
+        return next(t for t in self._tracks if t.id == track_id)
+
+    def remember(self, track_id: int, probs: np.ndarray) -> None:
+        self._track(track_id).probs = probs
+
+    def last(self, track_id: int) -> np.ndarray | None:
+        """The track's latest (smoothed) probabilities, None before its first reading."""
+        return self._track(track_id).probs
+
     def smooth(self, track_id: int, probs: np.ndarray, alpha: float) -> np.ndarray:
         """Exponential moving average of a track's probabilities; ``alpha`` weighs the newest frame."""
-        track = next(t for t in self._tracks if t.id == track_id)
+        track = self._track(track_id)
         track.probs = probs if track.probs is None else alpha * probs + (1.0 - alpha) * track.probs
         return track.probs

@@ -1,0 +1,108 @@
+"""A real worker process (Huey consumer over SQLite) and the web app on a temporary data dir."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.main import create_app
+from app.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class WorkerProcess:
+    def __init__(self, data: Path, **env: str) -> None:
+        self.data = data
+        self.env = {
+            **os.environ,
+            "GROUPMOOD_DATA_DIR": str(data),
+            "GROUPMOOD_HEARTBEAT_S": "0.5",
+            "GROUPMOOD_STALE_AFTER_S": "3",
+            "GROUPMOOD_REAPER_EVERY_S": "1",
+            **env,
+        }
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.log = data / f"worker-{time.monotonic_ns()}.log"
+
+    def start(self) -> WorkerProcess:
+        self.data.mkdir(parents=True, exist_ok=True)
+        sock = self.data / "live.sock"
+        sock.unlink(missing_ok=True)
+        with self.log.open("wb") as out:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "app.cli", "worker"],
+                cwd=ROOT,
+                env=self.env,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+        deadline = time.monotonic() + 60
+        while not sock.exists():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"worker did not start:\n{self.log.read_text()}")
+            time.sleep(0.05)
+        return self
+
+    def kill(self, sig: int = signal.SIGKILL, timeout: float = 30) -> int:
+        assert self.proc is not None
+        self.proc.send_signal(sig)
+        return self.proc.wait(timeout)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+
+
+@pytest.fixture
+def data_dir(tmp_path: Path) -> Path:
+    return tmp_path / "data"
+
+
+@pytest.fixture
+def worker(data_dir: Path) -> Iterator[WorkerProcess]:
+    w = WorkerProcess(data_dir).start()
+    yield w
+    w.stop()
+
+
+def make_client(data_dir: Path, **settings: object) -> TestClient:
+    app = create_app(Settings(data_dir=data_dir, **settings))  # type: ignore[arg-type]
+    return TestClient(app)
+
+
+@pytest.fixture
+def client(data_dir: Path) -> Iterator[TestClient]:
+    with make_client(data_dir) as c:
+        yield c
+
+
+def wait_for(client: TestClient, recording_id: int, statuses: set[str], timeout: float = 120) -> dict:  # type: ignore[type-arg]
+    deadline = time.monotonic() + timeout
+    while True:
+        body = client.get(f"/api/v1/recordings/{recording_id}").json()
+        if body["status"] in statuses:
+            return body  # type: ignore[no-any-return]
+        if time.monotonic() > deadline:
+            raise AssertionError(f"recording {recording_id} stayed {body['status']}: {body}")
+        time.sleep(0.2)
+
+
+def upload(client: TestClient, path: Path, **fields: str) -> dict:  # type: ignore[type-arg]
+    with path.open("rb") as f:
+        response = client.post("/api/v1/recordings", files={"file": (path.name, f, "video/mp4")}, data=fields)
+    assert response.status_code == 201, response.text
+    return response.json()  # type: ignore[no-any-return]

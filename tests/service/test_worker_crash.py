@@ -1,0 +1,67 @@
+"""Crash safety with real processes: SIGKILL mid-job, SIGTERM mid-job."""
+
+from __future__ import annotations
+
+import signal
+import sqlite3
+import time
+from pathlib import Path
+
+from fastapi.testclient import TestClient
+
+from tests.conftest import VIDEOS
+from tests.service.conftest import WorkerProcess, upload, wait_for
+
+
+def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout: float = 60) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with sqlite3.connect(data / "groupmood.db") as db:
+            (n,) = db.execute("select count(*) from frame where recording_id = ?", (rid,)).fetchone()
+        if n >= 40 and client.get(f"/api/v1/recordings/{rid}").json()["status"] == "running":
+            return int(n)
+        time.sleep(0.05)
+    raise AssertionError("the job never got going")
+
+
+def _frame_rows(data: Path, rid: int) -> tuple[int, int]:
+    with sqlite3.connect(data / "groupmood.db") as db:
+        return db.execute(
+            "select count(*), count(distinct number) from frame where recording_id = ?", (rid,)
+        ).fetchone()
+
+
+def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path, shared: Path) -> None:
+    first = WorkerProcess(data_dir).start()
+    rid = upload(client, VIDEOS / "WolfgangLanger_Pexels.mp4")["id"]
+    partial = _wait_running_with_frames(client, rid, data_dir)
+    assert first.kill(signal.SIGKILL) == -signal.SIGKILL
+    assert partial < 472
+    second = WorkerProcess(data_dir).start()
+    try:
+        done = wait_for(client, rid, {"done", "failed"}, timeout=180)
+    finally:
+        second.stop()
+    assert done["status"] == "done", done
+    assert done["job"]["status"] == "done" and done["job"]["attempt"] == 2
+    assert _frame_rows(data_dir, rid) == (472, 472)  # no duplicate frame rows
+    with sqlite3.connect(data_dir / "groupmood.db") as db:
+        jobs = db.execute("select status, count(*) from job where recording_id = ? group by status", (rid,)).fetchall()
+    assert jobs == [("done", 1)]
+    assert "re-queued" in second.log.read_text()
+
+
+def test_sigterm_mid_job_requeues_cleanly(client: TestClient, data_dir: Path, shared: Path) -> None:
+    first = WorkerProcess(data_dir).start()
+    rid = upload(client, VIDEOS / "WolfgangLanger_Pexels.mp4")["id"]
+    _wait_running_with_frames(client, rid, data_dir)
+    assert first.kill(signal.SIGTERM) == 0  # a clean exit
+    body = client.get(f"/api/v1/recordings/{rid}").json()
+    assert body["status"] == "queued" and body["job"]["status"] == "queued"
+    second = WorkerProcess(data_dir).start()
+    try:
+        done = wait_for(client, rid, {"done", "failed"}, timeout=180)
+    finally:
+        second.stop()
+    assert done["status"] == "done" and done["job"]["attempt"] == 2
+    assert _frame_rows(data_dir, rid) == (472, 472)
