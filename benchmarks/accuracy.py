@@ -135,7 +135,7 @@ def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dic
             for g in range(1, truth[-1].group + 1):
                 members = [t.number for t in truth if t.group == g]
                 scene_of = analysis.scene_of()
-                majority = max(set(scene_of[n - 1] for n in members), key=[scene_of[n - 1] for n in members].count)
+                majority = max({scene_of[n - 1] for n in members}, key=[scene_of[n - 1] for n in members].count)
                 scene_total += 1
                 scene_right += analysis.scenes[majority - 1].emotion is truth[members[0] - 1].valence
             for t, row in ev.confusion.items():
