@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app import __version__
 from app.api.deps import require_token
+from app.api.live_hub import LiveHub
 from app.api.routes import health, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
@@ -40,6 +41,7 @@ def create_app(
     app.state.settings = settings
     app.state.sessions = sessions
     app.state.queue = queue or make_queue(settings)
+    app.state.hub = LiveHub()
     api = [Depends(require_token)]
     app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)

@@ -87,6 +87,7 @@ class FramePublic(BaseModel):
     emotion: Emotion | None
     scene: int
     faces: list[FacePublic]
+    biggest_area: float = Field(0.0, description="area of the biggest detected face, judged or not (px²)")
 
 
 class FramesPublic(BaseModel):

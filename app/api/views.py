@@ -50,6 +50,7 @@ def frame_public(row: FrameRow) -> FramePublic:
             "emotion": row.emotion,
             "scene": row.scene,
             "faces": row.faces,
+            "biggest_area": row.biggest_area,
         }
     )
 

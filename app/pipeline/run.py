@@ -83,7 +83,7 @@ class FrameAnalyzer:
 
     def _fuse_frame(self, frame: Frame, boxes: list[FaceBox], judged: list[bool], probs: np.ndarray) -> FrameResult:
         """Track, smooth and fuse. A face too small or blurred to judge keeps its track's last
-        reading; an unjudgeable face with no history is left out of the frame."""
+        reading; one with no history is left out of the frame's faces (but not of its face size)."""
         cfg = self.config
         ids: list[int | None] = (
             list(self.tracker.update(frame.number, boxes)) if self.tracker is not None else [None] * len(boxes)
@@ -103,7 +103,9 @@ class FrameAnalyzer:
                 continue
             faces.append(Face(box, tuple(round(float(v), 5) for v in p), track))
         emotion, mass = fuse_faces(faces, fusion=cfg.fusion, polar_weight=cfg.polar_weight)
-        return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass)
+        # faces too small to judge still tell how near the group is: Algorithm 1 sees every detection
+        area = max((b.area for b in boxes), default=0.0)
+        return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area)
 
 
 def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int) -> Iterator[FrameResult]:

@@ -100,9 +100,13 @@ class FrameResult:
     emotion: Valence | None
     #: Fused (positive, neutral, negative) mass, used to break ties between frames.
     valence_probs: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: Area of the biggest detected face, judged or not (scenes are cut on it); None: from ``faces``.
+    detected_area: float | None = None
 
     @property
     def biggest_face_area(self) -> float:
+        if self.detected_area is not None:
+            return self.detected_area
         return max((f.box.area for f in self.faces), default=0.0)
 
 

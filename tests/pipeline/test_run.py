@@ -10,6 +10,8 @@ from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, ScriptedDetector
 
 HAPPY, SAD, NEUTRAL = 230, 30, 128
+#: painted faces are flat (no texture) and start small: the quality gate would refuse them all
+UNGATED = {"min_sharpness": 0.0, "min_judge_px": 0}
 
 
 def painted(boxes: list[tuple[FaceBox, int]], number: int) -> Frame:
@@ -44,7 +46,7 @@ def walk(groups: list[tuple[int, int]], frames_per_group: int) -> tuple[list[Fra
 
 def test_two_groups_make_two_scenes_with_their_emotions() -> None:
     frames, boxes = walk([(HAPPY, HAPPY), (SAD, NEUTRAL)], 30)
-    config = PipelineConfig(beta=10, crop_margin=0.0)
+    config = PipelineConfig(beta=10, crop_margin=0.0, **UNGATED)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]
     assert [s.emotion for s in analysis.scenes] == [Valence.POSITIVE, Valence.NEGATIVE]
@@ -58,7 +60,7 @@ def test_two_groups_make_two_scenes_with_their_emotions() -> None:
 def test_faces_of_several_frames_are_classified_in_one_batch() -> None:
     frames, boxes = walk([(HAPPY, SAD)], 12)
     classifier = BrightnessClassifier()
-    analyzer = FrameAnalyzer(PipelineConfig(batch_frames=5), ScriptedDetector(boxes), classifier)
+    analyzer = FrameAnalyzer(PipelineConfig(batch_frames=5, **UNGATED), ScriptedDetector(boxes), classifier)
     results = list(iter_results(frames, analyzer, batch=5))
     assert [r.number for r in results] == list(range(1, 13))
     assert classifier.batches == [10, 10, 4]
@@ -70,7 +72,10 @@ def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
     b = boxes[5][0]
     frames[5] = painted([(b, SAD)], 6)
     smooth = analyze(
-        ListSource(frames), PipelineConfig(smoothing_alpha=0.35), ScriptedDetector(boxes), BrightnessClassifier()
+        ListSource(frames),
+        PipelineConfig(smoothing_alpha=0.35, **UNGATED),
+        ScriptedDetector(boxes),
+        BrightnessClassifier(),
     )
     raw = analyze(
         ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
@@ -83,7 +88,40 @@ def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None
     frames, boxes = walk([(HAPPY,)], 6)
     boxes[2] = []
     analysis = analyze(
-        ListSource(frames), PipelineConfig(fusion=Fusion.AREA), ScriptedDetector(boxes), BrightnessClassifier()
+        ListSource(frames),
+        PipelineConfig(fusion=Fusion.AREA, **UNGATED),
+        ScriptedDetector(boxes),
+        BrightnessClassifier(),
     )
     assert analysis.frames[2].emotion is None and analysis.frames[2].faces == ()
     assert analysis.emotion is Valence.POSITIVE
+
+
+def test_faces_too_small_to_judge_keep_their_track_reading_and_still_cut_scenes() -> None:
+    frames, boxes = walk([(HAPPY,), (SAD,)], 30)  # sides grow 20 -> 107 px in each group
+    config = PipelineConfig(beta=10, crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
+    analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+    assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]  # small faces still count
+    assert analysis.frames[0].faces == () and analysis.frames[0].biggest_face_area == 400  # 20 px: not judged
+    assert analysis.frames[5].faces and analysis.frames[5].emotion is Valence.POSITIVE  # 35 px: judged
+    # the next group starts small again: frames before it reaches 30 px carry no reading of their own
+    assert analysis.frames[30].faces == ()
+
+
+def test_a_blurred_face_keeps_its_track_reading() -> None:
+    frames, boxes = walk([(HAPPY,)], 8)
+    textured = []
+    rng = np.random.default_rng(0)
+    for f, b in zip(frames, boxes, strict=True):
+        img = f.image.copy()
+        x, y, side = int(b[0].x), int(b[0].y), int(b[0].w)
+        img[y : y + side, x : x + side] = np.clip(HAPPY + rng.normal(0, 20, (side, side, 3)), 0, 255).astype(np.uint8)
+        textured.append(Frame(f.number, img, f.time_s))
+    x, y, side = int(boxes[4][0].x), int(boxes[4][0].y), int(boxes[4][0].w)
+    sad_blur = textured[4].image.copy()
+    sad_blur[y : y + side, x : x + side] = SAD  # flat, so no sharpness at all: too blurred to judge
+    textured[4] = Frame(5, sad_blur, textured[4].time_s)
+    config = PipelineConfig(crop_margin=0.0, min_sharpness=50.0, min_judge_px=0, smoothing_alpha=1.0)
+    analysis = analyze(ListSource(textured), config, ScriptedDetector(boxes), BrightnessClassifier())
+    assert analysis.frames[4].emotion is Valence.POSITIVE  # not the sad flash: the track's last reading
+    assert analysis.frames[4].faces[0].track == analysis.frames[3].faces[0].track

@@ -12,6 +12,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import ValidationError
 
 from app.api.deps import QueueDep, SessionDep, SettingsDep
+from app.api.frames import frame_jpeg
 from app.api.schemas import AnalysisSettings, FramesPublic, RecordingPublic, RecordingsPublic, ScenesPublic
 from app.api.upload import receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_public, frames_csv, recording_public, scene_public
@@ -156,6 +157,27 @@ def keyframe(recording_id: int, number: int, session: SessionDep) -> FileRespons
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
     return FileResponse(row.keyframe_path, media_type="image/jpeg")
+
+
+@router.get(
+    "/{recording_id}/frames/{number}.jpg",
+    response_class=Response,
+    summary="One frame as a JPEG, with its faces and emotions drawn (boxes=0 for the raw frame)",
+)
+def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool = True) -> Response:
+    rec = _get(session, recording_id)
+    if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"recording {rec.id} keeps no video (live streams keep only their key frames)"
+        )
+    rows = repo.frames(session, recording_id=rec.id, start=number, end=number)
+    if not rows:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no analysed frame {number}")
+    scene = repo.scene(session, recording_id=rec.id, number=rows[0].scene) if rows[0].scene else None
+    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes)
+    if data is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
 
 
 @router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT)

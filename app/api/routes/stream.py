@@ -21,6 +21,7 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 
 from app.api.deps import token_ok
+from app.api.live_hub import LiveHub
 from app.settings import Settings
 from app.worker.live_client import connect
 
@@ -104,11 +105,15 @@ async def stream(ws: WebSocket) -> None:
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
     inbox = _Inbox(settings.ws_queue_frames)
+    recording_id: int | None = None
     try:
         await asyncio.to_thread(conn.send, hello)
         ready = await asyncio.to_thread(conn.recv)
         await ws.send_json(ready)
-        analyse = asyncio.create_task(_answer(ws, conn, inbox))
+        hub: LiveHub = ws.app.state.hub
+        recording_id = ready["recording"]
+        hub.open(recording_id, {"site": hello.get("site"), "robot": hello.get("robot"), "title": hello.get("title")})
+        analyse = asyncio.create_task(_answer(ws, conn, inbox, hub, recording_id))
         try:
             await _receive(ws, inbox, settings.ws_max_message_bytes)
         finally:
@@ -126,6 +131,8 @@ async def stream(ws: WebSocket) -> None:
         pass
     finally:
         conn.close()
+        if recording_id is not None:
+            ws.app.state.hub.close(recording_id)
 
 
 async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
@@ -152,7 +159,7 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
                 await ws.send_json({"type": "error", "message": 'text frames are {"jpeg": base64, "ts": number}'})
 
 
-async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox) -> None:
+async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recording_id: int) -> None:
     while True:
         item = await inbox.get()
         if item is None:
@@ -167,7 +174,39 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox) -> None:
         answer = await asyncio.to_thread(roundtrip)
         answer["dropped"] = inbox.dropped
         answer["latency_ms"] = round((time.perf_counter() - received) * 1000, 1)
+        if answer.get("type") == "frame":
+            hub.publish(recording_id, answer, jpeg)
         try:
             await ws.send_json(answer)
         except (WebSocketDisconnect, RuntimeError):
             return
+
+
+@router.websocket("/recordings/{recording_id}/live")
+async def watch(ws: WebSocket, recording_id: int) -> None:
+    """A dashboard viewer of a live stream: each answer as JSON, followed by its frame as JPEG bytes."""
+    settings: Settings = ws.app.state.settings
+    if not token_ok(settings, ws.query_params.get("token")) or not _origin_ok(ws, settings):
+        await ws.close(code=status.WS_1008_POLICY_VIOLATION)
+        return
+    hub: LiveHub = ws.app.state.hub
+    await ws.accept()
+    if recording_id not in hub.streams():
+        await ws.send_json({"type": "ended", "message": f"recording {recording_id} is not streaming now"})
+        await ws.close()
+        return
+    queue = hub.subscribe(recording_id)
+    try:
+        while True:
+            item = await queue.get()
+            if item is None:
+                await ws.send_json({"type": "ended", "recording": recording_id})
+                await ws.close()
+                return
+            answer, jpeg = item
+            await ws.send_json(answer)
+            await ws.send_bytes(jpeg)
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        hub.unsubscribe(recording_id, queue)

@@ -1,0 +1,51 @@
+// Shared helpers: the API client (with the token when the server asks for one), formatting, badges.
+"use strict";
+const GM = (() => {
+  const params = new URLSearchParams(location.search);
+  if (params.get("token")) localStorage.setItem("groupmood-token", params.get("token"));
+  const token = () => localStorage.getItem("groupmood-token");
+
+  async function api(path, options = {}) {
+    const headers = Object.assign({}, options.headers || {});
+    if (token()) headers["Authorization"] = `Bearer ${token()}`;
+    const response = await fetch(path, Object.assign({}, options, { headers }));
+    if (!response.ok) {
+      let detail = `${response.status} ${response.statusText}`;
+      try { detail = (await response.json()).detail || detail; } catch (e) { /* not JSON */ }
+      const error = new Error(detail); error.status = response.status; throw error;
+    }
+    return response.status === 204 ? null : response.json();
+  }
+
+  const LABEL = { positive: "positive", neutral: "neutral", negative: "negative" };
+  function badge(emotion) {
+    const span = document.createElement("span");
+    span.className = `badge ${emotion || "none"}`;
+    span.textContent = emotion ? LABEL[emotion] : "no face";
+    return span;
+  }
+  function duration(seconds) {
+    if (seconds == null) return "–";
+    const m = Math.floor(seconds / 60), s = Math.round(seconds % 60);
+    return m ? `${m} min ${s} s` : `${s} s`;
+  }
+  function date(iso) { return new Date(iso + (iso.endsWith("Z") ? "" : "Z")).toLocaleString(); }
+  function el(tag, attrs = {}, ...children) {
+    const node = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs)) {
+      if (k === "class") node.className = v; else if (k === "text") node.textContent = v; else node.setAttribute(k, v);
+    }
+    for (const c of children) node.append(c);
+    return node;
+  }
+  const COLORS = { positive: "#0072B2", neutral: "#8a8a8a", negative: "#D55E00", none: "#e4e4e4" };
+  const EMOTION_COLORS = { angry: "#D55E00", disgust: "#CC79A7", fear: "#E69F00", happy: "#0072B2",
+                           sad: "#56B4E9", surprise: "#009E73", neutral: "#8a8a8a" };
+  function wsUrl(path) {
+    const url = new URL(path, location.href);
+    url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
+    if (token()) url.searchParams.set("token", token());
+    return url.toString();
+  }
+  return { api, badge, duration, date, el, COLORS, EMOTION_COLORS, token, wsUrl };
+})();

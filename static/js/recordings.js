@@ -1,0 +1,116 @@
+// Recordings page: upload with progress, the list with live status, filters.
+"use strict";
+(() => {
+  const form = document.getElementById("upload-form");
+  const fileInput = document.getElementById("file");
+  const drop = document.getElementById("dropzone");
+  const button = document.getElementById("upload-button");
+  const errorBox = document.getElementById("upload-error");
+  const progressBox = document.getElementById("upload-progress");
+  const statusLine = document.getElementById("upload-status");
+  const bar = document.getElementById("upload-bar");
+  let chosen = null;
+
+  function choose(file) {
+    chosen = file || null;
+    document.getElementById("drop-label").textContent = chosen
+      ? `${chosen.name} (${(chosen.size / 1048576).toFixed(1)} MB)` : "Drop a video here, or choose a file";
+    button.disabled = !chosen;
+    errorBox.hidden = true;
+  }
+  drop.addEventListener("click", () => fileInput.click());
+  drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); fileInput.click(); } });
+  fileInput.addEventListener("change", () => choose(fileInput.files[0]));
+  drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+  drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); choose(e.dataTransfer.files[0]); });
+
+  form.addEventListener("submit", (e) => {
+    e.preventDefault();
+    if (!chosen) return;
+    const data = new FormData();
+    data.append("file", chosen, chosen.name);
+    for (const name of ["site", "method", "beta", "fusion"]) {
+      const value = document.getElementById(name).value.trim();
+      if (value) data.append(name, value);
+    }
+    const xhr = new XMLHttpRequest();  // XHR: fetch has no upload progress
+    xhr.open("POST", "/api/v1/recordings");
+    if (GM.token()) xhr.setRequestHeader("Authorization", `Bearer ${GM.token()}`);
+    progressBox.hidden = false; errorBox.hidden = true; button.disabled = true;
+    xhr.upload.onprogress = (ev) => {
+      if (!ev.lengthComputable) return;
+      const pct = Math.round(100 * ev.loaded / ev.total);
+      bar.style.width = `${pct}%`; statusLine.textContent = `Uploading ${chosen.name}: ${pct}%`;
+    };
+    xhr.onload = () => {
+      let body = {};
+      try { body = JSON.parse(xhr.responseText); } catch (err) { /* keep {} */ }
+      if (xhr.status === 201) {
+        statusLine.textContent = `Uploaded. Analysing “${body.title}” — follow it below or open its timeline.`;
+        bar.style.width = "100%"; choose(null); fileInput.value = ""; refresh();
+      } else {
+        progressBox.hidden = true; errorBox.hidden = false; button.disabled = false;
+        errorBox.textContent = `Upload failed: ${body.detail || xhr.statusText || "the server did not answer"}`;
+      }
+    };
+    xhr.onerror = () => { progressBox.hidden = true; errorBox.hidden = false; button.disabled = false;
+      errorBox.textContent = "Upload failed: the connection to the server was lost."; };
+    xhr.send(data);
+  });
+
+  const tbody = document.getElementById("recordings");
+  const siteFilter = document.getElementById("filter-site");
+  function statusCell(rec) {
+    const td = GM.el("td");
+    if (rec.status === "running" || rec.status === "queued") {
+      const pct = Math.round(100 * (rec.progress || 0));
+      td.append(GM.el("div", { class: "status", text: rec.status === "queued" ? "queued" : `analysing… ${pct}%` }));
+      const p = GM.el("div", { class: "progress", role: "progressbar", "aria-valuenow": String(pct),
+                               "aria-valuemin": "0", "aria-valuemax": "100", "aria-label": `progress of ${rec.title}` });
+      p.append(GM.el("span", { style: `width:${pct}%` }));
+      td.append(p);
+    } else if (rec.status === "failed") {
+      td.append(GM.el("div", { class: "status failed", text: "failed" }), GM.el("div", { class: "help", text: rec.error || "" }));
+    } else {
+      td.append(GM.el("span", { class: "status", text: rec.status }));
+    }
+    return td;
+  }
+  async function refresh() {
+    const q = new URLSearchParams({ limit: "200" });
+    if (siteFilter.value) q.set("site", siteFilter.value);
+    const start = document.getElementById("filter-start").value, end = document.getElementById("filter-end").value;
+    if (start) q.set("start", `${start}T00:00:00`);
+    if (end) q.set("end", `${end}T23:59:59`);
+    let page;
+    try { page = await GM.api(`/api/v1/recordings?${q}`); document.getElementById("list-error").hidden = true; }
+    catch (err) { const box = document.getElementById("list-error"); box.hidden = false; box.textContent = `Could not load recordings: ${err.message}`; return; }
+    tbody.replaceChildren();
+    if (!page.data.length) {
+      const hint = siteFilter.value || start || end ? "No recording matches these filters."
+        : "No recordings yet. Upload a video from the robot above, or start a live stream.";
+      tbody.append(GM.el("tr", {}, GM.el("td", { colspan: "6", class: "empty", text: hint })));
+    }
+    for (const rec of page.data) {
+      const link = GM.el("a", { href: `/recordings/${rec.id}`, text: rec.title || `recording ${rec.id}` });
+      const tr = GM.el("tr", { "data-id": String(rec.id), "data-status": rec.status });
+      tr.append(GM.el("td", {}, link, GM.el("div", { class: "help", text: rec.kind === "live" ? "live stream" : rec.original_name })));
+      tr.append(GM.el("td", { text: rec.site || "–" }), GM.el("td", { text: GM.date(rec.created_at) }),
+                GM.el("td", { text: GM.duration(rec.duration_s) }), statusCell(rec));
+      tr.append(GM.el("td", {}, rec.status === "done" ? GM.badge(rec.emotion) : GM.el("span", { class: "help", text: "–" })));
+      tbody.append(tr);
+    }
+    const busy = page.data.some((r) => ["queued", "running", "live"].includes(r.status));
+    clearTimeout(refresh.timer);
+    refresh.timer = setTimeout(refresh, busy ? 1500 : 10000);
+  }
+  async function loadSites() {
+    const page = await GM.api("/api/v1/recordings?limit=500");
+    const sites = [...new Set(page.data.map((r) => r.site).filter(Boolean))].sort();
+    for (const s of sites) { siteFilter.append(GM.el("option", { value: s, text: s })); document.getElementById("site-list").append(GM.el("option", { value: s })); }
+  }
+  for (const id of ["filter-site", "filter-start", "filter-end"]) document.getElementById(id).addEventListener("change", refresh);
+  loadSites().catch(() => {});
+  refresh();
+})();
