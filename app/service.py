@@ -28,8 +28,20 @@ def _worker_env(settings: Settings) -> dict[str, str]:
     return env
 
 
+def _stop_with_parent() -> None:
+    """In the worker child: get SIGTERM when `serve` dies, however it dies (Linux prctl)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:  # not Linux: the finally block of serve() still stops the worker
+        pass
+
+
 def start_worker(settings: Settings) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "app.cli", "worker"], env=_worker_env(settings))
+    return subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "worker"], env=_worker_env(settings), preexec_fn=_stop_with_parent
+    )  # noqa: PLW1509
 
 
 def load_demo(settings: Settings) -> None:

@@ -34,7 +34,9 @@ def make_video(minutes: float, faces: Path) -> Path:
     per_group = 90
     people = load_people(faces)
     groups = make_groups(people, -(-frames // per_group), np.random.default_rng(7))
-    write_video(walk_frames(groups, frames_per_group=per_group, start_px=60, end_px=150), path, FPS)
+    partial = path.with_name(f".partial-{path.name}")  # an interrupted run must not leave a broken cache
+    write_video(walk_frames(groups, frames_per_group=per_group, start_px=60, end_px=150), partial, FPS)
+    partial.replace(path)
     return path
 
 
@@ -74,8 +76,10 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
 
 def measure(mode: str, video: Path, method: str) -> dict[str, float]:
     cmd = [sys.executable, "-m", "benchmarks.speed", "--child", mode, str(video), "--method", method]
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{mode} on {video.name} failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import copy
+import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
@@ -103,6 +106,114 @@ def fold_batchnorm(net: MiniXception) -> MiniXception:
     return net
 
 
+class VGGFace(nn.Module):
+    """VGG-16 as in the VGG-Face port (conv1_1 ... conv5_3), with the paper's head:
+    fully connected 512 -> 512 -> n classes, dropout 0.5 (Quiroz et al. 2022, Section 3.3)."""
+
+    CONVS = (
+        (3, 64),
+        (64, 64),
+        (64, 128),
+        (128, 128),
+        (128, 256),
+        (256, 256),
+        (256, 256),
+        (256, 512),
+        (512, 512),
+        (512, 512),
+        (512, 512),
+        (512, 512),
+        (512, 512),
+    )
+    NAMES = (
+        "conv1_1",
+        "conv1_2",
+        "conv2_1",
+        "conv2_2",
+        "conv3_1",
+        "conv3_2",
+        "conv3_3",
+        "conv4_1",
+        "conv4_2",
+        "conv4_3",
+        "conv5_1",
+        "conv5_2",
+        "conv5_3",
+    )
+    POOL_AFTER = frozenset({"conv1_2", "conv2_2", "conv3_3", "conv4_3", "conv5_3"})
+
+    def __init__(self, num_classes: int = 6) -> None:
+        super().__init__()
+        for name, (cin, cout) in zip(self.NAMES, self.CONVS, strict=True):
+            self.add_module(name, nn.Conv2d(cin, cout, 3, padding=1))
+        self.head = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(512, 512),
+            nn.ReLU(),
+            nn.Dropout(0.5),
+            nn.Linear(512, 512),
+            nn.ReLU(),
+            nn.Dropout(0.5),
+            nn.Linear(512, num_classes),
+        )
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The backbone: (n, 3, 224, 224) -> (n, 512) after global average pooling."""
+        for name in self.NAMES:
+            x = F.relu(getattr(self, name)(x))
+            if name in self.POOL_AFTER:
+                x = F.max_pool2d(x, 2, 2)
+        out: torch.Tensor = x.mean(dim=(2, 3))
+        return out
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.head(self.features(x))
+        return out
+
+    def load_backbone(self, state: dict[str, torch.Tensor]) -> None:
+        """Load conv weights from a VGG-Face port state dict (keys ``conv1_1.weight`` ...; fc* ignored)."""
+        wanted = {f"{n}.{p}" for n in self.NAMES for p in ("weight", "bias")}
+        missing = sorted(wanted - set(state))
+        if missing:
+            raise ModelError(
+                f"not a VGG-Face state dict: missing {', '.join(missing[:4])}" + (" ..." if len(missing) > 4 else "")
+            )
+        own = self.state_dict()
+        for key in wanted:
+            if tuple(state[key].shape) != tuple(own[key].shape):
+                raise ModelError(
+                    f"not a VGG-Face state dict: {key} has shape {tuple(state[key].shape)}, "
+                    f"expected {tuple(own[key].shape)}"
+                )
+        self.load_state_dict({k: state[k] for k in wanted}, strict=False)
+
+
+class ModelError(Exception):
+    """A model file the engine cannot use; the message says why."""
+
+
+MODEL_FORMAT = "groupmood.model/1"
+ARCHS: dict[str, type[nn.Module]] = {"minixception": MiniXception, "vggface": VGGFace}
+#: how crops become network input
+PREPROCESS = {
+    "minixception": {"size": 64, "color": "gray", "scale": "minus1_1"},
+    "vggface": {"size": 224, "color": "rgb", "scale": "vggface_mean"},
+}
+VGGFACE_MEAN_RGB = (129.186279296875, 104.76238250732422, 93.59396362304688)
+
+
+def _prepare(crops: Sequence[Image], preprocess: dict[str, Any]) -> torch.Tensor:
+    if preprocess["color"] == "gray":
+        return torch.from_numpy(to_input(crops, preprocess["size"]))
+    size = preprocess["size"]
+    batch = np.empty((len(crops), size, size, 3), dtype=np.float32)
+    for i, crop in enumerate(crops):
+        rgb = cv2.cvtColor(crop, cv2.COLOR_BGR2RGB) if crop.ndim == 3 else cv2.cvtColor(crop, cv2.COLOR_GRAY2RGB)
+        batch[i] = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+    batch -= np.asarray(VGGFACE_MEAN_RGB, dtype=np.float32)
+    return torch.from_numpy(batch).permute(0, 3, 1, 2).contiguous()
+
+
 class TorchEmotionClassifier:
     """Runs a face-emotion network on batches of grayscale crops on the CPU.
 
@@ -110,11 +221,25 @@ class TorchEmotionClassifier:
     memory layout (3-4x faster on CPU for this network); the outputs are unchanged.
     """
 
-    def __init__(self, net: nn.Module, *, name: str, labels: tuple[str, ...] = EMOTIONS) -> None:
+    labels = EMOTIONS  # predict() always answers in the engine's 7-label order
+
+    def __init__(
+        self,
+        net: nn.Module,
+        *,
+        name: str,
+        model_labels: tuple[str, ...] = EMOTIONS,
+        preprocess: dict[str, Any] | None = None,
+    ) -> None:
+        unknown = [label for label in model_labels if label not in EMOTIONS]
+        if unknown:
+            raise ModelError(f"model {name}: labels {unknown} are not among {', '.join(EMOTIONS)}")
         fast = fold_batchnorm(net) if isinstance(net, MiniXception) else net.eval()
         self.net = fast.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.name = name
-        self.labels = labels
+        self.model_labels = model_labels
+        self.preprocess = preprocess or PREPROCESS["minixception"]
+        self._slots = [EMOTIONS.index(label) for label in model_labels]
 
     @classmethod
     def minixception(cls, weights: Path = MINIXCEPTION_WEIGHTS) -> TorchEmotionClassifier:
@@ -122,16 +247,84 @@ class TorchEmotionClassifier:
         net.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
         return cls(net, name="minixception")
 
+    @classmethod
+    def from_file(cls, path: Path) -> TorchEmotionClassifier:
+        """A model written by ``groupmood train`` (format groupmood.model/1)."""
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        except FileNotFoundError:
+            raise ModelError(f"{path}: no such model file") from None
+        except Exception as exc:
+            raise ModelError(f"{path}: not a groupmood model file ({type(exc).__name__})") from None
+        if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
+            raise ModelError(
+                f"{path}: not a groupmood model file (no '{MODEL_FORMAT}' header); train one with `groupmood train`"
+            )
+        arch = blob.get("arch")
+        if arch not in ARCHS:
+            raise ModelError(f"{path}: unknown architecture {arch!r}; known: {', '.join(ARCHS)}")
+        labels = tuple(blob["labels"])
+        net = ARCHS[arch](num_classes=len(labels))
+        try:
+            net.load_state_dict(blob["state_dict"])
+        except RuntimeError as exc:
+            raise ModelError(f"{path}: weights do not fit a {arch} with {len(labels)} labels ({exc})") from None
+        return cls(
+            net,
+            name=str(blob.get("name") or path.stem),
+            model_labels=labels,
+            preprocess=dict(blob.get("preprocess") or PREPROCESS[arch]),
+        )
+
     @torch.inference_mode()
     def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        out = np.zeros((len(crops), len(EMOTIONS)), dtype=np.float32)
         if not crops:
-            return np.zeros((0, len(self.labels)), dtype=np.float32)
-        batch = torch.from_numpy(to_input(crops)).contiguous(memory_format=torch.channels_last)
-        logits = self.net(batch)
-        return torch.softmax(logits, dim=1).numpy()
+            return out
+        batch = _prepare(crops, self.preprocess).contiguous(memory_format=torch.channels_last)
+        out[:, self._slots] = torch.softmax(self.net(batch), dim=1).numpy()
+        return out
+
+
+def save_model(
+    path: Path, net: nn.Module, *, arch: str, labels: Sequence[str], name: str, meta: dict[str, Any]
+) -> None:
+    """Write a model file atomically: a reader never sees half a file."""
+    blob = {
+        "format": MODEL_FORMAT,
+        "arch": arch,
+        "labels": list(labels),
+        "name": name,
+        "preprocess": PREPROCESS[arch],
+        "meta": meta,
+        "state_dict": net.state_dict(),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)
+
+
+def models_dir() -> Path:
+    """Where registered models live: $GROUPMOOD_MODELS_DIR, else ./groupmood-data/models."""
+    return Path(os.environ.get("GROUPMOOD_MODELS_DIR", "groupmood-data/models"))
+
+
+def resolve_model(model: str) -> Path | None:
+    """A model name or path -> the file (None for the bundled minixception)."""
+    if model == "minixception":
+        return None
+    path = Path(model)
+    if path.suffix == ".pt" or path.exists():
+        return path
+    registered = models_dir() / f"{model}.pt"
+    if registered.exists():
+        return registered
+    raise ModelError(
+        f"unknown emotion model {model!r}: not 'minixception', not a file, and not registered in {models_dir()}"
+    )
 
 
 def make_classifier(model: str) -> EmotionClassifier:
-    if model == "minixception":
-        return TorchEmotionClassifier.minixception()
-    raise ValueError(f"unknown emotion model {model!r}; available: minixception")
+    path = resolve_model(model)
+    return TorchEmotionClassifier.minixception() if path is None else TorchEmotionClassifier.from_file(path)

@@ -23,10 +23,11 @@ def crop_face(gray: Image, box: FaceBox, margin: float) -> Image:
 
 
 def to_input(crops: Sequence[Image], size: int = INPUT_SIZE) -> npt.NDArray[np.float32]:
-    """Grayscale crops -> (n, 1, size, size) float32 in [-1, 1] (the FER2013 preprocessing)."""
+    """Crops (BGR or grayscale) -> (n, 1, size, size) float32 gray in [-1, 1] (the FER2013 preprocessing)."""
     batch = np.empty((len(crops), 1, size, size), dtype=np.float32)
     for i, crop in enumerate(crops):
-        resized = cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
+        gray = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY) if crop.ndim == 3 else crop
+        resized = cv2.resize(gray, (size, size), interpolation=cv2.INTER_AREA)
         batch[i, 0] = resized
     batch *= 2.0 / 255.0
     batch -= 1.0

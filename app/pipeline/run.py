@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from app.pipeline.config import PipelineConfig
@@ -30,6 +31,13 @@ class StageTimes:
     extra: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(slots=True)
+class DetectedBatch:
+    frames: tuple[Frame, ...]
+    per_frame: list[tuple[list[FaceBox], list[bool]]]  # boxes and whether each is judged
+    crops: list[Image]  # the judged faces' crops, in order
+
+
 class FrameAnalyzer:
     """Per-frame analysis with the state a stream needs (tracks, smoothing). One per recording."""
 
@@ -42,15 +50,17 @@ class FrameAnalyzer:
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
         """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
-        cfg = self.config
+        return self.classify_and_fuse(self.detect(frames))
+
+    def detect(self, frames: Sequence[Frame]) -> DetectedBatch:
+        """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces and crops."""
         t0 = time.perf_counter()
         per_frame: list[tuple[list[FaceBox], list[bool]]] = []
         crops = []
         for frame in frames:
-            gray = cv2.cvtColor(frame.image, cv2.COLOR_BGR2GRAY)
             boxes, judged = [], []
             for box in self.detector.detect(frame.image):
-                crop = crop_face(gray, box, cfg.crop_margin)
+                crop = crop_face(frame.image, box, self.config.crop_margin)
                 if crop.size == 0:
                     continue
                 ok = self._judgeable(box, crop)
@@ -59,19 +69,22 @@ class FrameAnalyzer:
                 if ok:
                     crops.append(crop)
             per_frame.append((boxes, judged))
+        self.times.detect += time.perf_counter() - t0
+        return DetectedBatch(tuple(frames), per_frame, crops)
+
+    def classify_and_fuse(self, batch: DetectedBatch) -> list[FrameResult]:
+        """Stage 2, in frame order: classify every crop at once, then track, smooth and fuse."""
         t1 = time.perf_counter()
-        probs = self.classifier.predict(crops).astype(np.float64)
+        probs = self.classifier.predict(batch.crops).astype(np.float64)
         t2 = time.perf_counter()
         results = []
         row = 0
-        for frame, (boxes, judged) in zip(frames, per_frame, strict=True):
+        for frame, (boxes, judged) in zip(batch.frames, batch.per_frame, strict=True):
             n = sum(judged)
             results.append(self._fuse_frame(frame, boxes, judged, probs[row : row + n]))
             row += n
-        t3 = time.perf_counter()
-        self.times.detect += t1 - t0
         self.times.classify += t2 - t1
-        self.times.fuse += t3 - t2
+        self.times.fuse += time.perf_counter() - t2
         return results
 
     def _judgeable(self, box: FaceBox, crop: Image) -> bool:
@@ -108,16 +121,59 @@ class FrameAnalyzer:
         return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area)
 
 
-def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int) -> Iterator[FrameResult]:
-    """Analyse a stream of frames in batches of ``batch`` frames, yielding results in order."""
+def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
     pending: list[Frame] = []
     for frame in frames:
         pending.append(frame)
-        if len(pending) >= batch:
-            yield from analyzer.process(pending)
+        if len(pending) >= size:
+            yield pending
             pending = []
     if pending:
-        yield from analyzer.process(pending)
+        yield pending
+
+
+def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int) -> Iterator[FrameResult]:
+    """Analyse a stream of frames in batches of ``batch`` frames, yielding results in order.
+
+    Detection of the next batch runs in a thread while this one is classified and fused
+    (OpenCV and torch both release the GIL), one batch ahead at most.
+    """
+    detected: queue.Queue[DetectedBatch | BaseException | None] = queue.Queue(maxsize=1)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for frames_batch in _batches(frames, batch):
+                item = analyzer.detect(frames_batch)
+                while not stop.is_set():
+                    try:
+                        detected.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            detected.put(None)
+        except BaseException as exc:  # surfaced in the consumer
+            detected.put(exc)
+
+    worker = threading.Thread(target=produce, name="detect", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = detected.get()
+            if item is None:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield from analyzer.classify_and_fuse(item)
+    finally:
+        stop.set()
+        while worker.is_alive():
+            try:
+                detected.get_nowait()
+            except queue.Empty:
+                worker.join(0.05)
 
 
 def scene_emotion(frames: Sequence[FrameResult], polar_weight: float) -> Valence | None:
