@@ -109,6 +109,68 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--demo", action="store_true", help="load a sample video at first start")
     s.add_argument("--no-worker", action="store_true", help="do not start a worker (run `groupmood worker` yourself)")
 
+    d = sub.add_parser(
+        "dataset",
+        help="build labelled face folders (DIR/<label>/*.jpg)",
+        description="Dataset tools of the paper's Section 4.",
+    )
+    dsub = d.add_subparsers(dest="dataset_command", metavar="ACTION", required=True)
+    dx = dsub.add_parser("extract", help="save every face of videos where everyone shows one emotion")
+    dx.add_argument("videos", type=Path, nargs="+")
+    dx.add_argument("--label", required=True, help="the emotion everybody shows in these videos")
+    dx.add_argument("--out", type=Path, required=True)
+    dx.add_argument("--min-face", type=int, default=48, help="smallest face side in pixels (default 48)")
+    dx.add_argument(
+        "--dedup",
+        type=float,
+        default=6.0,
+        help="skip a crop this close (mean grey-level difference) to the track's previous one",
+    )
+    di = dsub.add_parser("import", help="turn an image,emotion labels file into the folder layout")
+    di.add_argument("labels", type=Path)
+    di.add_argument("images", type=Path)
+    di.add_argument("--out", type=Path, required=True)
+    ds = dsub.add_parser("stats", help="counts per class, a sample grid PNG and the train/validation split")
+    ds.add_argument("dir", type=Path)
+    ds.add_argument("--val-split", type=float, default=0.18)
+
+    t = sub.add_parser(
+        "train",
+        help="train or fine-tune the emotion classifier on a labelled folder",
+        description="Train on DIR/<label>/*.jpg (split by person), early stopping on validation loss; "
+        "writes MODEL.pt and a MODEL.report/ folder (curves, confusion, metrics).",
+    )
+    t.add_argument("dir", type=Path)
+    t.add_argument("--backbone", choices=["minixception", "vggface"], default="minixception")
+    t.add_argument(
+        "--freeze-backbone",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="train only the classification head (default) or the whole network",
+    )
+    t.add_argument("--weights", help="vggface: the VGG-Face port's PyTorch state dict (vgg_face_dag.pth)")
+    t.add_argument("--epochs", type=int, default=20)
+    t.add_argument("--val-split", type=float, default=0.18)
+    t.add_argument("--out", type=Path, required=True, metavar="MODEL.pt")
+    t.add_argument("--register", metavar="NAME", help="also register the model under NAME (use --model NAME)")
+    t.add_argument("--quiet", action="store_true")
+
+    ef = sub.add_parser(
+        "evaluate-faces",
+        help="per-face accuracy of a model on labelled faces",
+        description="Score a model on DIR/<label>/*.jpg, or on LABELS.csv IMAGES (image,emotion).",
+    )
+    ef.add_argument("data", type=Path, help="a labelled folder, or a labels CSV followed by its image folder")
+    ef.add_argument("images", type=Path, nargs="?")
+    ef.add_argument("--model", default="minixception", help="minixception, a registered name, or a model file")
+    ef.add_argument("--out", type=Path, default=Path("evaluation"), help="folder for the confusion matrix PNG")
+
+    cp = sub.add_parser("compare", help="run several models or methods on the same input, side by side")
+    cp.add_argument("input", type=Path, help="a recording, or a labelled face folder")
+    cp.add_argument("--model", action="append", default=None, help="repeat: --model A --model B")
+    cp.add_argument("--method", action="append", default=None, choices=["default", "paper"], help="repeat")
+    cp.add_argument("--labels", type=Path, help="per-frame labels (Frame,Emotion) for a recording")
+
     w = sub.add_parser("worker", help="run the analysis worker alone (serve starts one for you)")
     w.add_argument("--data", type=Path, default=None, help="data folder (default ./groupmood-data)")
     return parser
@@ -263,15 +325,175 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from collections import Counter
+
+    from app.training.data import import_labels, read_folder, sample_grid, split
+    from app.training.extract import extract_faces
+
+    if args.dataset_command == "extract":
+        r = extract_faces(
+            args.videos, label=args.label, out=args.out, min_face_px=args.min_face, dedup_threshold=args.dedup
+        )
+        print(
+            f"{r.frames} frames: saved {r.saved} faces to {args.out}; skipped {r.duplicates} near-duplicates and "
+            f"{r.too_small} faces under {args.min_face} px"
+        )
+        return 0
+    if args.dataset_command == "import":
+        counts, skipped = import_labels(args.labels, args.images, args.out)
+        print(
+            f"imported {sum(counts.values())} images into {args.out}: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        )
+        if skipped:
+            print(f"skipped {len(skipped)}:")
+            for line in skipped[:10]:
+                print(f"  {line}")
+            if len(skipped) > 10:
+                print(f"  ... and {len(skipped) - 10} more")
+        return 0
+    folder = read_folder(args.dir)
+    train_s, val_s = split(folder.samples, args.val_split)
+    tc, vc = Counter(s.label for s in train_s), Counter(s.label for s in val_s)
+    print(
+        f"{args.dir}: {len(folder.samples)} images, {len(folder.labels)} classes; split by person: "
+        f"{len(train_s)} train / {len(val_s)} validation"
+    )
+    print(f"{'class':<10}{'images':>8}{'train':>8}{'val':>8}")
+    for label, n in folder.counts().items():
+        print(f"{label:<10}{n:>8}{tc[label]:>8}{vc[label]:>8}")
+    grid = args.dir / "samples.png"
+    sample_grid(folder, grid)
+    print(f"wrote {grid}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import shutil
+
+    from app.pipeline.classify import models_dir
+    from app.training.train import TrainConfig, train
+
+    config = TrainConfig(
+        backbone=args.backbone,
+        freeze_backbone=args.freeze_backbone,
+        epochs=args.epochs,
+        val_split=args.val_split,
+        weights=args.weights,
+        name=args.register,
+    )
+    r = train(args.dir, args.out, config, quiet=args.quiet)
+    print(
+        f"trained {r.epochs_run} epochs in {r.seconds:.0f} s (best: epoch {r.best_epoch}); validation "
+        f"accuracy {r.val_accuracy:.1%}, valence {r.val_valence_accuracy:.1%}; labels {', '.join(r.labels)}"
+    )
+    print(f"wrote {r.model} and {r.report_dir}/")
+    if args.register:
+        target = models_dir() / f"{args.register}.pt"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(r.model, target)
+        print(f"registered as {args.register!r} ({target}); use --model {args.register}")
+    return 0
+
+
+def _faces_for(data: Path, images: Path | None) -> tuple[list[Path], list[str]]:
+    from app.training.data import read_folder, read_labels_csv
+
+    if images is None:
+        samples = read_folder(data).samples
+    else:
+        samples, skipped = read_labels_csv(data, images)
+        if skipped:
+            print(f"skipped {len(skipped)} rows of {data}, e.g. {skipped[0]}")
+    return [s.path for s in samples], [s.label for s in samples]
+
+
+def evaluate_model_on_faces(model: str, paths: list[Path], truth: list[str]) -> Any:
+    from app.pipeline.classify import make_classifier
+    from app.pipeline.types import EMOTIONS
+    from app.training.faces import FaceCropper
+    from app.training.metrics import score
+
+    classifier = make_classifier(model)
+    crops, unreadable = FaceCropper().crops(paths)
+    keep = [t for p, t in zip(paths, truth, strict=True) if str(p) not in set(unreadable)]
+    probs = [classifier.predict(crops[i : i + 64]) for i in range(0, len(crops), 64)]
+    predicted = [EMOTIONS[int(row.argmax())] for batch in probs for row in batch]
+    labels = tuple(e for e in EMOTIONS if e in set(keep))
+    return score(keep, predicted, labels), unreadable
+
+
+def cmd_evaluate_faces(args: argparse.Namespace) -> int:
+    from app.training.metrics import confusion_png
+
+    paths, truth = _faces_for(args.data, args.images)
+    scores, unreadable = evaluate_model_on_faces(args.model, paths, truth)
+    print(
+        f"{args.model} on {len(truth) - len(unreadable)} faces: 7-class accuracy {scores.accuracy:.1%}, "
+        f"valence accuracy {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}"
+    )
+    print(f"{'class':<10}{'precision':>10}{'recall':>8}{'f1':>7}{'faces':>7}")
+    for label, m in scores.per_class.items():
+        print(f"{label:<10}{m['precision']:>10.2f}{m['recall']:>8.2f}{m['f1']:>7.2f}{m['support']:>7}")
+    if unreadable:
+        print(f"skipped {len(unreadable)} unreadable images, e.g. {unreadable[0]}")
+    png = args.out / f"confusion_{Path(args.model).stem}.png"
+    confusion_png(scores, f"{args.model}: {scores.accuracy:.1%} 7-class, {scores.valence_accuracy:.1%} valence", png)
+    print(f"wrote {png}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    models = args.model or ["minixception"]
+    methods = args.method or ["default"]
+    if args.input.is_dir() and any(p.is_dir() for p in args.input.iterdir()):
+        paths, truth = _faces_for(args.input, None)
+        print(f"{'model':<30}{'7-class':>9}{'valence':>9}{'macro-F1':>10}")
+        for model in models:
+            scores, _ = evaluate_model_on_faces(model, paths, truth)
+            print(f"{model:<30}{scores.accuracy:>9.1%}{scores.valence_accuracy:>9.1%}{scores.macro_f1:>10.3f}")
+        return 0
+    from app.pipeline.evaluate import evaluate, read_labels
+
+    labels = read_labels(args.labels, args.input) if args.labels else None
+    runs = []
+    for method in methods:
+        for model in models:
+            config = PipelineConfig.for_method(method, model=model)
+            runs.append((f"{method} / {model}", run_analysis(args.input, config, quiet=True)))
+    base = runs[0][1]
+    print(f"{'run':<34}{'faces':>7}{'scenes':>8}{'video':>10}{'agree':>8}" + (f"{'accuracy':>10}" if labels else ""))
+    for name, a in runs:
+        faces = sum(len(f.faces) for f in a.frames)
+        agree = sum(x.emotion == y.emotion for x, y in zip(a.frames, base.frames, strict=False)) / max(1, len(a.frames))
+        line = f"{name:<34}{faces:>7}{len(a.scenes):>8}{a.emotion or '-':>10}{agree:>8.0%}"
+        if labels:
+            line += f"{evaluate(a, labels).accuracy or 0:>10.1%}"
+        print(line)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from app.pipeline.classify import ModelError
     from app.pipeline.evaluate import LabelsError
     from app.pipeline.sources import SourceError
+    from app.training.data import DatasetError
 
     args = build_parser().parse_args(argv)
-    commands = {"analyze": cmd_analyze, "evaluate": cmd_evaluate, "serve": cmd_serve, "worker": cmd_worker}
+    commands = {
+        "analyze": cmd_analyze,
+        "evaluate": cmd_evaluate,
+        "serve": cmd_serve,
+        "worker": cmd_worker,
+        "dataset": cmd_dataset,
+        "train": cmd_train,
+        "evaluate-faces": cmd_evaluate_faces,
+        "compare": cmd_compare,
+    }
     try:
         return commands[args.command](args)
-    except (SourceError, LabelsError) as exc:
+    except (SourceError, LabelsError, ModelError, DatasetError) as exc:
         print(f"groupmood: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except ValueError as exc:  # invalid settings, e.g. --beta 0

@@ -1,0 +1,263 @@
+"""``groupmood train``: fine-tune a face-emotion model on a labelled folder, on the CPU."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from app.pipeline.assets import MINIXCEPTION_WEIGHTS
+from app.pipeline.classify import PREPROCESS, MiniXception, ModelError, VGGFace, _prepare, save_model
+from app.pipeline.types import EMOTIONS, Image
+from app.training.data import DatasetError, Folder, read_folder, split
+from app.training.faces import FaceCropper
+from app.training.metrics import confusion_png, curves_png, score
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    backbone: str = "minixception"  # minixception | vggface
+    freeze_backbone: bool = True
+    epochs: int = 20
+    val_split: float = 0.18
+    batch_size: int = 64
+    lr: float | None = None  # default: 1e-3 for a frozen backbone, 3e-4 otherwise
+    patience: int = 4
+    seed: int = 0
+    weights: str | None = None  # vggface: a VGG-Face port state dict (.pth)
+    name: str | None = None
+
+
+@dataclass(frozen=True)
+class TrainReport:
+    model: Path
+    report_dir: Path
+    labels: tuple[str, ...]
+    epochs_run: int
+    best_epoch: int
+    val_accuracy: float
+    val_valence_accuracy: float
+    seconds: float
+
+
+def augment(crop: Image, rng: np.random.Generator) -> Image:
+    """What a robot's camera does to faces: scale and shift, tilt, blur, far (low-res), light."""
+    h, w = crop.shape[:2]
+    scale = rng.uniform(0.85, 1.1)
+    angle = rng.uniform(-12, 12)
+    m = cv2.getRotationMatrix2D(
+        (w / 2 + rng.uniform(-0.05, 0.05) * w, h / 2 + rng.uniform(-0.05, 0.05) * h), angle, scale
+    )
+    out = cv2.warpAffine(crop, m, (w, h), borderMode=cv2.BORDER_REFLECT)
+    if rng.random() < 0.5:
+        out = cv2.flip(out, 1)
+    if rng.random() < 0.3:
+        side = int(rng.uniform(16, 40))
+        out = cv2.resize(cv2.resize(out, (side, side), interpolation=cv2.INTER_AREA), (w, h))
+    if rng.random() < 0.3:
+        out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.5, 1.8))
+    return cv2.convertScaleAbs(out, alpha=rng.uniform(0.7, 1.3), beta=rng.uniform(-25, 25))
+
+
+def _class_weights(labels: list[int], n_classes: int) -> torch.Tensor:
+    counts = np.bincount(labels, minlength=n_classes).astype(np.float64)
+    weights = counts.sum() / (n_classes * np.maximum(counts, 1))
+    return torch.tensor(weights, dtype=torch.float32)
+
+
+def _build(config: TrainConfig, labels: tuple[str, ...]) -> nn.Module:
+    if config.backbone == "minixception":
+        net = MiniXception(num_classes=len(labels))
+        state = torch.load(MINIXCEPTION_WEIGHTS, map_location="cpu", weights_only=True)
+        if labels == EMOTIONS:
+            net.load_state_dict(state)  # start from the bundled FER2013 weights, head included
+        else:  # another label set: keep the backbone, a fresh head
+            net.load_state_dict({k: v for k, v in state.items() if not k.startswith("head.")}, strict=False)
+        return net
+    if config.backbone == "vggface":
+        net = VGGFace(num_classes=len(labels))
+        if config.weights:
+            try:
+                state = torch.load(config.weights, map_location="cpu", weights_only=True)
+            except FileNotFoundError:
+                raise ModelError(f"{config.weights}: no such VGG-Face weights file") from None
+            except Exception as exc:
+                raise ModelError(f"{config.weights}: not a PyTorch state dict ({type(exc).__name__})") from None
+            net.load_backbone(state)
+        elif config.freeze_backbone:
+            raise ModelError(
+                "--backbone vggface --freeze-backbone needs --weights PATH (the VGG-Face port's "
+                "state dict): a frozen random backbone learns nothing"
+            )
+        return net
+    raise ModelError(f"unknown backbone {config.backbone!r}; use minixception or vggface")
+
+
+def _trainable(net: nn.Module, freeze: bool) -> list[nn.Parameter]:
+    head = net.head
+    for p in net.parameters():
+        p.requires_grad = not freeze
+    for p in head.parameters():
+        p.requires_grad = True
+    return [p for p in net.parameters() if p.requires_grad]
+
+
+def _set_mode(net: nn.Module, training: bool) -> None:
+    """Dropout follows ``training``; BatchNorm statistics stay as learnt on the large dataset."""
+    net.train(training)
+    for m in net.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.eval()
+
+
+def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False) -> TrainReport:
+    started = time.monotonic()
+    folder: Folder = read_folder(data_dir)
+    labels = folder.labels
+    if len(labels) < 2:
+        raise DatasetError(f"{data_dir}: needs at least two classes, found {list(labels)}")
+    train_s, val_s = split(folder.samples, config.val_split, config.seed)
+    if not train_s or not val_s:
+        raise DatasetError(f"{data_dir}: too few groups of images to split {config.val_split:.0%} off for validation")
+    net = _build(config, labels)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    cropper = FaceCropper()
+    train_crops, bad_t = cropper.crops([s.path for s in train_s])
+    val_crops, bad_v = cropper.crops([s.path for s in val_s])
+    bad = set(bad_t + bad_v)
+    train_y = [labels.index(s.label) for s in train_s if str(s.path) not in bad]
+    val_y = [labels.index(s.label) for s in val_s if str(s.path) not in bad]
+    preprocess = PREPROCESS[config.backbone]
+    params = _trainable(net, config.freeze_backbone)
+    optimiser = torch.optim.Adam(params, lr=config.lr or (1e-3 if config.freeze_backbone else 3e-4))
+    loss_fn = nn.CrossEntropyLoss(weight=_class_weights(train_y, len(labels)))
+    frozen_features = config.backbone == "vggface" and config.freeze_backbone
+    if frozen_features:  # the backbone never changes: compute its features once (with flipped copies)
+        feats_t = _features(net, train_crops + [cv2.flip(c, 1) for c in train_crops], preprocess, quiet)
+        train_y2 = train_y + train_y
+        feats_v = _features(net, val_crops, preprocess, quiet)
+    history: list[dict[str, float]] = []
+    best: tuple[float, int, dict[str, torch.Tensor]] | None = None
+    bar = tqdm(range(1, config.epochs + 1), desc="training", unit="epoch", disable=quiet or None)
+    for epoch in bar:
+        _set_mode(net, True)
+        order = rng.permutation(len(train_y2) if frozen_features else len(train_y))
+        total = correct = 0
+        running = 0.0
+        for start in range(0, len(order), config.batch_size):
+            idx = order[start : start + config.batch_size]
+            if frozen_features:
+                logits = net.head(feats_t[idx])
+                y = torch.tensor([train_y2[i] for i in idx])
+            else:
+                batch = _prepare([augment(train_crops[i], rng) for i in idx], preprocess)
+                logits = net(batch)
+                y = torch.tensor([train_y[i] for i in idx])
+            loss = loss_fn(logits, y)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            running += float(loss.detach()) * len(idx)
+            correct += int((logits.argmax(1) == y).sum())
+            total += len(idx)
+        val_loss, val_acc, _ = _evaluate(
+            net, val_crops, val_y, preprocess, loss_fn, feats_v if frozen_features else None
+        )
+        history.append(
+            {
+                "epoch": epoch,
+                "train_loss": running / total,
+                "train_acc": correct / total,
+                "val_loss": val_loss,
+                "val_acc": val_acc,
+            }
+        )
+        bar.set_postfix(val_loss=f"{val_loss:.3f}", val_acc=f"{val_acc:.1%}")
+        if best is None or val_loss < best[0]:
+            best = (val_loss, epoch, {k: v.detach().clone() for k, v in net.state_dict().items()})
+        elif epoch - best[1] >= config.patience:
+            break  # early stopping on validation loss
+    bar.close()
+    assert best is not None
+    net.load_state_dict(best[2])
+    _, _, predicted = _evaluate(net, val_crops, val_y, preprocess, loss_fn, feats_v if frozen_features else None)
+    scores = score([labels[i] for i in val_y], [labels[i] for i in predicted], labels)
+    report_dir = out.with_name(out.stem + ".report")
+    report_dir.mkdir(parents=True, exist_ok=True)
+    curves_png(history, report_dir / "curves.png")
+    confusion_png(
+        scores, f"validation, epoch {best[1]}: {scores.accuracy:.1%} ({len(val_y)} faces)", report_dir / "confusion.png"
+    )
+    settings = {
+        **asdict(config),
+        "data": str(data_dir),
+        "train_images": len(train_y),
+        "val_images": len(val_y),
+        "unreadable": sorted(bad),
+        "counts": folder.counts(),
+    }
+    (report_dir / "metrics.json").write_text(
+        json.dumps({"best_epoch": best[1], "history": history, "validation": scores.as_dict()}, indent=2)
+    )
+    (report_dir / "settings.json").write_text(json.dumps(settings, indent=2))
+    (report_dir / "labels.txt").write_text("\n".join(labels) + "\n")
+    name = config.name or out.stem
+    save_model(
+        out,
+        net,
+        arch=config.backbone,
+        labels=labels,
+        name=name,
+        meta={"best_epoch": best[1], "val_accuracy": scores.accuracy, "settings": settings},
+    )
+    return TrainReport(
+        out,
+        report_dir,
+        labels,
+        len(history),
+        best[1],
+        scores.accuracy,
+        scores.valence_accuracy,
+        time.monotonic() - started,
+    )
+
+
+@torch.no_grad()
+def _features(net: nn.Module, crops: list[Image], preprocess: dict[str, Any], quiet: bool) -> torch.Tensor:
+    assert isinstance(net, VGGFace)
+    net.eval()
+    out = []
+    for start in tqdm(range(0, len(crops), 16), desc="backbone features", disable=quiet or None, leave=False):
+        out.append(net.features(_prepare(crops[start : start + 16], preprocess)))
+    return torch.cat(out) if out else torch.zeros((0, 512))
+
+
+@torch.no_grad()
+def _evaluate(
+    net: nn.Module,
+    crops: list[Image],
+    y: list[int],
+    preprocess: dict[str, Any],
+    loss_fn: nn.Module,
+    feats: torch.Tensor | None,
+) -> tuple[float, float, list[int]]:
+    _set_mode(net, False)
+    logits = []
+    for start in range(0, len(y), 128):
+        if feats is not None:
+            logits.append(net.head(feats[start : start + 128]))
+        else:
+            logits.append(net(_prepare(crops[start : start + 128], preprocess)))
+    all_logits = torch.cat(logits)
+    target = torch.tensor(y)
+    predicted = all_logits.argmax(1)
+    return float(loss_fn(all_logits, target)), float((predicted == target).float().mean()), predicted.tolist()
