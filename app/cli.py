@@ -54,6 +54,11 @@ def _add_engine_options(p: argparse.ArgumentParser) -> None:
         help="how faces of a frame are fused (default predominant)",
     )
     p.add_argument(
+        "--model",
+        default=None,
+        help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), a file or a name",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -162,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ef.add_argument("data", type=Path, help="a labelled folder, or a labels CSV followed by its image folder")
     ef.add_argument("images", type=Path, nargs="?")
-    ef.add_argument("--model", default="minixception", help="minixception, a registered name, or a model file")
+    ef.add_argument("--model", default="minixception-ft", help="minixception-ft, minixception, a name or a file")
     ef.add_argument("--out", type=Path, default=Path("evaluation"), help="folder for the confusion matrix PNG")
 
     cp = sub.add_parser("compare", help="run several models or methods on the same input, side by side")
@@ -177,7 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _config(args: argparse.Namespace) -> PipelineConfig:
-    return PipelineConfig.for_method(args.method, beta=args.beta, detector=args.detector, fusion=args.fusion)
+    return PipelineConfig.for_method(
+        args.method, beta=args.beta, detector=args.detector, fusion=args.fusion, model=args.model
+    )
 
 
 def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis:
@@ -372,7 +379,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     import shutil
 
-    from app.pipeline.classify import models_dir
+    from app.pipeline.models import models_dir
     from app.training.train import TrainConfig, train
 
     config = TrainConfig(
@@ -475,8 +482,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from app.pipeline.classify import ModelError
     from app.pipeline.evaluate import LabelsError
+    from app.pipeline.models import ModelError
     from app.pipeline.sources import SourceError
     from app.training.data import DatasetError
 

@@ -21,60 +21,38 @@ import numpy as np
 
 from app.pipeline.classify import make_classifier
 from app.pipeline.config import Fusion, PipelineConfig
-from app.pipeline.crops import crop_face
 from app.pipeline.detect import make_detector
 from app.pipeline.evaluate import evaluate
 from app.pipeline.run import analyze
 from app.pipeline.sources import open_source
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Analysis
-from benchmarks.synth import TruthFrame, load_people, make_groups, walk_frames, write_video
+from app.training.data import Sample, split
+from app.training.faces import FaceCropper
+from app.training.metrics import confusion_png
+from benchmarks.finetune import HELD_OUT, SPLIT_SEED
+from benchmarks.synth import Person, TruthFrame, load_people, make_groups, walk_frames, write_video
 
 OUT = Path(__file__).resolve().parent / "out"
 DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
 
 
-def confusion_png(matrix: np.ndarray, labels: tuple[str, ...], title: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
-    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
-    im = ax.imshow(rows, cmap="Blues", vmin=0, vmax=1)
-    ax.set_xticks(range(len(labels)), labels, rotation=40, ha="right")
-    ax.set_yticks(range(len(labels)), labels)
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("labelled")
-    ax.set_title(title, fontsize=10)
-    for i in range(len(labels)):
-        for j in range(len(labels)):
-            ax.text(
-                j,
-                i,
-                f"{int(matrix[i, j])}",
-                ha="center",
-                va="center",
-                fontsize=8,
-                color="white" if rows[i, j] > 0.5 else "black",
-            )
-    fig.colorbar(im, ax=ax, fraction=0.046, label="share of the row")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+def held_out(people: list[Person]) -> list[Person]:
+    """The people the default model's fine-tuning never saw (the split of benchmarks/finetune.py)."""
+    samples = [Sample(Path(p.file), p.label) for p in people]
+    _, test = split(samples, HELD_OUT, SPLIT_SEED)
+    keep = {s.path.name for s in test}
+    return [p for p in people if p.file in keep]
 
 
 def faces_dev(faces: Path, method: str) -> dict[str, float]:
+    """Per face, as `groupmood evaluate-faces` does it, with the method's detector and model."""
     config = PipelineConfig.for_method(method)
-    detector, classifier = make_detector(replace(config, min_face_px=0)), make_classifier(config.model)
-    people = load_people(faces)
-    crops, found = [], 0
-    for person in people:
-        gray = cv2.cvtColor(person.image, cv2.COLOR_BGR2GRAY)
-        boxes = detector.detect(person.image)
-        found += bool(boxes)
-        crops.append(crop_face(gray, max(boxes, key=lambda b: b.area), config.crop_margin) if boxes else gray)
+    people = held_out(load_people(faces))
+    paths = [faces / "images" / p.file for p in people]
+    cropper = FaceCropper(config)
+    crops, _ = cropper.crops(paths)
+    found = sum(1 for path in paths if cropper.detector.detect(cv2.imread(str(path))))
+    classifier = make_classifier(config.model)
     probs = np.concatenate([classifier.predict(crops[i : i + 64]) for i in range(0, len(crops), 64)])
     predicted = [EMOTIONS[i] for i in probs.argmax(1)]
     truth = [p.label for p in people]
@@ -86,7 +64,7 @@ def faces_dev(faces: Path, method: str) -> dict[str, float]:
     confusion_png(
         matrix,
         EMOTIONS,
-        f"faces-dev, {method} ({config.detector} + {config.model}): {acc7:.1%} 7-class, {accv:.1%} valence",
+        f"faces-dev held out, {method} ({config.detector} + {config.model}): {acc7:.1%} 7-class, {accv:.1%} valence",
         OUT / f"confusion_faces_dev_{method}.png",
     )
     return {"faces": len(people), "face_found": found, "acc7": acc7, "acc_valence": accv}
@@ -109,11 +87,11 @@ def scene_boundary_f1(analysis: Analysis, truth: list[TruthFrame], tolerance: in
 
 
 def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dict[str, dict[str, float]]:
-    people = load_people(faces)
+    people = held_out(load_people(faces))
     results: dict[str, dict[str, float]] = {}
     videos = []
     for v in range(n_videos):
-        path = OUT / f"walk_{v + 1}.mp4"
+        path = OUT / f"walk_heldout_{v + 1}.mp4"
         groups = make_groups(people, 6, np.random.default_rng(100 + v))
         truth = write_video(walk_frames(groups, frames_per_group=75, seed=200 + v), path, 15.0)
         videos.append((path, truth))
@@ -166,7 +144,7 @@ def main() -> None:
     parser.add_argument("--ablation", action="store_true", help="also score each improvement on its own")
     args = parser.parse_args()
     report: dict[str, object] = {}
-    print("faces-dev, per face:")
+    print("faces-dev, people held out of fine-tuning, per face:")
     for method in ("default", "paper"):
         r = faces_dev(args.faces, method)
         report[f"faces_dev_{method}"] = r
@@ -178,13 +156,13 @@ def main() -> None:
     configs = {"default": default, "paper": paper}
     if args.ablation:
         configs |= {
-            "default, area fusion": replace(default, fusion=Fusion.AREA),
-            "default, mean fusion": replace(default, fusion=Fusion.MEAN),
+            "default, FER2013 model": replace(default, model="minixception"),
+            "paper, fine-tuned model": replace(paper, model=default.model),
             "default, no smoothing": replace(default, smoothing_alpha=1.0),
+            "default, mean fusion": replace(default, fusion=Fusion.MEAN),
             "default, paper scenes": replace(default, scene_min_drop=0.0),
-            "paper + yunet": replace(paper, detector=default.detector),
         }
-    print(f"robot-walk videos ({args.videos} x 6 groups x 75 frames), per frame and per scene:")
+    print(f"robot-walk videos of held-out people ({args.videos} x 6 groups x 75 frames), per frame and per scene:")
     report["walks"] = walks(args.faces, args.videos, configs)
     (OUT / "accuracy.json").write_text(json.dumps(report, indent=2))
     print(f"wrote {OUT / 'accuracy.json'} and the confusion matrices in {OUT}")

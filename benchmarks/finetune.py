@@ -61,11 +61,17 @@ def main() -> None:
         for name in ("minixception", str(args.out)):
             scores, _ = evaluate_model_on_faces(name, paths, truth)
             results[name] = scores.as_dict()
-            print(f"{Path(name).stem:<14} held-out {len(truth)} faces: 7-class {scores.accuracy:.1%}, "
-                  f"valence {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}")
+            print(
+                f"{Path(name).stem:<14} held-out {len(truth)} faces: 7-class {scores.accuracy:.1%}, "
+                f"valence {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}"
+            )
     print(f"training: {report.epochs_run} epochs (best {report.best_epoch}) in {seconds:.0f} s, peak RSS {rss:.0f} MB")
-    (OUT / "finetune.json").write_text(json.dumps({"seconds": seconds, "peak_rss_mb": rss, "results": results,
-                                                   "full": args.full, "epochs": args.epochs}, indent=2))
+    (OUT / "finetune.json").write_text(
+        json.dumps(
+            {"seconds": seconds, "peak_rss_mb": rss, "results": results, "full": args.full, "epochs": args.epochs},
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

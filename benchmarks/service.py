@@ -38,8 +38,12 @@ def start_server(data: Path) -> tuple[subprocess.Popen[bytes], str]:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     log = (data.parent / "serve.log").open("wb")
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data", str(data), "--port", str(port)],
-                            cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--data", str(data), "--port", str(port)],
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
@@ -91,9 +95,15 @@ def stream_latency(url: str, video: Path, seconds: float, fps: float) -> dict[st
             ws.send(jpeg)
         ws.send("end")
         reader.join(60)
-    return {"frames_sent": len(jpegs), "answered": len(rtt), "dropped": float(closed.get("dropped", 0)),  # type: ignore[arg-type]
-            "rtt_p50_ms": percentile(rtt, 0.5), "rtt_p95_ms": percentile(rtt, 0.95),
-            "server_p50_ms": percentile(server_ms, 0.5), "server_p95_ms": percentile(server_ms, 0.95)}
+    return {
+        "frames_sent": len(jpegs),
+        "answered": len(rtt),
+        "dropped": float(closed.get("dropped", 0)),  # type: ignore[arg-type]
+        "rtt_p50_ms": percentile(rtt, 0.5),
+        "rtt_p95_ms": percentile(rtt, 0.95),
+        "server_p50_ms": percentile(server_ms, 0.5),
+        "server_p95_ms": percentile(server_ms, 0.95),
+    }
 
 
 def seed_long_recording(data: Path, frames: int) -> int:
@@ -108,8 +118,14 @@ def seed_long_recording(data: Path, frames: int) -> int:
     labels = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"]
     valence = {"happy": "positive", "surprise": "neutral", "neutral": "neutral"}
     with session_scope(sessions) as s:
-        rec = repo.create_recording(s, title="one hour", kind="upload", status=RecordingStatus.DONE, site="bench",
-                                    settings={"beta": 10, "method": "default"})
+        rec = repo.create_recording(
+            s,
+            title="one hour",
+            kind="upload",
+            status=RecordingStatus.DONE,
+            site="bench",
+            settings={"beta": 10, "method": "default"},
+        )
         rec.frames, rec.fps, rec.width, rec.height, rec.emotion = frames, 15.0, 640, 480, "positive"
         rid = rec.id
     batch = []
@@ -118,20 +134,55 @@ def seed_long_recording(data: Path, frames: int) -> int:
         for _ in range(rng.randint(2, 4)):
             label = rng.choice(labels)
             probs = {k: (0.7 if k == label else 0.05) for k in labels}
-            faces.append({"x": 100.0, "y": 80.0, "w": 90.0, "h": 90.0, "score": 0.9, "track": rng.randint(1, 9),
-                          "label": label, "valence": valence.get(label, "negative"), "probs": probs})
-        batch.append({"number": n, "time_s": (n - 1) / 15, "file": None, "emotion": faces[0]["valence"],
-                      "scene": 1 + (n - 1) // 900, "biggest_area": 8100.0, "faces": faces})
+            faces.append(
+                {
+                    "x": 100.0,
+                    "y": 80.0,
+                    "w": 90.0,
+                    "h": 90.0,
+                    "score": 0.9,
+                    "track": rng.randint(1, 9),
+                    "label": label,
+                    "valence": valence.get(label, "negative"),
+                    "probs": probs,
+                }
+            )
+        batch.append(
+            {
+                "number": n,
+                "time_s": (n - 1) / 15,
+                "file": None,
+                "emotion": faces[0]["valence"],
+                "scene": 1 + (n - 1) // 900,
+                "biggest_area": 8100.0,
+                "faces": faces,
+            }
+        )
         if len(batch) == 2000:
             with session_scope(sessions) as s:
                 repo.upsert_frames(s, recording_id=rid, rows=batch)
             batch = []
     with session_scope(sessions) as s:
         repo.upsert_frames(s, recording_id=rid, rows=batch)
-        repo.replace_scenes(s, recording_id=rid, rows=[
-            {"number": k + 1, "start_frame": 900 * k + 1, "end_frame": min(frames, 900 * (k + 1)), "emotion": "positive",
-             "key_frame": 900 * k + 450, "keyframe_path": None, "people": 3, "mix": {}, "start_s": None, "end_s": None}
-            for k in range(-(-frames // 900))])
+        repo.replace_scenes(
+            s,
+            recording_id=rid,
+            rows=[
+                {
+                    "number": k + 1,
+                    "start_frame": 900 * k + 1,
+                    "end_frame": min(frames, 900 * (k + 1)),
+                    "emotion": "positive",
+                    "key_frame": 900 * k + 450,
+                    "keyframe_path": None,
+                    "people": 3,
+                    "mix": {},
+                    "start_s": None,
+                    "end_s": None,
+                }
+                for k in range(-(-frames // 900))
+            ],
+        )
     return rid
 
 
@@ -174,16 +225,20 @@ def main() -> None:
         proc, url = start_server(data)
         try:
             ws = stream_latency(url, video, args.seconds, args.fps)
-            print(f"websocket, {args.fps:g} fps of 640x480 JPEGs for {args.seconds:g} s: {ws['answered']}/"
-                  f"{ws['frames_sent']} answered, {ws['dropped']:.0f} dropped; receive->answer p50 "
-                  f"{ws['rtt_p50_ms']:.1f} ms, p95 {ws['rtt_p95_ms']:.1f} ms (server side p50 "
-                  f"{ws['server_p50_ms']:.1f}, p95 {ws['server_p95_ms']:.1f} ms)", flush=True)
+            print(
+                f"websocket, {args.fps:g} fps of 640x480 JPEGs for {args.seconds:g} s: {ws['answered']}/"
+                f"{ws['frames_sent']} answered, {ws['dropped']:.0f} dropped; receive->answer p50 "
+                f"{ws['rtt_p50_ms']:.1f} ms, p95 {ws['rtt_p95_ms']:.1f} ms (server side p50 "
+                f"{ws['server_p50_ms']:.1f}, p95 {ws['server_p95_ms']:.1f} ms)",
+                flush=True,
+            )
             t0 = time.perf_counter()
             rid = seed_long_recording(data, args.frames)
             print(f"seeded a {args.frames}-frame recording in {time.perf_counter() - t0:.1f} s", flush=True)
             for name, r in rest_latency(url, rid, args.repeat).items():
-                print(f"  GET {name:<22} p50 {r['p50_ms']:8.1f} ms  p95 {r['p95_ms']:8.1f} ms  "
-                      f"{r['bytes'] / 1e6:7.2f} MB")
+                print(
+                    f"  GET {name:<22} p50 {r['p50_ms']:8.1f} ms  p95 {r['p95_ms']:8.1f} ms  {r['bytes'] / 1e6:7.2f} MB"
+                )
         finally:
             proc.terminate()
             proc.wait(60)

@@ -36,6 +36,7 @@ FACES_DEV_LABELS = {
 class Person:
     image: np.ndarray  # BGR, square, face centred
     label: str  # model label
+    file: str = ""  # the faces-dev file name
 
     @property
     def valence(self) -> Valence:
@@ -64,7 +65,8 @@ def load_people(faces_dir: Path, *, limit: int | None = None) -> list[Person]:
         h, w = image.shape[:2]
         side = min(h, w)
         y0, x0 = (h - side) // 2, (w - side) // 2
-        people.append(Person(image[y0 : y0 + side, x0 : x0 + side], FACES_DEV_LABELS[row["emotion"].strip().lower()]))
+        label = FACES_DEV_LABELS[row["emotion"].strip().lower()]
+        people.append(Person(image[y0 : y0 + side, x0 : x0 + side], label, row["image"]))
     return people
 
 

@@ -23,7 +23,7 @@ class AnalysisSettings(BaseModel):
     detector: Literal["yunet", "haar"] | None = None
     fusion: Literal["predominant", "area", "mean"] | None = None
     method: Literal["default", "paper"] = "default"
-    model: Literal["minixception"] | None = None
+    model: str | None = Field(None, max_length=200, description="minixception, minixception-ft or a registered name")
 
 
 class JobPublic(BaseModel):

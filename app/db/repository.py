@@ -14,27 +14,25 @@ from sqlalchemy.orm import Session
 from app.db.models import FrameRow, Job, JobStatus, Recording, RecordingStatus, Robot, SceneRow, Site, utcnow
 
 
-def get_or_create_site(session: Session, *, name: str | None) -> Site | None:
+def _get_or_create(session: Session, model: type[Site] | type[Robot], name: str | None) -> Any:
     if not name or not name.strip():
         return None
     name = name.strip()
-    site = session.scalar(select(Site).where(Site.name == name))
-    if site is None:
-        site = Site(name=name)
-        session.add(site)
+    row = session.scalar(select(model).where(model.name == name))
+    if row is None:
+        row = model(name=name)
+        session.add(row)
         session.flush()
+    return row
+
+
+def get_or_create_site(session: Session, *, name: str | None) -> Site | None:
+    site: Site | None = _get_or_create(session, Site, name)
     return site
 
 
 def get_or_create_robot(session: Session, *, name: str | None) -> Robot | None:
-    if not name or not name.strip():
-        return None
-    name = name.strip()
-    robot = session.scalar(select(Robot).where(Robot.name == name))
-    if robot is None:
-        robot = Robot(name=name)
-        session.add(robot)
-        session.flush()
+    robot: Robot | None = _get_or_create(session, Robot, name)
     return robot
 
 

@@ -7,6 +7,8 @@ from pathlib import Path
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
+#: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
+MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
 DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
 
 

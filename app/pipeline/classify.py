@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from app.pipeline.assets import MINIXCEPTION_WEIGHTS
 from app.pipeline.crops import to_input
+from app.pipeline.models import ModelError, resolve_model
 from app.pipeline.protocols import EmotionClassifier
 from app.pipeline.types import EMOTIONS, Image
 
@@ -188,10 +188,6 @@ class VGGFace(nn.Module):
         self.load_state_dict({k: state[k] for k in wanted}, strict=False)
 
 
-class ModelError(Exception):
-    """A model file the engine cannot use; the message says why."""
-
-
 MODEL_FORMAT = "groupmood.model/1"
 ARCHS: dict[str, type[nn.Module]] = {"minixception": MiniXception, "vggface": VGGFace}
 #: how crops become network input
@@ -303,26 +299,6 @@ def save_model(
     tmp = path.with_name(f".{path.name}.tmp")
     torch.save(blob, tmp)
     tmp.replace(path)
-
-
-def models_dir() -> Path:
-    """Where registered models live: $GROUPMOOD_MODELS_DIR, else ./groupmood-data/models."""
-    return Path(os.environ.get("GROUPMOOD_MODELS_DIR", "groupmood-data/models"))
-
-
-def resolve_model(model: str) -> Path | None:
-    """A model name or path -> the file (None for the bundled minixception)."""
-    if model == "minixception":
-        return None
-    path = Path(model)
-    if path.suffix == ".pt" or path.exists():
-        return path
-    registered = models_dir() / f"{model}.pt"
-    if registered.exists():
-        return registered
-    raise ModelError(
-        f"unknown emotion model {model!r}: not 'minixception', not a file, and not registered in {models_dir()}"
-    )
 
 
 def make_classifier(model: str) -> EmotionClassifier:

@@ -28,7 +28,9 @@ class PipelineConfig:
 
     method: Method = Method.DEFAULT
     detector: DetectorName = DetectorName.YUNET
-    model: str = "minixception"
+    #: minixception-ft: the FER2013 mini-Xception with its head fine-tuned on faces-dev (the README
+    #: gives the held-out figures); the paper's method keeps the original FER2013 weights.
+    model: str = "minixception-ft"
     fusion: Fusion = Fusion.PREDOMINANT
     #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).
     beta: int = 10
@@ -63,6 +65,7 @@ class PipelineConfig:
             base = cls(
                 method=method,
                 detector=DetectorName.HAAR,
+                model="minixception",
                 fusion=Fusion.PREDOMINANT,
                 tracking=False,
                 smoothing_alpha=1.0,

@@ -15,7 +15,8 @@ from torch import nn
 from tqdm import tqdm
 
 from app.pipeline.assets import MINIXCEPTION_WEIGHTS
-from app.pipeline.classify import PREPROCESS, MiniXception, ModelError, VGGFace, _prepare, save_model
+from app.pipeline.classify import PREPROCESS, MiniXception, VGGFace, _prepare, save_model
+from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS, Image
 from app.training.data import DatasetError, Folder, read_folder, split
 from app.training.faces import FaceCropper

@@ -46,7 +46,7 @@
     $("video-emotion").replaceChildren(GM.badge(recording.emotion));
     const facts = [recording.site || "no site", GM.date(recording.created_at), `${recording.frames} frames`,
                    GM.duration(recording.duration_s), `${scenes.length} scene${scenes.length === 1 ? "" : "s"}`,
-                   `method ${recording.settings.method}, β=${recording.settings.beta}, ${recording.settings.fusion} fusion`];
+                   `method ${recording.settings.method}, β=${recording.settings.beta}, ${recording.settings.fusion} fusion, ${recording.settings.model}`];
     if (recording.decode_errors) facts.push(`${recording.decode_errors} frames could not be decoded`);
     $("facts").textContent = facts.join(" · ");
     $("export-csv").href = `/api/v1/recordings/${id}/export.csv`;
@@ -191,6 +191,7 @@
       e.preventDefault();
       const body = { beta: Number($("re-beta").value), method: $("re-method").value };
       if ($("re-fusion").value) body.fusion = $("re-fusion").value;
+      if ($("re-model").value) body.model = $("re-model").value;
       try {
         await GM.api(`/api/v1/recordings/${id}/reanalyze`, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
         for (const s of ["summary", "timeline-section", "inspector-section", "scenes-section"]) $(s).hidden = true;

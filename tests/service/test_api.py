@@ -153,3 +153,12 @@ def test_openapi_lists_the_fixed_paths(client: TestClient) -> None:
         "/api/v1/health",
     ]:
         assert path in paths
+
+
+def test_the_web_process_does_not_load_torch() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, app.main, app.web.views, app.api.routes.stream; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

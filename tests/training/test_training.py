@@ -11,15 +11,17 @@ import pytest
 import torch
 
 from app.cli import main
-from app.pipeline.classify import MODEL_FORMAT, ModelError, TorchEmotionClassifier, VGGFace, make_classifier
+from app.pipeline.classify import MODEL_FORMAT, TorchEmotionClassifier, VGGFace, make_classifier
+from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS
 from app.training.data import DatasetError, Sample, import_labels, read_folder, split
 from app.training.train import TrainConfig, train
 from tests.conftest import FACES, VIDEOS
 
 
-def small_folder(root: Path, per_class: int = 6, labels: tuple[str, ...] = ("happiness", "sadness", "neutral",
-                                                                             "surprise")) -> Path:
+def small_folder(
+    root: Path, per_class: int = 6, labels: tuple[str, ...] = ("happiness", "sadness", "neutral", "surprise")
+) -> Path:
     """A few real faces-dev photos per class, in the folder layout."""
     with (FACES / "labels.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -34,8 +36,10 @@ def small_folder(root: Path, per_class: int = 6, labels: tuple[str, ...] = ("hap
 
 def test_import_maps_labels_and_says_what_it_skipped(tmp_path: Path, shared: Path) -> None:
     labels = tmp_path / "labels.csv"
-    labels.write_text("image,emotion\nBob_Huggins_0001.jpg,anger\nmissing.jpg,happiness\nx.jpg,contempt\n"
-                      "George_W_Bush_0503.jpg,HAPPINESS\n")
+    labels.write_text(
+        "image,emotion\nBob_Huggins_0001.jpg,anger\nmissing.jpg,happiness\nx.jpg,contempt\n"
+        "George_W_Bush_0503.jpg,HAPPINESS\n"
+    )
     counts, skipped = import_labels(labels, FACES / "images", tmp_path / "out")
     assert dict(counts) == {"angry": 1, "happy": 1}
     assert (tmp_path / "out" / "angry" / "Bob_Huggins_0001.jpg").is_file()
@@ -126,7 +130,9 @@ def test_vggface_loads_port_weights_and_trains_its_head(tmp_path: Path, shared: 
     torch.save(state, weights)
     data = small_folder(tmp_path / "faces", per_class=3, labels=("happiness", "sadness"))
     out = tmp_path / "vgg.pt"
-    report = train(data, out, TrainConfig(backbone="vggface", epochs=1, val_split=0.4, weights=str(weights)), quiet=True)
+    report = train(
+        data, out, TrainConfig(backbone="vggface", epochs=1, val_split=0.4, weights=str(weights)), quiet=True
+    )
     loaded = make_classifier(str(out))
     assert isinstance(loaded, TorchEmotionClassifier)
     assert torch.equal(loaded.net.conv3_2.weight.contiguous(), state["conv3_2.weight"])  # the backbone, untouched
@@ -147,12 +153,24 @@ def test_evaluate_faces_and_stats_cli(tmp_path: Path, shared: Path, capsys) -> N
     assert main(["evaluate-faces", str(data), "--out", str(tmp_path / "ev")]) == 0
     out = capsys.readouterr().out
     assert "7-class accuracy" in out and "macro-F1" in out
-    assert (tmp_path / "ev" / "confusion_minixception.png").is_file()
+    assert (tmp_path / "ev" / "confusion_minixception-ft.png").is_file()
 
 
 def test_dataset_extract_from_a_real_video(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    assert main(["dataset", "extract", str(VIDEOS / "single_face.mp4"), "--label", "happiness",
-                 "--out", str(tmp_path / "ds")]) == 0
+    assert (
+        main(
+            [
+                "dataset",
+                "extract",
+                str(VIDEOS / "single_face.mp4"),
+                "--label",
+                "happiness",
+                "--out",
+                str(tmp_path / "ds"),
+            ]
+        )
+        == 0
+    )
     crops = sorted((tmp_path / "ds" / "happy").glob("*.jpg"))
     assert 1 <= len(crops) < 72  # near-identical consecutive crops were skipped
     assert "near-duplicates" in capsys.readouterr().out

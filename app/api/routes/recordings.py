@@ -18,6 +18,7 @@ from app.api.upload import receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_public, frames_csv, recording_public, scene_public
 from app.db import repository as repo
 from app.db.models import Recording, RecordingStatus
+from app.pipeline.models import ModelError, resolve_model
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 
@@ -35,10 +36,20 @@ def _public(session: Any, rec: Recording) -> RecordingPublic:
     )
 
 
+def _check_model(chosen: dict[str, Any]) -> None:
+    if "model" in chosen:
+        try:
+            resolve_model(chosen["model"])
+        except ModelError as exc:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
+
+
 def _settings(fields: dict[str, str]) -> dict[str, Any]:
     raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
     try:
-        return AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
+        chosen = AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
+        _check_model(chosen)
+        return chosen
     except ValidationError as exc:
         first = exc.errors()[0]
         raise HTTPException(
@@ -202,6 +213,7 @@ def reanalyze(recording_id: int, body: AnalysisSettings, session: SessionDep, qu
     if rec.status in (RecordingStatus.QUEUED, RecordingStatus.RUNNING):
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
+    _check_model(engine_settings)
     rec.settings = engine_settings
     job = repo.create_job(session, recording=rec, settings=engine_settings)
     session.commit()
