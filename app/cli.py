@@ -24,8 +24,10 @@ of the biggest face in each block of --beta frames (Quiroz et al., 2022).
 
 ANALYZE_EPILOG = """\
 methods:
-  default  YuNet faces, IoU face tracks, temporal smoothing of each track (better)
-  paper    Viola-Jones faces, no tracking or smoothing, predominant fusion (the paper)
+  default  YuNet faces, IoU face tracks, temporal smoothing of each track, a quality gate,
+           the mini-Xception fine-tuned on faces-dev, scenes cut on a 25% face-size drop
+  paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
+           fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
 
 fusion (how the faces of one frame become the group's emotion):
   predominant  the most frequent face valence; positive/negative weigh 1.5x neutral
@@ -239,11 +241,12 @@ def print_summary(analysis: Analysis) -> None:
         print(f"warning: {s.decode_errors} frames could not be decoded and were skipped")
     print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
     for sc in analysis.scenes:
-        members = analysis.frames[sc.start_frame - 1 : sc.end_frame]
-        per = sum(len(f.faces) for f in members) / len(members)
+        faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))
+        per = faces_in / sc.frame_count
+        first, last = analysis.frames[sc.start_frame - 1], analysis.frames[sc.end_frame - 1]
         print(
-            f"{sc.number:>5}  {sc.start_frame:>5}-{sc.end_frame:<5}  {_fmt_time(members[0].time_s):>7}  "
-            f"{_fmt_time(members[-1].time_s):>7}  {per:>11.1f}  {sc.emotion or 'no face'}"
+            f"{sc.number:>5}  {sc.start_frame:>5}-{sc.end_frame:<5}  {_fmt_time(first.time_s):>7}  "
+            f"{_fmt_time(last.time_s):>7}  {per:>11.1f}  {sc.emotion or 'no face'}"
         )
     print(f"video emotion: {analysis.emotion or 'no face'}")
 

@@ -39,14 +39,17 @@ def frame_document(frame: FrameResult, scene: int) -> dict[str, Any]:
     }
 
 
-def analysis_document(analysis: Analysis) -> dict[str, Any]:
+def _head(analysis: Analysis) -> dict[str, Any]:
     s = analysis.source
-    scene_of = analysis.scene_of()
     return {
         "schema": SCHEMA,
         "source": {"path": s.path, "frames": s.frames, "fps": s.fps, "width": s.width, "height": s.height},
         "settings": dict(analysis.settings),
-        "frames": [frame_document(f, scene_of[f.number - 1]) for f in analysis.frames],
+    }
+
+
+def _tail(analysis: Analysis) -> dict[str, Any]:
+    return {
         "scenes": [
             {
                 "number": sc.number,
@@ -61,8 +64,26 @@ def analysis_document(analysis: Analysis) -> dict[str, Any]:
     }
 
 
+def analysis_document(analysis: Analysis) -> dict[str, Any]:
+    scene_of = analysis.scene_of()
+    frames = [frame_document(f, scene_of[f.number - 1]) for f in analysis.frames]
+    return {**_head(analysis), "frames": frames, **_tail(analysis)}
+
+
 def write_json(analysis: Analysis, path: Path) -> None:
-    _atomic_write(path, lambda f: json.dump(analysis_document(analysis), f, separators=(",", ":")))
+    """The document, written frame by frame (a long recording is never held as one big dict)."""
+
+    def dumps(value: Any) -> str:
+        return json.dumps(value, separators=(",", ":"))
+
+    def write(f: TextIO) -> None:
+        f.write(dumps(_head(analysis))[:-1] + ',"frames":[')
+        scene_of = analysis.scene_of()
+        for i, frame in enumerate(analysis.frames):
+            f.write(("," if i else "") + dumps(frame_document(frame, scene_of[frame.number - 1])))
+        f.write("]," + dumps(_tail(analysis))[1:])
+
+    _atomic_write(path, write)
 
 
 def csv_row(frame: FrameResult, scene: int) -> list[Any]:

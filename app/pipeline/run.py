@@ -17,6 +17,7 @@ from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.scenes import SceneSpan, segment_scenes
 from app.pipeline.sources import FrameSource
+from app.pipeline.store import FrameStore
 from app.pipeline.track import IoUTracker
 from app.pipeline.types import Analysis, Face, FaceBox, Frame, FrameResult, Image, Scene, SourceInfo, Valence
 
@@ -176,31 +177,39 @@ def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int
                 worker.join(0.05)
 
 
-def scene_emotion(frames: Sequence[FrameResult], polar_weight: float) -> Valence | None:
+def scene_emotion(frames: Iterable[FrameResult], polar_weight: float) -> Valence | None:
     """Predominant frame emotion, frames without a face left out (the paper's rule for scenes)."""
-    judged = [f for f in frames if f.emotion is not None]
-    return predominant(
-        [f.emotion for f in judged if f.emotion is not None],
-        polar_weight=polar_weight,
-        tiebreak=[f.valence_probs for f in judged],
-    )
+    emotions, masses = [], []
+    for f in frames:
+        if f.emotion is not None:
+            emotions.append(f.emotion)
+            masses.append(f.valence_probs)
+    return predominant(emotions, polar_weight=polar_weight, tiebreak=masses)
 
 
-def key_frame(frames: Sequence[FrameResult]) -> int:
+def key_frame(frames: Iterable[FrameResult]) -> int:
     """The frame holding the biggest face (earliest on ties); the first frame if none has a face."""
-    best = max(frames, key=lambda f: (f.biggest_face_area, -f.number))
-    return best.number if best.biggest_face_area > 0 else frames[0].number
+    first: int | None = None
+    best_area, best = 0.0, 0
+    for f in frames:
+        first = f.number if first is None else first
+        if f.biggest_face_area > best_area:
+            best_area, best = f.biggest_face_area, f.number
+    assert first is not None, "a scene has at least one frame"
+    return best if best_area > 0 else first
+
+
+def span_frames(frames: Sequence[FrameResult], start: int, end: int) -> Iterator[FrameResult]:
+    """Frames ``start``..``end`` (1-based, inclusive), one at a time."""
+    return (frames[i] for i in range(start - 1, end))
 
 
 def build_scenes(frames: Sequence[FrameResult], spans: Sequence[SceneSpan], polar_weight: float) -> list[Scene]:
     scenes = []
     for span in spans:
-        members = frames[span.start_frame - 1 : span.end_frame]
-        scenes.append(
-            Scene(
-                span.number, span.start_frame, span.end_frame, scene_emotion(members, polar_weight), key_frame(members)
-            )
-        )
+        emotion = scene_emotion(span_frames(frames, span.start_frame, span.end_frame), polar_weight)
+        key = key_frame(span_frames(frames, span.start_frame, span.end_frame))
+        scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key))
     return scenes
 
 
@@ -211,7 +220,7 @@ def summarise(
     spans = segment_scenes([f.biggest_face_area for f in frames], config.beta, config.scene_min_drop)
     scenes = build_scenes(frames, spans, config.polar_weight)
     video = scene_emotion(frames, config.polar_weight)
-    return Analysis(info, config.summary(), tuple(frames), tuple(scenes), video, timings or {})
+    return Analysis(info, config.summary(), frames, tuple(scenes), video, timings or {})
 
 
 def analyze(
@@ -225,7 +234,7 @@ def analyze(
     """Run the whole engine over a source."""
     analyzer = FrameAnalyzer(config, detector, classifier)
     started = time.perf_counter()
-    results: list[FrameResult] = []
+    results = FrameStore()
     expected = source.info.frames or None
     for result in iter_results(source, analyzer, batch=config.batch_frames):
         results.append(result)

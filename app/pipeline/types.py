@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -139,7 +140,7 @@ class Analysis:
 
     source: SourceInfo
     settings: dict[str, str | int]
-    frames: tuple[FrameResult, ...]
+    frames: Sequence[FrameResult]  # a FrameStore for long recordings: compact, rebuilt on access
     scenes: tuple[Scene, ...]
     emotion: Valence | None
     timings: dict[str, float] = field(default_factory=dict)

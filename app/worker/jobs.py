@@ -15,7 +15,8 @@ from app.pipeline.detect import make_detector
 from app.pipeline.render import render
 from app.pipeline.run import FrameAnalyzer, iter_results, summarise
 from app.pipeline.sources import SourceError, open_source
-from app.pipeline.types import FrameResult, SourceInfo
+from app.pipeline.store import FrameStore
+from app.pipeline.types import SourceInfo
 from app.worker import persist
 from app.worker.runtime import WorkerContext
 
@@ -76,7 +77,7 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     source = open_source(path)
     analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
     expected = source.info.frames or 0
-    results: list[FrameResult] = []
+    results = FrameStore()
     pending: list[dict[str, Any]] = []
     last_flush = time.monotonic()
 

@@ -26,11 +26,16 @@ def frame_row(result: FrameResult, scene: int = 0) -> dict[str, Any]:
 
 
 def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | None) -> dict[str, Any]:
-    members = frames[scene.start_frame - 1 : scene.end_frame]
-    mix = {str(v): sum(1 for f in members if f.emotion is v) for v in VALENCES}
-    mix["none"] = sum(1 for f in members if f.emotion is None)
-    tracks = {face.track for f in members for face in f.faces if face.track is not None}
-    people = len(tracks) if tracks else max((len(f.faces) for f in members), default=0)
+    mix = dict.fromkeys([*(str(v) for v in VALENCES), "none"], 0)
+    tracks: set[int] = set()
+    most_faces = 0
+    for i in range(scene.start_frame - 1, scene.end_frame):
+        f = frames[i]
+        mix["none" if f.emotion is None else str(f.emotion)] += 1
+        tracks |= {face.track for face in f.faces if face.track is not None}
+        most_faces = max(most_faces, len(f.faces))
+    people = len(tracks) if tracks else most_faces
+    first, last = frames[scene.start_frame - 1], frames[scene.end_frame - 1]
     return {
         "number": scene.number,
         "start_frame": scene.start_frame,
@@ -40,8 +45,8 @@ def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | 
         "keyframe_path": keyframe_path,
         "people": people,
         "mix": mix,
-        "start_s": members[0].time_s if members else None,
-        "end_s": members[-1].time_s if members else None,
+        "start_s": first.time_s,
+        "end_s": last.time_s,
     }
 
 
