@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -121,6 +122,7 @@ def _set_mode(net: nn.Module, training: bool) -> None:
 
 def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False) -> TrainReport:
     started = time.monotonic()
+    torch.set_num_threads(os.cpu_count() or 1)  # training has the machine to itself
     folder: Folder = read_folder(data_dir)
     labels = folder.labels
     if len(labels) < 2:
