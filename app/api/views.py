@@ -41,18 +41,22 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
     )
 
 
+def frame_dict(row: Any) -> dict[str, Any]:
+    """A frame as FramePublic's fields. The faces were written by the engine in the contract's
+    shape, so long recordings are served without validating every face again."""
+    return {
+        "number": row.number,
+        "time_s": row.time_s,
+        "file": row.file,
+        "emotion": row.emotion,
+        "scene": row.scene,
+        "faces": row.faces,
+        "biggest_area": row.biggest_area,
+    }
+
+
 def frame_public(row: FrameRow) -> FramePublic:
-    return FramePublic.model_validate(
-        {
-            "number": row.number,
-            "time_s": row.time_s,
-            "file": row.file,
-            "emotion": row.emotion,
-            "scene": row.scene,
-            "faces": row.faces,
-            "biggest_area": row.biggest_area,
-        }
-    )
+    return FramePublic.model_validate(frame_dict(row))
 
 
 def scene_public(row: SceneRow) -> ScenePublic:
@@ -71,7 +75,7 @@ def scene_public(row: SceneRow) -> ScenePublic:
     )
 
 
-def analysis_document(rec: Recording, frames: Sequence[FrameRow], scenes: Sequence[SceneRow]) -> dict[str, Any]:
+def analysis_document(rec: Recording, frames: Sequence[Any], scenes: Sequence[SceneRow]) -> dict[str, Any]:
     """The recording as the engine's ``groupmood.analysis/1`` document."""
     return {
         "schema": SCHEMA,
@@ -108,7 +112,7 @@ def analysis_document(rec: Recording, frames: Sequence[FrameRow], scenes: Sequen
     }
 
 
-def frames_csv(frames: Sequence[FrameRow]) -> str:
+def frames_csv(frames: Sequence[Any]) -> str:
     out = io.StringIO()
     writer = csv.writer(out)
     writer.writerow(CSV_COLUMNS)

@@ -117,6 +117,24 @@ def frames(session: Session, *, recording_id: int, start: int | None = None, end
     return list(session.scalars(query.order_by(FrameRow.number)))
 
 
+def frame_tuples(session: Session, *, recording_id: int, start: int | None = None, end: int | None = None) -> list[Any]:
+    """Like :func:`frames`, as plain rows (no ORM objects): the fast path for long recordings."""
+    query = select(
+        FrameRow.number,
+        FrameRow.time_s,
+        FrameRow.file,
+        FrameRow.emotion,
+        FrameRow.scene,
+        FrameRow.faces,
+        FrameRow.biggest_area,
+    ).where(FrameRow.recording_id == recording_id)
+    if start is not None:
+        query = query.where(FrameRow.number >= start)
+    if end is not None:
+        query = query.where(FrameRow.number <= end)
+    return list(session.execute(query.order_by(FrameRow.number)))
+
+
 def frame_count(session: Session, *, recording_id: int) -> int:
     return session.scalar(select(func.count()).where(FrameRow.recording_id == recording_id)) or 0
 

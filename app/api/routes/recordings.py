@@ -15,7 +15,7 @@ from app.api.deps import QueueDep, SessionDep, SettingsDep
 from app.api.frames import frame_jpeg
 from app.api.schemas import AnalysisSettings, FramesPublic, RecordingPublic, RecordingsPublic, ScenesPublic
 from app.api.upload import receive_upload, sniff_video, store_upload
-from app.api.views import analysis_document, frame_public, frames_csv, recording_public, scene_public
+from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
 from app.db import repository as repo
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.models import ModelError, resolve_model
@@ -127,8 +127,8 @@ def get_frames(
     end: Annotated[int | None, Query(ge=1)] = None,
 ) -> Any:
     _get(session, recording_id)
-    rows = repo.frames(session, recording_id=recording_id, start=start, end=end)
-    return FramesPublic(data=[frame_public(r) for r in rows], count=len(rows))
+    rows = repo.frame_tuples(session, recording_id=recording_id, start=start, end=end)
+    return JSONResponse({"data": [frame_dict(r) for r in rows], "count": len(rows)})
 
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic)
@@ -147,7 +147,9 @@ def _finished(rec: Recording) -> None:
 def export_json(recording_id: int, session: SessionDep) -> JSONResponse:
     rec = _get(session, recording_id)
     _finished(rec)
-    doc = analysis_document(rec, repo.frames(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id))
+    doc = analysis_document(
+        rec, repo.frame_tuples(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id)
+    )
     return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.json"'})
 
 
@@ -156,7 +158,7 @@ def export_csv(recording_id: int, session: SessionDep) -> Response:
     rec = _get(session, recording_id)
     _finished(rec)
     return Response(
-        frames_csv(repo.frames(session, recording_id=rec.id)),
+        frames_csv(repo.frame_tuples(session, recording_id=rec.id)),
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.csv"'},
     )
