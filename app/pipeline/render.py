@@ -13,7 +13,7 @@ from app.pipeline.types import Analysis, Frame, FrameResult, Image, Scene, Valen
 #: uses the same hues.
 VALENCE_BGR: dict[Valence | None, tuple[int, int, int]] = {
     Valence.POSITIVE: (178, 114, 0),
-    Valence.NEUTRAL: (150, 150, 150),
+    Valence.NEUTRAL: (107, 107, 107),
     Valence.NEGATIVE: (0, 94, 213),
     None: (90, 90, 90),
 }
@@ -24,9 +24,9 @@ def _text(image: Image, text: str, org: tuple[int, int], color: tuple[int, int, 
     (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness)
     x, y = org
     cv2.rectangle(image, (x, y - h - base - 2), (x + w + 4, y + 2), color, -1)
-    cv2.putText(
-        image, text, (x + 2, y - base // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thickness, cv2.LINE_AA
-    )
+    b, g, r = color
+    ink = (0, 0, 0) if 0.299 * r + 0.587 * g + 0.114 * b > 110 else (255, 255, 255)  # readable on the label
+    cv2.putText(image, text, (x + 2, y - base // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, ink, thickness, cv2.LINE_AA)
 
 
 def annotate(image: Image, result: FrameResult, scene: Scene | None) -> Image:
