@@ -113,6 +113,24 @@ class ScenesPublic(BaseModel):
     count: int
 
 
+class AnalysisPublic(BaseModel):
+    """One finished analysis of a recording (the newest is the one the other endpoints show)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    created_at: datetime
+    settings: dict[str, Any]
+    emotion: Emotion | None
+    frame_emotions: list[Emotion | None]
+    scenes: list[dict[str, Any]]
+
+
+class AnalysesPublic(BaseModel):
+    data: list[AnalysisPublic]
+    count: int
+
+
 class SceneHistoryItem(ScenePublic):
     recording_id: int
     recording_title: str

@@ -133,4 +133,17 @@ class SceneRow(Base):
     end_s: Mapped[float | None] = mapped_column(Float)
 
 
+class AnalysisRow(Base):
+    """Every finished analysis of a recording, kept compact, so that two can be compared."""
+
+    __tablename__ = "analysis"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recording.id", ondelete="CASCADE"), index=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    settings: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    emotion: Mapped[str | None] = mapped_column(String(10))
+    frame_emotions: Mapped[list[Any]] = mapped_column(default=list)  # one valence or None per frame
+    scenes: Mapped[list[Any]] = mapped_column(default=list)  # [{number, start_frame, end_frame, emotion}]
+
+
 Index("ix_scene_emotion_recording", SceneRow.emotion, SceneRow.recording_id)

@@ -11,7 +11,18 @@ from sqlalchemy import delete, func, select, update
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from app.db.models import FrameRow, Job, JobStatus, Recording, RecordingStatus, Robot, SceneRow, Site, utcnow
+from app.db.models import (
+    AnalysisRow,
+    FrameRow,
+    Job,
+    JobStatus,
+    Recording,
+    RecordingStatus,
+    Robot,
+    SceneRow,
+    Site,
+    utcnow,
+)
 
 
 def _get_or_create(session: Session, model: type[Site] | type[Robot], name: str | None) -> Any:
@@ -177,8 +188,14 @@ def scene_history(
     return [(s, r) for s, r in rows.unique()], count
 
 
+def analyses(session: Session, *, recording_id: int) -> list[AnalysisRow]:
+    query = select(AnalysisRow).where(AnalysisRow.recording_id == recording_id).order_by(AnalysisRow.id.desc())
+    return list(session.scalars(query))
+
+
 def delete_recording(session: Session, *, recording: Recording) -> None:
     rid = recording.id
+    session.execute(delete(AnalysisRow).where(AnalysisRow.recording_id == rid))
     session.execute(delete(FrameRow).where(FrameRow.recording_id == rid))
     session.execute(delete(SceneRow).where(SceneRow.recording_id == rid))
     session.execute(delete(Job).where(Job.recording_id == rid))

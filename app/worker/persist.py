@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.db import repository as repo
-from app.db.models import Job, JobStatus, Recording, RecordingStatus, utcnow
+from app.db.models import AnalysisRow, Job, JobStatus, Recording, RecordingStatus, utcnow
 from app.pipeline.export import face_document
 from app.pipeline.types import VALENCES, Analysis, FrameResult, Scene
 
@@ -89,6 +89,23 @@ def write_analysis(
     rec.emotion = None if analysis.emotion is None else str(analysis.emotion)
     rec.settings = {**rec.settings, **analysis.settings}  # the settings actually used, defaults resolved
     rec.status, rec.error, rec.finished_at = RecordingStatus.DONE, None, utcnow()
+    session.add(
+        AnalysisRow(
+            recording_id=recording_id,
+            settings=dict(rec.settings),
+            emotion=rec.emotion,
+            frame_emotions=[None if f.emotion is None else str(f.emotion) for f in analysis.frames],
+            scenes=[
+                {
+                    "number": s.number,
+                    "start_frame": s.start_frame,
+                    "end_frame": s.end_frame,
+                    "emotion": None if s.emotion is None else str(s.emotion),
+                }
+                for s in analysis.scenes
+            ],
+        )
+    )
     if job_id is not None:
         job = session.get(Job, job_id)
         assert job is not None

@@ -6,7 +6,7 @@
   const $ = (x) => document.getElementById(x);
   const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
   const CODE = { negative: 0, neutral: 1, positive: 2 };
-  let frames = [], scenes = [], recording = null, current = 1;
+  let frames = [], scenes = [], recording = null, current = 1, analyses = [];
 
   function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
 
@@ -16,11 +16,12 @@
     $("title").textContent = recording.title || `Recording ${id}`;
     if (recording.status !== "done") { showState(); return; }
     $("state").hidden = true;
-    [frames, scenes] = await Promise.all([
+    [frames, scenes, analyses] = await Promise.all([
       GM.api(`/api/v1/recordings/${id}/frames`).then((p) => p.data),
       GM.api(`/api/v1/recordings/${id}/scenes`).then((p) => p.data),
+      GM.api(`/api/v1/recordings/${id}/analyses`).then((p) => p.data),
     ]);
-    renderSummary(); renderTimeline(); renderScenes(); setupInspector(); setupReanalyse();
+    renderSummary(); setupCompare(); renderTimeline(null); renderScenes(); setupInspector(); setupReanalyse();
   }
 
   function showState() {
@@ -69,7 +70,20 @@
     return out;
   }
 
-  function renderTimeline() {
+  function describe(a) {
+    const s = a.settings;
+    return `${s.method}, β=${s.beta}, ${s.fusion}, ${s.model} (${GM.date(a.created_at)})`;
+  }
+
+  function setupCompare() {
+    const select = $("compare"), earlier = analyses.slice(1);
+    $("compare-box").hidden = earlier.length === 0;
+    select.replaceChildren(GM.el("option", { value: "", text: "no comparison" }));
+    for (const a of earlier) select.append(GM.el("option", { value: String(a.id), text: describe(a) }));
+    select.onchange = () => renderTimeline(earlier.find((a) => String(a.id) === select.value) || null);
+  }
+
+  function renderTimeline(compare) {
     $("timeline-section").hidden = false;
     const x = frames.map((f) => f.number);
     const strip = {
@@ -109,8 +123,25 @@
       shapes: [...cuts, { type: "line", xref: "x", yref: "paper", x0: 1, x1: 1, y0: 0, y1: 1, line: { color: "#ffbf47", width: 3 }, name: "cursor" }],
       bargap: 0,
     };
-    Plotly.newPlot("timeline", [counts, size, blocks, strip, bands].flat(), layout, { responsive: true, displaylogo: false });
+    const traces = [counts, size, blocks, strip, bands].flat();
+    if (compare) {  // an earlier analysis, one above the other: squeeze the plots, add two rows on top
+      Object.assign(layout.yaxis, { domain: [0, 0.28] }); Object.assign(layout.yaxis2, { domain: [0.33, 0.6] });
+      Object.assign(layout.yaxis3, { domain: [0.64, 0.7] }); Object.assign(layout.yaxis4, { domain: [0.71, 0.78] });
+      layout.margin.l = 110;
+      layout.yaxis5 = { domain: [0.84, 0.9], fixedrange: true };
+      layout.yaxis6 = { domain: [0.91, 1.0], fixedrange: true };
+      layout.annotations = [{ xref: "paper", yref: "paper", x: 0, y: 0.805, xanchor: "left", showarrow: false,
+                              text: `above: ${describe(compare)} · below: this analysis`, font: { size: 11 } }];
+      traces.push(Object.assign({}, strip, { y: ["earlier valence"], yaxis: "y5",
+        z: [compare.frame_emotions.map((e) => (e ? CODE[e] : null))], customdata: [compare.frame_emotions.map((e) => e || "no face")] }));
+      traces.push(Object.assign({}, bands, { y: compare.scenes.map(() => "earlier scenes"), yaxis: "y6",
+        base: compare.scenes.map((s) => s.start_frame - 0.5), x: compare.scenes.map((s) => s.end_frame - s.start_frame + 1),
+        marker: { color: compare.scenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
+        text: compare.scenes.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), customdata: compare.scenes.map((s) => s.number) }));
+    }
+    Plotly.newPlot("timeline", traces, layout, { responsive: true, displaylogo: false });
     // hovermode "x unified": a click anywhere over the timeline reports the frame under the pointer
+    $("timeline").removeAllListeners?.("plotly_click");
     $("timeline").on("plotly_click", (ev) => {
       const n = Math.round(ev.points[0].x);
       const scene = scenes.find((sc) => sc.start_frame <= n && n <= sc.end_frame);

@@ -51,6 +51,10 @@ def test_upload_analyse_read_export_delete(
     assert redone["settings"]["method"] == "paper" and redone["settings"]["detector"] == "haar"
     assert redone["job"]["id"] != done["job"]["id"]
     assert client.get(f"/api/v1/recordings/{rid}/frames").json()["count"] == 72  # replaced, not duplicated
+    analyses = client.get(f"/api/v1/recordings/{rid}/analyses").json()["data"]
+    assert [a["settings"]["method"] for a in analyses] == ["paper", "default"]  # both kept, newest first
+    assert len(analyses[1]["frame_emotions"]) == 72 and analyses[1]["frame_emotions"][5] == doc["frames"][5]["emotion"]
+    assert [s["end_frame"] for s in analyses[1]["scenes"]] == [s["end_frame"] for s in scenes]
 
     stored = list((data_dir / "uploads").iterdir())
     assert len(stored) == 1

@@ -156,3 +156,44 @@ def test_tablet_layout_has_no_horizontal_scroll(server: Server, browser) -> None
     assert page.evaluate("document.documentElement.scrollWidth <= window.innerWidth + 1")
     shot(page, "recordings-tablet")
     context.close()
+
+
+def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page, shared: Path) -> None:  # type: ignore[no-untyped-def]
+    import urllib.request as rq
+
+    boundary = "b0undary"
+    body = (
+        (
+            f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="single_face.mp4"\r\n'
+            "Content-Type: video/mp4\r\n\r\n"
+        ).encode()
+        + (VIDEOS / "single_face.mp4").read_bytes()
+        + f"\r\n--{boundary}--\r\n".encode()
+    )
+    req = rq.Request(
+        server.url + "/api/v1/recordings",
+        data=body,
+        method="POST",
+        headers={"Content-Type": f"multipart/form-data; boundary={boundary}"},
+    )
+    with rq.urlopen(req, timeout=30) as r:
+        rid = json.loads(r.read())["id"]
+    page.goto(f"{server.url}/recordings/{rid}")
+    page.wait_for_selector(".scene-card", timeout=90_000)
+    assert page.locator("#compare-box").is_hidden()  # one analysis: nothing to compare yet
+    page.fill("#re-beta", "3")
+    page.select_option("#re-model", "minixception")
+    page.click("#reanalyze button[type=submit]")
+    page.wait_for_selector("#compare-box:not([hidden])", timeout=90_000)
+    options = page.locator("#compare option").all_inner_texts()
+    assert len(options) == 2 and "β=10" in options[1] and "minixception-ft" in options[1]
+    page.select_option("#compare", index=1)
+    page.wait_for_function("document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')")
+    earlier = page.evaluate(
+        "document.getElementById('timeline').data.find(t => t.y && t.y[0] === 'earlier valence').z[0]"
+    )
+    analyses = api(server, f"/api/v1/recordings/{rid}/analyses")["data"]
+    code = {"negative": 0, "neutral": 1, "positive": 2}
+    assert earlier == [code.get(e) for e in analyses[1]["frame_emotions"]]
+    assert analyses[0]["settings"]["beta"] == 3 and analyses[0]["settings"]["model"] == "minixception"
+    shot(page, "timeline-compare")

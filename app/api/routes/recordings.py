@@ -13,7 +13,15 @@ from pydantic import ValidationError
 
 from app.api.deps import QueueDep, SessionDep, SettingsDep
 from app.api.frames import frame_jpeg
-from app.api.schemas import AnalysisSettings, FramesPublic, RecordingPublic, RecordingsPublic, ScenesPublic
+from app.api.schemas import (
+    AnalysesPublic,
+    AnalysisPublic,
+    AnalysisSettings,
+    FramesPublic,
+    RecordingPublic,
+    RecordingsPublic,
+    ScenesPublic,
+)
 from app.api.upload import receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
 from app.db import repository as repo
@@ -129,6 +137,17 @@ def get_frames(
     _get(session, recording_id)
     rows = repo.frame_tuples(session, recording_id=recording_id, start=start, end=end)
     return JSONResponse({"data": [frame_dict(r) for r in rows], "count": len(rows)})
+
+
+@router.get(
+    "/{recording_id}/analyses",
+    response_model=AnalysesPublic,
+    summary="Every finished analysis of the recording, newest first (to compare settings or models)",
+)
+def get_analyses(recording_id: int, session: SessionDep) -> Any:
+    _get(session, recording_id)
+    rows = repo.analyses(session, recording_id=recording_id)
+    return AnalysesPublic(data=[AnalysisPublic.model_validate(r) for r in rows], count=len(rows))
 
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic)
