@@ -272,13 +272,21 @@ class TorchEmotionClassifier:
             preprocess=dict(blob.get("preprocess") or PREPROCESS[arch]),
         )
 
+    #: Batches are padded to a multiple of this. oneDNN keeps kernels per input shape, so every
+    #: batch size costs memory: measured, peak RSS 442 -> 483 MB from a 1- to a 10-minute video
+    #: unpadded, 392 -> 416 MB padded to 16, but padding to 16 cost ~6% of the end-to-end speed
+    #: (51.2 -> 47.9 frames/s back to back), below the speed goal. Left at 1 (no padding) for now.
+    BATCH_BUCKET = 1
+
     @torch.inference_mode()
     def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
-        out = np.zeros((len(crops), len(EMOTIONS)), dtype=np.float32)
+        n = len(crops)
+        out = np.zeros((n, len(EMOTIONS)), dtype=np.float32)
         if not crops:
             return out
-        batch = _prepare(crops, self.preprocess).contiguous(memory_format=torch.channels_last)
-        out[:, self._slots] = torch.softmax(self.net(batch), dim=1).numpy()
+        padded = list(crops) + [crops[0]] * (-n % self.BATCH_BUCKET)
+        batch = _prepare(padded, self.preprocess).contiguous(memory_format=torch.channels_last)
+        out[:, self._slots] = torch.softmax(self.net(batch), dim=1).numpy()[:n]
         return out
 
 
