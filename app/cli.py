@@ -428,7 +428,8 @@ def evaluate_model_on_faces(model: str, paths: list[Path], truth: list[str]) -> 
     classifier = make_classifier(model)
     crops, unreadable = FaceCropper().crops(paths)
     keep = [t for p, t in zip(paths, truth, strict=True) if str(p) not in set(unreadable)]
-    probs = [classifier.predict(crops[i : i + 64]) for i in range(0, len(crops), 64)]
+    size = classifier.batch_size
+    probs = [classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)]
     predicted = [EMOTIONS[int(row.argmax())] for batch in probs for row in batch]
     labels = tuple(e for e in EMOTIONS if e in set(keep))
     return score(keep, predicted, labels), unreadable

@@ -62,7 +62,15 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
             n += 1
         result["faces_per_frame"] = faces / n
     else:
-        analysis = analyze(source, config, make_detector(config), make_classifier(config.model))
+        samples: list[float] = []  # current RSS every 100 frames: flat in steady state, not only at the peak
+
+        def sample(done: int, expected: int | None) -> None:
+            if done % 100 == 0:
+                samples.append(current_rss_mb())
+
+        analysis = analyze(source, config, make_detector(config), make_classifier(config.model), progress=sample)
+        for share in (0.1, 0.5, 1.0):
+            result[f"rss_at_{share:g}_mb"] = samples[max(0, round(share * len(samples)) - 1)]
         n = analysis.source.frames
         result.update({k: v for k, v in analysis.timings.items() if k != "wall_s"})
         result["faces_per_frame"] = sum(len(f.faces) for f in analysis.frames) / n
@@ -72,6 +80,11 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
         frames=n, wall_s=wall, fps=n / wall, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     )
     return result
+
+
+def current_rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
 def measure(mode: str, video: Path, method: str) -> dict[str, float]:
@@ -113,6 +126,10 @@ def main() -> None:
                     )
                     + f"; {r['faces_per_frame']:.1f} faces/frame, {r['scenes']:.0f} scenes"
                 )
+                print(
+                    "         RSS while running: "
+                    + ", ".join(f"{share}% {r[f'rss_at_{share / 100:g}_mb']:.0f} MB" for share in (10, 50, 100))
+                )
     by = {(m, mode): r for m, mode, r in rows}
     first = args.minutes[0]
     ratio = by[(first, "full")]["fps"] / by[(first, "detect")]["fps"]
@@ -120,7 +137,9 @@ def main() -> None:
     if len(args.minutes) > 1:
         rss = [by[(m, "full")]["peak_rss_mb"] for m in args.minutes]
         print(
-            "peak RSS by length: " + ", ".join(f"{m:g} min {r:.0f} MB" for m, r in zip(args.minutes, rss, strict=True))
+            "peak RSS by length: "
+            + ", ".join(f"{m:g} min {r:.0f} MB" for m, r in zip(args.minutes, rss, strict=True))
+            + f" ({100 * (rss[-1] / rss[0] - 1):+.1f}% from the first to the last)"
         )
 
 

@@ -35,7 +35,8 @@ class BrightnessClassifier:
     name = "brightness"
     labels = EMOTIONS
 
-    def __init__(self, rule: Callable[[float], str] | None = None) -> None:
+    def __init__(self, rule: Callable[[float], str] | None = None, batch_size: int = 4) -> None:
+        self.batch_size = batch_size
         self.rule = rule or (lambda mean: "happy" if mean > 170 else ("sad" if mean < 85 else "neutral"))
         self.batches: list[int] = []
 

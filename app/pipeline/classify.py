@@ -218,6 +218,11 @@ class TorchEmotionClassifier:
     """
 
     labels = EMOTIONS  # predict() always answers in the engine's 7-label order
+    #: Crops per batch offline, by network. A batch's activations are freed after it, so they are
+    #: a transient on top of the steady memory: ~1 MB per mini-Xception crop (measured: 32 crops
+    #: raise peak RSS ~35 MB over the steady level, 16 crops ~16 MB) while 16 crops cost 1.3 ms a
+    #: crop against 1.2 ms at 32 and 1.9 ms at 8. VGG-16 at 224x224 takes tens of MB a crop.
+    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8}
 
     def __init__(
         self,
@@ -235,6 +240,7 @@ class TorchEmotionClassifier:
         self.name = name
         self.model_labels = model_labels
         self.preprocess = preprocess or PREPROCESS["minixception"]
+        self.batch_size = self.BATCH_SIZE.get(type(net).__name__, 8)
         self._slots = [EMOTIONS.index(label) for label in model_labels]
 
     @classmethod
@@ -272,22 +278,27 @@ class TorchEmotionClassifier:
             preprocess=dict(blob.get("preprocess") or PREPROCESS[arch]),
         )
 
-    #: Batches are padded to a multiple of this. oneDNN keeps kernels per input shape, so every
-    #: batch size costs memory: measured, peak RSS 442 -> 483 MB from a 1- to a 10-minute video
-    #: unpadded, 392 -> 416 MB padded to 16, but padding to 16 cost ~6% of the end-to-end speed
-    #: (51.2 -> 47.9 frames/s back to back), below the speed goal. Left at 1 (no padding) for now.
-    BATCH_BUCKET = 1
-
     @torch.inference_mode()
     def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        """Probabilities for ``crops``. The network always sees a power-of-two batch (padded with
+        zeros): oneDNN builds and caches kernels and scratch memory per input shape, so arbitrary
+        batch sizes made memory grow with each new size met (measured: +41 MB over a 10-minute video)."""
         n = len(crops)
         out = np.zeros((n, len(EMOTIONS)), dtype=np.float32)
         if not crops:
             return out
-        padded = list(crops) + [crops[0]] * (-n % self.BATCH_BUCKET)
-        batch = _prepare(padded, self.preprocess).contiguous(memory_format=torch.channels_last)
-        out[:, self._slots] = torch.softmax(self.net(batch), dim=1).numpy()[:n]
+        batch = _prepare(crops, self.preprocess)
+        size = padded_batch(n)
+        if size > n:
+            batch = torch.cat([batch, batch.new_zeros((size - n, *batch.shape[1:]))])
+        batch = batch.contiguous(memory_format=torch.channels_last)
+        out[:, self._slots] = torch.softmax(self.net(batch), dim=1)[:n].numpy()
         return out
+
+
+def padded_batch(n: int) -> int:
+    """The batch size ``n`` crops run as: the next power of two (a small, fixed set of shapes)."""
+    return 1 << max(n - 1, 0).bit_length()
 
 
 def save_model(

@@ -22,6 +22,9 @@ class FaceDetector(Protocol):
 class EmotionClassifier(Protocol):
     name: str
     labels: tuple[str, ...]
+    #: Offline, the engine hands the classifier crops in batches of exactly this many (carried
+    #: across frames; only a stream's last batch is smaller).
+    batch_size: int
 
     def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
         """Probabilities (n, len(labels)) for n grayscale face crops of any size."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ from app.pipeline.scenes import SceneSpan, segment_scenes
 from app.pipeline.sources import FrameSource
 from app.pipeline.store import FrameStore
 from app.pipeline.track import IoUTracker
-from app.pipeline.types import Analysis, Face, FaceBox, Frame, FrameResult, Image, Scene, SourceInfo, Valence
+from app.pipeline.types import EMOTIONS, Analysis, Face, FaceBox, Frame, FrameResult, Image, Scene, SourceInfo, Valence
 
 Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
 
@@ -32,9 +33,18 @@ class StageTimes:
     extra: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True, slots=True)
+class FrameStamp:
+    """What fusion needs of a frame once its faces are cropped (the image is let go)."""
+
+    number: int
+    time_s: float | None
+    file: str | None
+
+
 @dataclass(slots=True)
 class DetectedBatch:
-    frames: tuple[Frame, ...]
+    frames: tuple[FrameStamp, ...]
     per_frame: list[tuple[list[FaceBox], list[bool]]]  # boxes and whether each is judged
     crops: list[Image]  # the judged faces' crops, in order
 
@@ -71,22 +81,57 @@ class FrameAnalyzer:
                     crops.append(crop)
             per_frame.append((boxes, judged))
         self.times.detect += time.perf_counter() - t0
-        return DetectedBatch(tuple(frames), per_frame, crops)
+        stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
+        return DetectedBatch(stamps, per_frame, crops)
 
     def classify_and_fuse(self, batch: DetectedBatch) -> list[FrameResult]:
-        """Stage 2, in frame order: classify every crop at once, then track, smooth and fuse."""
-        t1 = time.perf_counter()
-        probs = self.classifier.predict(batch.crops).astype(np.float64)
-        t2 = time.perf_counter()
+        """Stage 2 for one batch (live streams): classify its crops at once, then track, smooth, fuse."""
+        probs = self._classify(batch.crops)
+        t = time.perf_counter()
         results = []
         row = 0
-        for frame, (boxes, judged) in zip(batch.frames, batch.per_frame, strict=True):
+        for stamp, (boxes, judged) in zip(batch.frames, batch.per_frame, strict=True):
             n = sum(judged)
-            results.append(self._fuse_frame(frame, boxes, judged, probs[row : row + n]))
+            results.append(self._fuse_frame(stamp, boxes, judged, probs[row : row + n]))
             row += n
-        self.times.classify += t2 - t1
-        self.times.fuse += time.perf_counter() - t2
+        self.times.fuse += time.perf_counter() - t
         return results
+
+    def classify_stream(self, batches: Iterable[DetectedBatch]) -> Iterator[FrameResult]:
+        """Stage 2 for a recording: crops go to the classifier in batches of exactly
+        ``classifier.batch_size``, carried across frames (one shape, so memory stays flat and no
+        work is spent on padding); each frame is fused, in order, once all its crops are read."""
+        size = max(1, self.classifier.batch_size)
+        waiting: deque[tuple[FrameStamp, list[FaceBox], list[bool]]] = deque()
+        crops: list[Image] = []  # not yet classified, in order
+        read: deque[np.ndarray] = deque()  # probability rows of classified crops not yet fused
+
+        def ready() -> Iterator[FrameResult]:
+            while waiting and (n := sum(waiting[0][2])) <= len(read):
+                stamp, boxes, judged = waiting.popleft()
+                t = time.perf_counter()
+                probs = np.stack([read.popleft() for _ in range(n)]) if n else np.empty((0, len(EMOTIONS)))
+                result = self._fuse_frame(stamp, boxes, judged, probs)
+                self.times.fuse += time.perf_counter() - t
+                yield result
+
+        for batch in batches:
+            waiting.extend((stamp, *faces) for stamp, faces in zip(batch.frames, batch.per_frame, strict=True))
+            crops.extend(batch.crops)
+            while len(crops) >= size:
+                read.extend(self._classify(crops[:size]))
+                del crops[:size]
+            yield from ready()
+        if crops:
+            read.extend(self._classify(crops))
+        yield from ready()
+        assert not waiting and not read, "every frame is fused, every reading used"
+
+    def _classify(self, crops: Sequence[Image]) -> np.ndarray:
+        t = time.perf_counter()
+        probs = self.classifier.predict(crops).astype(np.float64)
+        self.times.classify += time.perf_counter() - t
+        return probs
 
     def _judgeable(self, box: FaceBox, crop: Image) -> bool:
         """Big and sharp enough for its expression to be read (always, with the paper's method)."""
@@ -95,7 +140,9 @@ class FrameAnalyzer:
             return False
         return not (cfg.min_sharpness > 0 and sharpness(crop) < cfg.min_sharpness)
 
-    def _fuse_frame(self, frame: Frame, boxes: list[FaceBox], judged: list[bool], probs: np.ndarray) -> FrameResult:
+    def _fuse_frame(
+        self, frame: FrameStamp, boxes: list[FaceBox], judged: list[bool], probs: np.ndarray
+    ) -> FrameResult:
         """Track, smooth and fuse. A face too small or blurred to judge keeps its track's last
         reading; one with no history is left out of the frame's faces (but not of its face size)."""
         cfg = self.config
@@ -158,16 +205,19 @@ def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int
         except BaseException as exc:  # surfaced in the consumer
             detected.put(exc)
 
-    worker = threading.Thread(target=produce, name="detect", daemon=True)
-    worker.start()
-    try:
+    def consume() -> Iterator[DetectedBatch]:
         while True:
             item = detected.get()
             if item is None:
                 return
             if isinstance(item, BaseException):
                 raise item
-            yield from analyzer.classify_and_fuse(item)
+            yield item
+
+    worker = threading.Thread(target=produce, name="detect", daemon=True)
+    worker.start()
+    try:
+        yield from analyzer.classify_stream(consume())
     finally:
         stop.set()
         while worker.is_alive():

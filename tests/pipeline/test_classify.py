@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from app.pipeline.classify import TorchEmotionClassifier
+from app.pipeline.classify import TorchEmotionClassifier, padded_batch
 from app.pipeline.crops import crop_face, to_input
 from app.pipeline.types import EMOTIONS, FaceBox
 
@@ -33,6 +33,18 @@ def test_batched_equals_one_by_one(classifier: TorchEmotionClassifier) -> None:
     batched = classifier.predict(crops)
     single = np.concatenate([classifier.predict([c]) for c in crops])
     np.testing.assert_allclose(batched, single, atol=1e-5)
+
+
+def test_odd_batches_are_padded_without_changing_the_answers(classifier: TorchEmotionClassifier) -> None:
+    crops = list(np.load(FIXTURE)["inputs"])
+    single = np.concatenate([classifier.predict([c]) for c in crops])
+    for n in (3, 5, 6):
+        np.testing.assert_allclose(classifier.predict(crops[:n]), single[:n], atol=1e-5)
+
+
+def test_batches_run_in_a_few_fixed_shapes() -> None:
+    assert [padded_batch(n) for n in range(1, 10)] == [1, 2, 4, 4, 8, 8, 8, 8, 16]
+    assert padded_batch(32) == 32 and padded_batch(33) == 64
 
 
 def test_empty_batch(classifier: TorchEmotionClassifier) -> None:

@@ -57,13 +57,18 @@ def test_two_groups_make_two_scenes_with_their_emotions() -> None:
     assert analysis.source.frames == 60
 
 
-def test_faces_of_several_frames_are_classified_in_one_batch() -> None:
-    frames, boxes = walk([(HAPPY, SAD)], 12)
-    classifier = BrightnessClassifier()
-    analyzer = FrameAnalyzer(PipelineConfig(batch_frames=5, **UNGATED), ScriptedDetector(boxes), classifier)
+def test_crops_are_classified_in_fixed_batches_across_frames() -> None:
+    frames, boxes = walk([(HAPPY, SAD), (SAD,)], 12)  # 24 + 12 crops
+    boxes[3] = []  # a frame with no face between frames with faces
+    classifier = BrightnessClassifier(batch_size=7)
+    analyzer = FrameAnalyzer(PipelineConfig(**UNGATED), ScriptedDetector(boxes), classifier)
     results = list(iter_results(frames, analyzer, batch=5))
-    assert [r.number for r in results] == list(range(1, 13))
-    assert classifier.batches == [10, 10, 4]
+    assert [r.number for r in results] == list(range(1, 25))
+    assert classifier.batches == [7, 7, 7, 7, 6]  # 34 crops; only the last batch is short
+    # the same answers as analysing the frames one at a time, as a live stream does
+    live = FrameAnalyzer(PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    assert results == [live.process([f])[0] for f in frames]
+    assert results[3].faces == () and len(results[4].faces) == 2 and results[14].emotion is Valence.NEGATIVE
 
 
 def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
