@@ -221,6 +221,10 @@ def _fmt_time(seconds: float | None) -> str:
     return "" if seconds is None else f"{seconds:6.1f}s"
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def print_summary(analysis: Analysis) -> None:
     s, t = analysis.source, analysis.timings
     wall = t.get("wall_s", 0.0)
@@ -229,16 +233,17 @@ def print_summary(analysis: Analysis) -> None:
     with_face = sum(1 for f in analysis.frames if f.faces)
     st = analysis.settings
     print(
-        f"{Path(s.path).name}: {s.frames} frames, {s.width}x{s.height}"
+        f"{Path(s.path).name}: {_count(s.frames, 'frame')}, {s.width}x{s.height}"
         + (f", {s.fps:.2f} fps" if s.fps else "")
         + f" - analysed in {wall:.1f} s ({fps:.0f} frames/s)"
     )
     print(
         f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
-        f"beta={st['beta']}; {faces} faces in {with_face} frames"
+        f"beta={st['beta']}; {_count(faces, 'face')} read, in {with_face} of {_count(s.frames, 'frame')}"
     )
     if s.decode_errors:
-        print(f"warning: {s.decode_errors} frames could not be decoded and were skipped")
+        were = "was" if s.decode_errors == 1 else "were"
+        print(f"warning: {_count(s.decode_errors, 'frame')} could not be decoded and {were} skipped")
     print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
     for sc in analysis.scenes:
         faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))

@@ -107,15 +107,16 @@ class VideoFileSource:
                 ok, image = cap.read()
                 self.decode_seconds += time.perf_counter() - t0
                 if ok:
+                    # failed reads followed by a good frame were bad frames; failed reads at the end
+                    # are the end (containers often announce a few frames more than they hold)
                     decoded += 1
+                    self._errors += failures
                     failures = 0
                     out.put(np.asarray(image, dtype=np.uint8))
                     continue
-                # A failed read at the end is the end; before the announced length it is a bad frame.
-                if decoded == 0 or decoded + self._errors >= self._expected - 1:
+                if decoded == 0 or decoded + self._errors + failures >= self._expected - 1:
                     break
                 failures += 1
-                self._errors += 1
                 if failures >= self.MAX_CONSECUTIVE_FAILURES:
                     break
         except BaseException as exc:  # surfaced in the consumer thread

@@ -72,3 +72,27 @@ def test_a_copy_with_another_extension_still_reads(tmp_path: Path, shared: Path)
     copy = tmp_path / "clip.bin"
     shutil.copy(VIDEOS / "single_face.mp4", copy)
     assert sum(1 for _ in open_source(copy)) == 72
+
+
+def test_a_corrupt_frame_mid_video_is_counted_and_skipped(tmp_path: Path) -> None:
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        writer.write(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    writer.release()
+    data = bytearray(path.read_bytes())
+    starts = [i for i in range(len(data) - 1) if data[i] == 0xFF and data[i + 1] == 0xD8]  # JPEG SOI
+    assert len(starts) == 30
+    data[starts[15] : starts[15] + 2000] = bytes(2000)  # frame 16 loses its JPEG header
+    path.write_bytes(bytes(data))
+    source = open_source(path)
+    assert [f.number for f in source] == list(range(1, 30))
+    assert source.decode_errors == 1
+
+
+def test_a_container_announcing_more_frames_than_it_holds_is_not_an_error(shared: Path) -> None:
+    source = open_source(VIDEOS / "no_face.mp4")  # announces 98 frames, holds 95
+    assert source.info.frames == 98
+    assert sum(1 for _ in source) == 95
+    assert source.decode_errors == 0
