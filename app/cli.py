@@ -61,6 +61,20 @@ def _add_engine_options(p: argparse.ArgumentParser) -> None:
         help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), a file or a name",
     )
     p.add_argument(
+        "--min-face",
+        type=int,
+        default=None,
+        metavar="PX",
+        help="ignore faces whose shorter side is below PX pixels (default 20)",
+    )
+    p.add_argument(
+        "--min-score",
+        type=float,
+        default=None,
+        metavar="S",
+        help="YuNet detector confidence, 0-1, a face needs (default 0.6; haar gives no score)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -185,7 +199,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _config(args: argparse.Namespace) -> PipelineConfig:
     return PipelineConfig.for_method(
-        args.method, beta=args.beta, detector=args.detector, fusion=args.fusion, model=args.model
+        args.method,
+        beta=args.beta,
+        detector=args.detector,
+        fusion=args.fusion,
+        model=args.model,
+        min_face_px=args.min_face,
+        score_threshold=args.min_score,
     )
 
 

@@ -25,10 +25,10 @@ from app.pipeline.detect import make_detector
 from app.pipeline.evaluate import evaluate
 from app.pipeline.run import analyze
 from app.pipeline.sources import open_source
-from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Analysis
+from app.pipeline.types import EMOTIONS, VALENCES, Analysis
 from app.training.data import Sample, split
 from app.training.faces import FaceCropper
-from app.training.metrics import confusion_png
+from app.training.metrics import confusion_png, score
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
 from benchmarks.synth import Person, TruthFrame, load_people, make_groups, walk_frames, write_video
 
@@ -44,7 +44,7 @@ def held_out(people: list[Person]) -> list[Person]:
     return [p for p in people if p.file in keep]
 
 
-def faces_dev(faces: Path, method: str) -> dict[str, float]:
+def faces_dev(faces: Path, method: str, out: Path = OUT) -> dict[str, float]:
     """Per face, as `groupmood evaluate-faces` does it, with the method's detector and model."""
     config = PipelineConfig.for_method(method)
     people = held_out(load_people(faces))
@@ -53,19 +53,14 @@ def faces_dev(faces: Path, method: str) -> dict[str, float]:
     crops, _ = cropper.crops(paths)
     found = sum(1 for path in paths if cropper.detector.detect(cv2.imread(str(path))))
     classifier = make_classifier(config.model)
-    probs = np.concatenate([classifier.predict(crops[i : i + 64]) for i in range(0, len(crops), 64)])
-    predicted = [EMOTIONS[i] for i in probs.argmax(1)]
-    truth = [p.label for p in people]
-    matrix = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
-    for t, p in zip(truth, predicted, strict=True):
-        matrix[EMOTIONS.index(t), EMOTIONS.index(p)] += 1
-    acc7 = float(np.trace(matrix) / matrix.sum())
-    accv = float(np.mean([VALENCE_OF[t] is VALENCE_OF[p] for t, p in zip(truth, predicted, strict=True)]))
+    size = classifier.batch_size
+    probs = np.concatenate([classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)])
+    scores = score([p.label for p in people], [EMOTIONS[i] for i in probs.argmax(1)], EMOTIONS)
+    acc7, accv = scores.accuracy, scores.valence_accuracy
     confusion_png(
-        matrix,
-        EMOTIONS,
+        scores,
         f"faces-dev held out, {method} ({config.detector} + {config.model}): {acc7:.1%} 7-class, {accv:.1%} valence",
-        OUT / f"confusion_faces_dev_{method}.png",
+        out / f"confusion_faces_dev_{method}.png",
     )
     return {"faces": len(people), "face_found": found, "acc7": acc7, "acc_valence": accv}
 
@@ -86,14 +81,20 @@ def scene_boundary_f1(analysis: Analysis, truth: list[TruthFrame], tolerance: in
     return precision, recall, f1
 
 
-def walks(faces: Path, n_videos: int, configs: dict[str, PipelineConfig]) -> dict[str, dict[str, float]]:
+def walks(
+    faces: Path,
+    n_videos: int,
+    configs: dict[str, PipelineConfig],
+    out: Path = OUT,
+    frames_per_group: int = 75,
+) -> dict[str, dict[str, float]]:
     people = held_out(load_people(faces))
     results: dict[str, dict[str, float]] = {}
     videos = []
     for v in range(n_videos):
-        path = OUT / f"walk_heldout_{v + 1}.mp4"
+        path = out / f"walk_heldout_{v + 1}.mp4"
         groups = make_groups(people, 6, np.random.default_rng(100 + v))
-        truth = write_video(walk_frames(groups, frames_per_group=75, seed=200 + v), path, 15.0)
+        truth = write_video(walk_frames(groups, frames_per_group=frames_per_group, seed=200 + v), path, 15.0)
         videos.append((path, truth))
     for name, config in configs.items():
         detector, classifier = make_detector(config), make_classifier(config.model)
@@ -142,11 +143,14 @@ def main() -> None:
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
     parser.add_argument("--videos", type=int, default=4)
     parser.add_argument("--ablation", action="store_true", help="also score each improvement on its own")
+    parser.add_argument("--frames-per-group", type=int, default=75, help="frames of each group's walk-up")
+    parser.add_argument("--out", type=Path, default=OUT, help="where videos, figures and accuracy.json go")
     args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
     report: dict[str, object] = {}
     print("faces-dev, people held out of fine-tuning, per face:")
     for method in ("default", "paper"):
-        r = faces_dev(args.faces, method)
+        r = faces_dev(args.faces, method, args.out)
         report[f"faces_dev_{method}"] = r
         print(
             f"  {method:<8} {r['faces']} faces ({r['face_found']} detected): 7-class {r['acc7']:.1%}, "
@@ -162,10 +166,11 @@ def main() -> None:
             "default, mean fusion": replace(default, fusion=Fusion.MEAN),
             "default, paper scenes": replace(default, scene_min_drop=0.0),
         }
-    print(f"robot-walk videos of held-out people ({args.videos} x 6 groups x 75 frames), per frame and per scene:")
-    report["walks"] = walks(args.faces, args.videos, configs)
-    (OUT / "accuracy.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {OUT / 'accuracy.json'} and the confusion matrices in {OUT}")
+    size = f"{args.videos} x 6 groups x {args.frames_per_group} frames"
+    print(f"robot-walk videos of held-out people ({size}), per frame and per scene:")
+    report["walks"] = walks(args.faces, args.videos, configs, args.out, args.frames_per_group)
+    (args.out / "accuracy.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / 'accuracy.json'} and the confusion matrices in {args.out}")
 
 
 if __name__ == "__main__":

@@ -22,12 +22,13 @@ DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces
 FPS = 30.0
 
 
-def make_video(minutes: float, faces: Path) -> Path:
+def make_video(minutes: float, faces: Path, out: Path = OUT) -> Path:
     import numpy as np
 
     from benchmarks.synth import load_people, make_groups, walk_frames, write_video
 
-    path = OUT / f"speed_{minutes:g}min.mp4"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"speed_{minutes:g}min.mp4"
     if path.exists():
         return path
     frames = int(minutes * 60 * FPS)
@@ -69,6 +70,7 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
                 samples.append(current_rss_mb())
 
         analysis = analyze(source, config, make_detector(config), make_classifier(config.model), progress=sample)
+        samples = samples or [current_rss_mb()]  # a clip under 100 frames
         for share in (0.1, 0.5, 1.0):
             result[f"rss_at_{share:g}_mb"] = samples[max(0, round(share * len(samples)) - 1)]
         n = analysis.source.frames
@@ -100,6 +102,7 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, nargs="+", default=[1.0])
     parser.add_argument("--method", default="default")
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
+    parser.add_argument("--out", type=Path, default=OUT, help="where the test videos are made and kept")
     parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -107,7 +110,7 @@ def main() -> None:
         return
     rows = []
     for minutes in args.minutes:
-        video = make_video(minutes, args.faces)
+        video = make_video(minutes, args.faces, args.out)
         modes = ["decode", "detect", "full"] if minutes == args.minutes[0] else ["full"]
         for mode in modes:
             r = measure(mode, video, args.method)

@@ -107,6 +107,20 @@ def test_group_photo_default_method_finds_the_group(tmp_path: Path, shared: Path
     assert len(json.loads(out.read_text())["frames"][0]["faces"]) >= 3
 
 
+def test_min_face_and_min_score_filter_the_detections(tmp_path: Path, shared: Path) -> None:
+    def faces(*extra: str) -> list[dict[str, float]]:
+        out = tmp_path / "f.json"
+        assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--json", str(out), "--quiet", *extra]) == 0
+        found: list[dict[str, float]] = json.loads(out.read_text())["frames"][0]["faces"]
+        return found
+
+    every = faces("--min-score", "0.5")
+    big = faces("--min-face", "100")
+    assert 0 < len(big) < len(every)
+    assert all(min(f["w"], f["h"]) >= 100 for f in big)
+    assert faces("--min-score", "0.99") == []
+
+
 @pytest.mark.parametrize(
     ("name", "content", "reason"),
     [

@@ -85,6 +85,10 @@ class PipelineConfig:
             raise ValueError(f"smoothing_alpha must be in (0, 1], got {self.smoothing_alpha}")
         if not 0.0 <= self.scene_min_drop < 1.0:
             raise ValueError(f"scene_min_drop must be in [0, 1), got {self.scene_min_drop}")
+        if self.min_face_px < 0:
+            raise ValueError(f"min_face_px must be 0 or more, got {self.min_face_px}")
+        if not 0.0 <= self.score_threshold <= 1.0:
+            raise ValueError(f"score_threshold must be in [0, 1], got {self.score_threshold}")
         if self.polar_weight <= 0:
             raise ValueError(f"polar_weight must be positive, got {self.polar_weight}")
         object.__setattr__(self, "method", Method(self.method))

@@ -1,0 +1,48 @@
+"""The benchmark scripts stay runnable: each runs on a tiny input and reports what it promises.
+
+Their figures (speed, memory, accuracy) are measured by running them in full; here they are
+only run small, and nothing is asserted about how fast or how accurate.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import FACES, ROOT
+
+
+def run(*args: str) -> str:
+    proc = subprocess.run(
+        [sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=600, check=False
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+@pytest.mark.slow
+def test_speed_benchmark_reports_stages_and_memory(tmp_path: Path, shared: Path) -> None:
+    out = run("benchmarks.speed", "--minutes", "0.05", "0.1", "--faces", str(FACES), "--out", str(tmp_path))
+    assert (tmp_path / "speed_0.05min.mp4").is_file() and (tmp_path / "speed_0.1min.mp4").is_file()
+    for line in ("0.05 min  decode", "0.05 min  detect", "0.05 min  full", "0.1 min  full"):
+        assert line in out
+    assert "per frame: decode" in out and "RSS while running" in out
+    assert "full / (decode + detect) =" in out and "peak RSS by length: 0.05 min" in out
+
+
+@pytest.mark.slow
+def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> None:
+    small = ("--videos", "1", "--frames-per-group", "12")
+    out = run("benchmarks.accuracy", *small, "--faces", str(FACES), "--out", str(tmp_path))
+    report = json.loads((tmp_path / "accuracy.json").read_text())
+    for method in ("default", "paper"):
+        faces = report[f"faces_dev_{method}"]
+        assert faces["faces"] > 100 and 0.0 <= faces["acc7"] <= faces["acc_valence"] <= 1.0
+        assert (tmp_path / f"confusion_faces_dev_{method}.png").stat().st_size > 10_000
+        walk = report["walks"][method]
+        assert walk["true_groups"] == 6 and walk["scenes_found"] >= 1 and 0.0 <= walk["frame_acc"] <= 1.0
+    assert "per-frame" in out
