@@ -16,7 +16,6 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from app.pipeline.classify import make_classifier
@@ -51,7 +50,7 @@ def faces_dev(faces: Path, method: str, out: Path = OUT) -> dict[str, float]:
     paths = [faces / "images" / p.file for p in people]
     cropper = FaceCropper(config)
     crops, _ = cropper.crops(paths)
-    found = sum(1 for path in paths if cropper.detector.detect(cv2.imread(str(path))))
+    found = cropper.found
     classifier = make_classifier(config.model)
     size = classifier.batch_size
     probs = np.concatenate([classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)])

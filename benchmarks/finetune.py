@@ -66,7 +66,7 @@ def main() -> None:
                 f"valence {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}"
             )
     print(f"training: {report.epochs_run} epochs (best {report.best_epoch}) in {seconds:.0f} s, peak RSS {rss:.0f} MB")
-    (OUT / "finetune.json").write_text(
+    (args.out.parent / "finetune.json").write_text(
         json.dumps(
             {"seconds": seconds, "peak_rss_mb": rss, "results": results, "full": args.full, "epochs": args.epochs},
             indent=2,

@@ -186,12 +186,14 @@ def seed_long_recording(data: Path, frames: int) -> int:
     return rid
 
 
-def rest_latency(url: str, rid: int, repeat: int) -> dict[str, dict[str, float]]:
+def rest_latency(url: str, rid: int, repeat: int, frames: int) -> dict[str, dict[str, float]]:
+    mid = frames // 2
+    every = f"all frames ({frames:,})"
     paths = {
         "recording": f"/api/v1/recordings/{rid}",
-        "frames window (1,000)": f"/api/v1/recordings/{rid}/frames?start=27000&end=27999",
+        "frames window (1,000)": f"/api/v1/recordings/{rid}/frames?start={mid}&end={mid + 999}",
         "scenes": f"/api/v1/recordings/{rid}/scenes",
-        "all frames (54,000)": f"/api/v1/recordings/{rid}/frames",
+        every: f"/api/v1/recordings/{rid}/frames",
         "export.csv": f"/api/v1/recordings/{rid}/export.csv",
         "export.json": f"/api/v1/recordings/{rid}/export.json",
         "list recordings": "/api/v1/recordings",
@@ -199,7 +201,7 @@ def rest_latency(url: str, rid: int, repeat: int) -> dict[str, dict[str, float]]
     out = {}
     for name, path in paths.items():
         times, size = [], 0
-        for _ in range(repeat if "54,000" not in name and "export" not in name else max(3, repeat // 5)):
+        for _ in range(repeat if name != every and "export" not in name else max(3, repeat // 5)):
             t0 = time.perf_counter()
             with urllib.request.urlopen(url + path, timeout=120) as r:
                 size = len(r.read())
@@ -235,7 +237,7 @@ def main() -> None:
             t0 = time.perf_counter()
             rid = seed_long_recording(data, args.frames)
             print(f"seeded a {args.frames}-frame recording in {time.perf_counter() - t0:.1f} s", flush=True)
-            for name, r in rest_latency(url, rid, args.repeat).items():
+            for name, r in rest_latency(url, rid, args.repeat, args.frames).items():
                 print(
                     f"  GET {name:<22} p50 {r['p50_ms']:8.1f} ms  p95 {r['p95_ms']:8.1f} ms  {r['bytes'] / 1e6:7.2f} MB"
                 )

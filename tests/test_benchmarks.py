@@ -7,6 +7,7 @@ only run small, and nothing is asserted about how fast or how accurate.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -46,3 +47,21 @@ def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> N
         walk = report["walks"][method]
         assert walk["true_groups"] == 6 and walk["scenes_found"] >= 1 and 0.0 <= walk["frame_acc"] <= 1.0
     assert "per-frame" in out
+
+
+@pytest.mark.slow
+def test_finetune_benchmark_trains_and_scores_both_models(tmp_path: Path, shared: Path) -> None:
+    out = run("benchmarks.finetune", "--epochs", "1", "--faces", str(FACES), "--out", str(tmp_path / "ft.pt"))
+    report = json.loads((tmp_path / "finetune.json").read_text())
+    assert set(report["results"]) == {"minixception", str(tmp_path / "ft.pt")}
+    assert report["epochs"] == 1 and report["peak_rss_mb"] > 0
+    assert "training: 1 epochs" in out
+
+
+@pytest.mark.slow
+def test_service_benchmark_streams_and_reads(shared: Path) -> None:
+    out = run("benchmarks.service", "--seconds", "2", "--frames", "1500", "--repeat", "2")
+    answered = re.search(r"(\d+)/(\d+) answered", out)
+    assert answered and int(answered[2]) == 30 and int(answered[1]) > 0  # 2 s at 15 fps sent
+    for name in ("frames window (1,000)", "all frames (1,500)", "export.csv", "export.json"):
+        assert f"GET {name}" in out

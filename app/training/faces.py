@@ -20,11 +20,13 @@ class FaceCropper:
     def __init__(self, config: PipelineConfig | None = None) -> None:
         self.config = config or PipelineConfig()
         self.detector = make_detector(replace(self.config, min_face_px=0))
+        self.found = 0  # photos in which the detector found a face
 
     def crop(self, image: Image) -> Image:
         boxes = self.detector.detect(image)
         if not boxes:
             return image
+        self.found += 1
         return crop_face(image, max(boxes, key=lambda b: b.area), self.config.crop_margin)
 
     def crops(self, paths: Sequence[Path]) -> tuple[list[Image], list[str]]:
