@@ -57,19 +57,31 @@ def run_worker(settings: Settings) -> None:
     reap(ctx, at_start=True)
     start_reaper(ctx)
     consumer = start_consumer(ctx)
-    stopping = threading.Event()
 
-    def on_term(signum: int, frame: object) -> None:
-        # ask the running job to re-queue itself now, then let Huey stop gracefully
+    def on_signal(signum: int, frame: object) -> None:
+        # Python runs this in the main thread between any two bytecodes, even inside an Event
+        # method or inside itself, so it must take no lock: an Event.set() here deadlocked a
+        # worker that got SIGTERM twice (its own handler waited on the lock it held). It only
+        # flags Huey's loop (which polls every 0.1 s); watch_stop() sets ctx.stop from a thread.
+        # A repeated SIGTERM or SIGINT asks for the same graceful stop.
+        consumer._handle_signal(signal.SIGTERM, frame)
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, on_signal)
+
+    def watch_stop() -> None:
+        """Ask the running job to re-queue itself as soon as a stop signal came."""
+        while consumer._signum is None:
+            if ctx.stop.wait(0.1):
+                return
         ctx.stop.set()
-        stopping.set()
-        consumer._handle_signal(signal.SIGTERM, frame)  # graceful for SIGINT too
 
-    log.info("worker %s ready: data %s", ctx.worker_id, settings.data_dir)
     consumer._set_signal_handlers = lambda: (
-        signal.signal(signal.SIGTERM, on_term),  # type: ignore[method-assign]
-        signal.signal(signal.SIGINT, on_term),
+        signal.signal(signal.SIGTERM, on_signal),
+        signal.signal(signal.SIGINT, on_signal),
     )
+    consumer._set_signal_handlers()
+    threading.Thread(target=watch_stop, name="stop-watch", daemon=True).start()
+    log.info("worker %s ready: data %s", ctx.worker_id, settings.data_dir)
     try:
         consumer.run()
     finally:
@@ -77,3 +89,4 @@ def run_worker(settings: Settings) -> None:
         live.close()
         ctx.writer.close()
         log.info("worker %s stopped", ctx.worker_id)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a late repeat must not kill the exiting process

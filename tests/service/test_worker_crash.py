@@ -65,3 +65,19 @@ def test_sigterm_mid_job_requeues_cleanly(client: TestClient, data_dir: Path, sh
         second.stop()
     assert done["status"] == "done" and done["job"]["attempt"] == 2
     assert _frame_rows(data_dir, rid) == (472, 472)
+
+
+def test_a_burst_of_sigterms_mid_job_still_stops_cleanly(client: TestClient, data_dir: Path, shared: Path) -> None:
+    """`serve` stopping sends SIGTERM and its death sends another (PR_SET_PDEATHSIG): a worker once
+    deadlocked in its own signal handler on the second, and outlived `serve`."""
+    worker = WorkerProcess(data_dir).start()
+    rid = upload(client, VIDEOS / "WolfgangLanger_Pexels.mp4")["id"]
+    _wait_running_with_frames(client, rid, data_dir)
+    assert worker.proc is not None
+    for _ in range(5):
+        worker.proc.send_signal(signal.SIGTERM)
+        time.sleep(0.002)
+    assert worker.proc.wait(30) == 0  # a clean exit, not killed by a repeated signal
+    assert "stopped" in worker.log.read_text()
+    body = client.get(f"/api/v1/recordings/{rid}").json()
+    assert body["status"] == "queued" and body["job"]["status"] == "queued"
