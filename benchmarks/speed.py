@@ -2,6 +2,7 @@
 
     python -m benchmarks.speed                 # 1-minute video: decode / detect / full, per stage
     python -m benchmarks.speed --minutes 1 10  # also checks peak RSS stays flat with video length
+    python -m benchmarks.speed --live 4        # also frame by frame (the live path), 4 passes
 
 Each measurement runs in a fresh process, so peak RSS is that of one analysis. The test video
 is made from the faces-dev photos (../shared, or --faces) and cached under benchmarks/out/.
@@ -46,7 +47,7 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
     from app.pipeline.classify import make_classifier
     from app.pipeline.config import PipelineConfig
     from app.pipeline.detect import make_detector
-    from app.pipeline.run import analyze
+    from app.pipeline.run import FrameAnalyzer, analyze
     from app.pipeline.sources import open_source
 
     config = PipelineConfig.for_method(method)
@@ -62,6 +63,14 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
             faces += len(detector.detect(frame.image))
             n += 1
         result["faces_per_frame"] = faces / n
+    elif mode.startswith("live"):  # frame by frame, as a live stream is analysed, the video `passes` times
+        analyzer = FrameAnalyzer(config, make_detector(config), make_classifier(config.model))
+        n = 0
+        for k in range(int(mode.removeprefix("live"))):
+            for frame in open_source(video) if k else source:
+                analyzer.process([frame])
+                n += 1
+            result[f"peak_after_{k + 1}"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     else:
         samples: list[float] = []  # current RSS every 100 frames: flat in steady state, not only at the peak
 
@@ -103,6 +112,9 @@ def main() -> None:
     parser.add_argument("--method", default="default")
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
     parser.add_argument("--out", type=Path, default=OUT, help="where the test videos are made and kept")
+    parser.add_argument(
+        "--live", type=int, default=0, metavar="N", help="also run the first video N times frame by frame (live path)"
+    )
     parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -133,6 +145,13 @@ def main() -> None:
                     "         RSS while running: "
                     + ", ".join(f"{share}% {r[f'rss_at_{share / 100:g}_mb']:.0f} MB" for share in (10, 50, 100))
                 )
+    if args.live:
+        r = measure(f"live{args.live}", make_video(args.minutes[0], args.faces, args.out), args.method)
+        peaks = ", ".join(f"{r[f'peak_after_{k}']:.0f}" for k in range(1, args.live + 1))
+        print(
+            f"{args.minutes[0]:g} min  live x{args.live} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
+            f"peak RSS after each pass: {peaks} MB"
+        )
     by = {(m, mode): r for m, mode, r in rows}
     first = args.minutes[0]
     ratio = by[(first, "full")]["fps"] / by[(first, "detect")]["fps"]

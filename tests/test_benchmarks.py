@@ -27,11 +27,14 @@ def run(*args: str) -> str:
 
 @pytest.mark.slow
 def test_speed_benchmark_reports_stages_and_memory(tmp_path: Path, shared: Path) -> None:
-    out = run("benchmarks.speed", "--minutes", "0.05", "0.1", "--faces", str(FACES), "--out", str(tmp_path))
+    out = run(
+        "benchmarks.speed", "--minutes", "0.05", "0.1", "--live", "2", "--faces", str(FACES), "--out", str(tmp_path)
+    )
     assert (tmp_path / "speed_0.05min.mp4").is_file() and (tmp_path / "speed_0.1min.mp4").is_file()
     for line in ("0.05 min  decode", "0.05 min  detect", "0.05 min  full", "0.1 min  full"):
         assert line in out
     assert "per frame: decode" in out and "RSS while running" in out
+    assert "live x2" in out and "peak RSS after each pass" in out
     assert "full / (decode + detect) =" in out and "peak RSS by length: 0.05 min" in out
 
 
@@ -65,3 +68,9 @@ def test_service_benchmark_streams_and_reads(shared: Path) -> None:
     assert answered and int(answered[2]) == 30 and int(answered[1]) > 0  # 2 s at 15 fps sent
     for name in ("frames window (1,000)", "all frames (1,500)", "export.csv", "export.json"):
         assert f"GET {name}" in out
+
+
+def test_classifier_benchmark_reports_each_batch_size(shared: Path) -> None:
+    out = run("benchmarks.classifier", "--sizes", "1", "4", "--seconds", "0.2", "--faces", str(FACES))
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
+    assert [r[0] for r in rows] == ["1", "4"] and all(float(r[1]) > 0 for r in rows)

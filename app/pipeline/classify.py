@@ -218,10 +218,10 @@ class TorchEmotionClassifier:
     """
 
     labels = EMOTIONS  # predict() always answers in the engine's 7-label order
-    #: Crops per batch offline, by network. A batch's activations are freed after it, so they are
-    #: a transient on top of the steady memory: ~1 MB per mini-Xception crop (measured: 32 crops
-    #: raise peak RSS ~35 MB over the steady level, 16 crops ~16 MB) while 16 crops cost 1.3 ms a
-    #: crop against 1.2 ms at 32 and 1.9 ms at 8. VGG-16 at 224x224 takes tens of MB a crop.
+    #: Crops per batch offline, by network. A batch's activations are a transient on top of the
+    #: steady memory, ~1 MB a mini-Xception crop; `python -m benchmarks.classifier` measured
+    #: 1.44 ms a crop and +16 MB at 16, 1.44 ms and +32 MB at 32, 1.97 ms and +5 MB at 8.
+    #: VGG-16 at 224x224 takes tens of MB a crop.
     BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8}
 
     def __init__(
