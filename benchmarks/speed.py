@@ -3,6 +3,7 @@
     python -m benchmarks.speed                 # 1-minute video: decode / detect / full, per stage
     python -m benchmarks.speed --minutes 1 10  # also checks peak RSS stays flat with video length
     python -m benchmarks.speed --live 4        # also frame by frame (the live path), 4 passes
+    python -m benchmarks.speed --repeat 3      # detect and full 3 times, alternating: speed drifts
 
 Each measurement runs in a fresh process, so peak RSS is that of one analysis. The test video
 is made from the faces-dev photos (../shared, or --faces) and cached under benchmarks/out/.
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -49,6 +51,7 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
     from app.pipeline.detect import make_detector
     from app.pipeline.run import FrameAnalyzer, analyze
     from app.pipeline.sources import open_source
+    from app.pipeline.types import Frame
 
     config = PipelineConfig.for_method(method)
     source = open_source(video)
@@ -68,8 +71,8 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
         n = 0
         for k in range(int(mode.removeprefix("live"))):
             for frame in open_source(video) if k else source:
-                analyzer.process([frame])
-                n += 1
+                n += 1  # numbers go on across passes, as in one long live session
+                analyzer.process([Frame(n, frame.image, frame.time_s)])
             result[f"peak_after_{k + 1}"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     else:
         samples: list[float] = []  # current RSS every 100 frames: flat in steady state, not only at the peak
@@ -115,6 +118,13 @@ def main() -> None:
     parser.add_argument(
         "--live", type=int, default=0, metavar="N", help="also run the first video N times frame by frame (live path)"
     )
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run detect and full N times, alternating, on the first video; the ratio is the median of pairs",
+    )
     parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -123,7 +133,7 @@ def main() -> None:
     rows = []
     for minutes in args.minutes:
         video = make_video(minutes, args.faces, args.out)
-        modes = ["decode", "detect", "full"] if minutes == args.minutes[0] else ["full"]
+        modes = ["decode", *["detect", "full"] * max(1, args.repeat)] if minutes == args.minutes[0] else ["full"]
         for mode in modes:
             r = measure(mode, video, args.method)
             rows.append((minutes, mode, r))
@@ -152,10 +162,20 @@ def main() -> None:
             f"{args.minutes[0]:g} min  live x{args.live} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
             f"peak RSS after each pass: {peaks} MB"
         )
-    by = {(m, mode): r for m, mode, r in rows}
+    by = {(m, mode): r for m, mode, r in rows}  # the last run of each
     first = args.minutes[0]
-    ratio = by[(first, "full")]["fps"] / by[(first, "detect")]["fps"]
-    print(f"full / (decode + detect) = {ratio:.2f}")
+    detect = [r["fps"] for m, mode, r in rows if m == first and mode == "detect"]
+    full = [r["fps"] for m, mode, r in rows if m == first and mode == "full"]
+    ratios = [f / d for d, f in zip(detect, full, strict=True)]  # each full run against the detect run just before
+    print(
+        f"full / (decode + detect) = {statistics.median(ratios):.2f}"
+        + (
+            f" (median of {len(ratios)} pairs: {', '.join(f'{x:.2f}' for x in ratios)}; "
+            f"full {statistics.median(full):.1f}, detect {statistics.median(detect):.1f} frames/s)"
+            if len(ratios) > 1
+            else ""
+        )
+    )
     if len(args.minutes) > 1:
         rss = [by[(m, "full")]["peak_rss_mb"] for m in args.minutes]
         print(
