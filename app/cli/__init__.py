@@ -1,0 +1,61 @@
+"""The ``groupmood`` command: a module per command, each with ``register(sub)`` and a ``run``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from app.cli import analyze, dataset, evaluate, faces, serve, train
+from app.cli.common import EXIT_USAGE
+from app.cli.faces import evaluate_model_on_faces
+
+__all__ = ["build_parser", "evaluate_model_on_faces", "main"]
+
+DESCRIPTION = """\
+groupmood tells how the groups a social robot met felt, and when.
+
+It detects the faces in every frame of a recording, classifies each face's emotion,
+fuses the faces of a frame into the group's valence (positive, neutral, negative), and
+splits the recording into scenes - the groups the robot walked up to - from the size
+of the biggest face in each block of --beta frames (Quiroz et al., 2022).
+"""
+
+#: in the order ``groupmood --help`` lists them
+COMMANDS = (analyze, evaluate, serve, dataset, train, faces)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="groupmood", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        command.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from app.pipeline.evaluate import LabelsError
+    from app.pipeline.models import ModelError
+    from app.pipeline.sources import SourceError
+    from app.training.data import DatasetError
+
+    args = build_parser().parse_args(argv)
+    try:
+        code: int = args.run(args)
+        return code
+    except (SourceError, LabelsError, ModelError, DatasetError) as exc:
+        print(f"groupmood: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:  # invalid settings, e.g. --beta 0
+        print(f"groupmood: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("groupmood: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # `groupmood analyze ... | head`: the reader left, not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

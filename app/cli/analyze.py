@@ -1,0 +1,67 @@
+"""``groupmood analyze``: one recording, its summary, and the files it can write."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from app.cli.common import add_engine_options, engine_config, print_summary, run_analysis
+
+ANALYZE_EPILOG = """\
+methods:
+  default  YuNet faces, IoU face tracks, temporal smoothing of each track, a quality gate,
+           the mini-Xception fine-tuned on faces-dev, scenes cut on a 25% face-size drop
+  paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
+           fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
+
+fusion (how the faces of one frame become the group's emotion):
+  predominant  the most frequent face valence; positive/negative weigh 1.5x neutral
+  area         face valences weighted by face area (near people count more)
+  mean         mean of the faces' probability vectors, then the strongest valence
+
+examples:
+  groupmood analyze visit.mp4
+  groupmood analyze visit.mp4 --json visit.json --keyframes visit-keyframes/
+  groupmood analyze frames/ --method paper --beta 15 --csv frames.csv
+"""
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    a = sub.add_parser(
+        "analyze",
+        help="analyse a video, an image folder or an image",
+        description="Analyse a recording: faces, emotions, scenes.",
+        epilog=ANALYZE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    a.add_argument("input", type=Path, help="video file (mp4, avi, mkv, mov...), folder of images, or an image")
+    add_engine_options(a)
+    a.add_argument("--json", type=Path, metavar="OUT.json", help="write the full analysis (groupmood.analysis/1)")
+    a.add_argument("--csv", type=Path, metavar="OUT.csv", help="write one row per frame")
+    a.add_argument("--keyframes", type=Path, metavar="DIR", help="write an annotated key frame per scene")
+    a.add_argument("--annotate", type=Path, metavar="OUT.mp4", help="write the video with boxes and emotions")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from app.pipeline.export import write_csv, write_json
+    from app.pipeline.render import render
+    from app.pipeline.sources import open_source
+
+    config = engine_config(args)
+    analysis = run_analysis(args.input, config, quiet=args.quiet)
+    print_summary(analysis)
+    if args.json:
+        write_json(analysis, args.json)
+        print(f"wrote {args.json}")
+    if args.csv:
+        write_csv(analysis, args.csv)
+        print(f"wrote {args.csv}")
+    if args.keyframes or args.annotate:
+        written = render(open_source(args.input), analysis, keyframes_dir=args.keyframes, video_path=args.annotate)
+        if args.keyframes:
+            print(f"wrote {sum(1 for p in written if p.suffix == '.jpg')} key frames to {args.keyframes}")
+        if args.annotate:
+            print(f"wrote {args.annotate}")
+    return 0

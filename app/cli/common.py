@@ -1,0 +1,148 @@
+"""What the commands share: engine options, running an analysis with a progress bar, the summary."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from app.pipeline.config import DetectorName, Fusion, Method, PipelineConfig
+from app.pipeline.types import Analysis
+
+EXIT_USAGE = 2
+
+
+def add_engine_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--beta", type=int, default=None, help="frames per block for scene detection (default 10)")
+    p.add_argument(
+        "--detector",
+        choices=[d.value for d in DetectorName],
+        default=None,
+        help="face detector (default: yunet; haar with --method paper)",
+    )
+    p.add_argument(
+        "--fusion",
+        choices=[f.value for f in Fusion],
+        default=None,
+        help="how faces of a frame are fused (default predominant)",
+    )
+    p.add_argument(
+        "--model",
+        default=None,
+        help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), a file or a name",
+    )
+    p.add_argument(
+        "--min-face",
+        type=int,
+        default=None,
+        metavar="PX",
+        help="ignore faces whose shorter side is below PX pixels (default 20)",
+    )
+    p.add_argument(
+        "--min-score",
+        type=float,
+        default=None,
+        metavar="S",
+        help="YuNet detector confidence, 0-1, a face needs (default 0.6; haar gives no score)",
+    )
+    p.add_argument(
+        "--method",
+        choices=[m.value for m in Method],
+        default="default",
+        help="default (better) or paper (reproduces Quiroz et al. 2022)",
+    )
+
+
+def engine_config(args: argparse.Namespace) -> PipelineConfig:
+    return PipelineConfig.for_method(
+        args.method,
+        beta=args.beta,
+        detector=args.detector,
+        fusion=args.fusion,
+        model=args.model,
+        min_face_px=args.min_face,
+        score_threshold=args.min_score,
+    )
+
+
+def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis:
+    from tqdm import tqdm
+
+    from app.pipeline.classify import make_classifier
+    from app.pipeline.detect import make_detector
+    from app.pipeline.run import analyze
+    from app.pipeline.sources import open_source
+
+    source = open_source(path)
+    detector, classifier = make_detector(config), make_classifier(config.model)
+    bar = tqdm(
+        total=source.info.frames or None,
+        unit="frame",
+        desc=path.name,
+        disable=quiet or None,
+        file=sys.stderr,
+        leave=False,
+    )
+
+    def progress(done: int, _total: int | None) -> None:
+        bar.update(done - bar.n)
+
+    try:
+        return analyze(source, config, detector, classifier, progress=progress)
+    finally:
+        bar.close()
+
+
+def _fmt_time(seconds: float | None) -> str:
+    return "" if seconds is None else f"{seconds:6.1f}s"
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def print_summary(analysis: Analysis) -> None:
+    s, t = analysis.source, analysis.timings
+    wall = t.get("wall_s", 0.0)
+    fps = s.frames / wall if wall else 0.0
+    faces = sum(len(f.faces) for f in analysis.frames)
+    with_face = sum(1 for f in analysis.frames if f.faces)
+    st = analysis.settings
+    print(
+        f"{Path(s.path).name}: {_count(s.frames, 'frame')}, {s.width}x{s.height}"
+        + (f", {s.fps:.2f} fps" if s.fps else "")
+        + f" - analysed in {wall:.1f} s ({fps:.0f} frames/s)"
+    )
+    print(
+        f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
+        f"beta={st['beta']}; {_count(faces, 'face')} read, in {with_face} of {_count(s.frames, 'frame')}"
+    )
+    if s.decode_errors:
+        were = "was" if s.decode_errors == 1 else "were"
+        print(f"warning: {_count(s.decode_errors, 'frame')} could not be decoded and {were} skipped")
+    print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
+    for sc in analysis.scenes:
+        faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))
+        per = faces_in / sc.frame_count
+        first, last = analysis.frames[sc.start_frame - 1], analysis.frames[sc.end_frame - 1]
+        print(
+            f"{sc.number:>5}  {sc.start_frame:>5}-{sc.end_frame:<5}  {_fmt_time(first.time_s):>7}  "
+            f"{_fmt_time(last.time_s):>7}  {per:>11.1f}  {sc.emotion or 'no face'}"
+        )
+    print(f"video emotion: {analysis.emotion or 'no face'}")
+
+
+def service_settings(args: argparse.Namespace) -> Any:
+    from app.settings import Settings
+
+    overrides = {
+        k: v
+        for k, v in {
+            "data_dir": args.data,
+            "host": getattr(args, "host", None),
+            "port": getattr(args, "port", None),
+        }.items()
+        if v is not None
+    }
+    return Settings(**overrides)
