@@ -68,6 +68,9 @@ class Face:
     box: FaceBox
     probs: tuple[float, ...]
     track: int | None = None
+    #: How far this reading can be trusted, 0-1 (face size, sharpness, detector score, the
+    #: classifier's confidence); None where the method computes none (the paper's).
+    reliability: float | None = None
 
     @property
     def label(self) -> str:
@@ -103,6 +106,8 @@ class FrameResult:
     valence_probs: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: Area of the biggest detected face, judged or not (scenes are cut on it); None: from ``faces``.
     detected_area: float | None = None
+    #: How sure the fused frame emotion is, 0-1; None where the method computes none.
+    confidence: float | None = None
 
     @property
     def biggest_face_area(self) -> float:
