@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
@@ -17,11 +16,11 @@ from app.api.live_hub import LiveHub
 from app.api.routes import health, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
+from app.resources import static_dir
 from app.settings import Settings
 from app.worker.queue import Queue, make_queue
 
 log = logging.getLogger("groupmood.web")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def create_app(
@@ -48,9 +47,7 @@ def create_app(
     app.include_router(health.router, prefix="/api/v1", dependencies=api)
     app.include_router(stream.router, prefix="/api/v1")  # checks its token itself (query parameter)
     _install_error_handlers(app)
-    static = ROOT / "static"
-    if static.is_dir():
-        app.mount("/static", StaticFiles(directory=static), name="static")
+    app.mount("/static", StaticFiles(directory=static_dir()), name="static")
     try:
         from app.web.views import router as pages
 

@@ -25,10 +25,23 @@ of the biggest face in each block of --beta frames (Quiroz et al., 2022).
 COMMANDS = (analyze, evaluate, serve, dataset, train, faces)
 
 
+def installed_version() -> str:
+    """The installed distribution's version (its metadata); in a bare source checkout, ``app.__version__``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("groupmood")
+    except PackageNotFoundError:
+        from app import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="groupmood", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--version", action="version", version=f"groupmood {installed_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS:
         command.register(sub)

@@ -1,10 +1,12 @@
-"""Where the files shipped with the package live."""
+"""Where the files shipped with the package live (``app/assets``, found through ``importlib.resources``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
+from app.resources import assets_dir
+
+ASSETS = assets_dir()
 YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 #: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
