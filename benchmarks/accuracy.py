@@ -29,10 +29,11 @@ from app.training.data import Sample, split
 from app.training.faces import FaceCropper
 from app.training.metrics import confusion_png, score
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
+from benchmarks.shared import faces_dev
 from benchmarks.synth import Person, TruthFrame, load_people, make_groups, walk_frames, write_video
 
 OUT = Path(__file__).resolve().parent / "out"
-DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+DEFAULT_FACES = faces_dev()
 
 
 def held_out(people: list[Person]) -> list[Person]:

@@ -14,7 +14,9 @@ import argparse
 import time
 from pathlib import Path
 
-DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+from benchmarks.shared import faces_dev
+
+DEFAULT_FACES = faces_dev()
 
 
 def _status_mb(key: str) -> float:

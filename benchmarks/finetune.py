@@ -19,10 +19,11 @@ from pathlib import Path
 
 from app.training.data import import_labels, read_folder, split
 from app.training.train import TrainConfig, train
+from benchmarks.shared import faces_dev
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
-FACES = ROOT.parent / "shared" / "data" / "faces-dev"
+FACES = faces_dev()
 HELD_OUT = 0.30
 SPLIT_SEED = 2022  # the held-out people; the accuracy benchmark uses the same split
 

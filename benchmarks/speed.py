@@ -20,8 +20,10 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks.shared import faces_dev
+
 OUT = Path(__file__).resolve().parent / "out"
-DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+DEFAULT_FACES = faces_dev()
 FPS = 30.0
 
 

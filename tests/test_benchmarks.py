@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import FACES, ROOT
+from tests.conftest import FACES, FACES_DEV, ROOT
 
 
 def run(*args: str) -> str:
@@ -28,7 +28,7 @@ def run(*args: str) -> str:
 @pytest.mark.slow
 def test_speed_benchmark_reports_stages_and_memory(tmp_path: Path, shared: Path) -> None:
     out = run(
-        "benchmarks.speed", "--minutes", "0.05", "0.1", "--live", "2", "--faces", str(FACES), "--out", str(tmp_path)
+        "benchmarks.speed", "--minutes", "0.05", "0.1", "--live", "2", "--faces", str(FACES_DEV), "--out", str(tmp_path)
     )
     assert (tmp_path / "speed_0.05min.mp4").is_file() and (tmp_path / "speed_0.1min.mp4").is_file()
     for line in ("0.05 min  decode", "0.05 min  detect", "0.05 min  full", "0.1 min  full"):
@@ -41,7 +41,7 @@ def test_speed_benchmark_reports_stages_and_memory(tmp_path: Path, shared: Path)
 @pytest.mark.slow
 def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> None:
     small = ("--videos", "1", "--frames-per-group", "12")
-    out = run("benchmarks.accuracy", *small, "--faces", str(FACES), "--out", str(tmp_path))
+    out = run("benchmarks.accuracy", *small, "--faces", str(FACES_DEV), "--out", str(tmp_path))
     report = json.loads((tmp_path / "accuracy.json").read_text())
     for method in ("default", "paper"):
         faces = report[f"faces_dev_{method}"]
@@ -54,7 +54,7 @@ def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> N
 
 @pytest.mark.slow
 def test_finetune_benchmark_trains_and_scores_both_models(tmp_path: Path, shared: Path) -> None:
-    out = run("benchmarks.finetune", "--epochs", "1", "--faces", str(FACES), "--out", str(tmp_path / "ft.pt"))
+    out = run("benchmarks.finetune", "--epochs", "1", "--faces", str(FACES_DEV), "--out", str(tmp_path / "ft.pt"))
     report = json.loads((tmp_path / "finetune.json").read_text())
     assert set(report["results"]) == {"minixception", str(tmp_path / "ft.pt")}
     assert report["epochs"] == 1 and report["peak_rss_mb"] > 0
@@ -70,7 +70,7 @@ def test_service_benchmark_streams_and_reads(shared: Path) -> None:
         assert f"GET {name}" in out
 
 
-def test_classifier_benchmark_reports_each_batch_size(shared: Path) -> None:
+def test_classifier_benchmark_reports_each_batch_size() -> None:  # the shipped faces are enough for it
     out = run("benchmarks.classifier", "--sizes", "1", "4", "--seconds", "0.2", "--faces", str(FACES))
     rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
     assert [r[0] for r in rows] == ["1", "4"] and all(float(r[1]) > 0 for r in rows)

@@ -1,4 +1,4 @@
-"""The groupmood command on the real shared videos, and on bad input."""
+"""The groupmood command on real short videos (tests/data), and on bad input."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
             assert face["label"] == max(face["probs"], key=face["probs"].get)
 
 
-def test_analyze_one_face_video_writes_every_output(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_analyze_one_face_video_writes_every_output(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "a.json"
     code = main(
         [
@@ -75,7 +75,7 @@ def test_analyze_one_face_video_writes_every_output(tmp_path: Path, shared: Path
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 72
 
 
-def test_face_then_no_face(tmp_path: Path, shared: Path) -> None:
+def test_face_then_no_face(tmp_path: Path) -> None:
     out = tmp_path / "b.json"
     assert main(["analyze", str(VIDEOS / "face_noface.mov"), "--json", str(out), "--quiet"]) == 0
     doc = json.loads(out.read_text())
@@ -84,14 +84,14 @@ def test_face_then_no_face(tmp_path: Path, shared: Path) -> None:
     assert emotions[0] is not None and emotions[-1] is None  # a face first, none at the end
 
 
-def test_no_face_video_has_no_emotion(tmp_path: Path, shared: Path) -> None:
+def test_no_face_video_has_no_emotion(tmp_path: Path) -> None:
     out = tmp_path / "c.json"
     assert main(["analyze", str(VIDEOS / "no_face.mp4"), "--json", str(out), "--quiet"]) == 0
     doc = json.loads(out.read_text())
     assert doc["video"]["emotion"] is None and len(doc["scenes"]) == 1
 
 
-def test_paper_method_uses_haar_and_no_tracks(tmp_path: Path, shared: Path) -> None:
+def test_paper_method_uses_haar_and_no_tracks(tmp_path: Path) -> None:
     out = tmp_path / "d.json"
     assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--method", "paper", "--json", str(out), "--quiet"]) == 0
     doc = json.loads(out.read_text())
@@ -101,13 +101,13 @@ def test_paper_method_uses_haar_and_no_tracks(tmp_path: Path, shared: Path) -> N
     assert all(face["track"] is None for face in doc["frames"][0]["faces"])
 
 
-def test_group_photo_default_method_finds_the_group(tmp_path: Path, shared: Path) -> None:
+def test_group_photo_default_method_finds_the_group(tmp_path: Path) -> None:
     out = tmp_path / "e.json"
     assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--json", str(out), "--quiet"]) == 0
     assert len(json.loads(out.read_text())["frames"][0]["faces"]) >= 3
 
 
-def test_min_face_and_min_score_filter_the_detections(tmp_path: Path, shared: Path) -> None:
+def test_min_face_and_min_score_filter_the_detections(tmp_path: Path) -> None:
     def faces(*extra: str) -> list[dict[str, float]]:
         out = tmp_path / "f.json"
         assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--json", str(out), "--quiet", *extra]) == 0
@@ -144,12 +144,12 @@ def test_bad_input_is_one_line_exit_2_no_traceback(
     assert "Traceback" not in proc.stderr
 
 
-def test_invalid_beta_is_a_usage_error(capsys, shared: Path) -> None:  # type: ignore[no-untyped-def]
+def test_invalid_beta_is_a_usage_error(capsys) -> None:  # type: ignore[no-untyped-def]
     assert main(["analyze", str(VIDEOS / "multi_face.jpg"), "--beta", "0", "--quiet"]) == 2
     assert "beta" in capsys.readouterr().err
 
 
-def test_evaluate_with_csv_labels(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_evaluate_with_csv_labels(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     labels = tmp_path / "labels.csv"
     rows = ["Frame,Emotion"] + [f"{n},{'positive' if n <= 36 else ''}" for n in range(1, 73)] + ["200,negative"]
     labels.write_text("\n".join(rows) + "\n")
@@ -159,7 +159,7 @@ def test_evaluate_with_csv_labels(tmp_path: Path, shared: Path, capsys) -> None:
     assert "per-frame accuracy" in out and "confusion" in out
 
 
-def test_evaluate_rejects_unknown_emotion(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_evaluate_rejects_unknown_emotion(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     labels = tmp_path / "labels.csv"
     labels.write_text("Frame,Emotion\n1,joyful\n")
     assert main(["evaluate", str(VIDEOS / "single_face.mp4"), str(labels), "--quiet"]) == 2

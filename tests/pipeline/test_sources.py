@@ -11,14 +11,14 @@ from app.pipeline.sources import ImageFolderSource, SourceError, VideoFileSource
 from tests.conftest import VIDEOS
 
 
-def test_video_streams_every_frame_once_in_order(shared: Path) -> None:
+def test_video_streams_every_frame_once_in_order() -> None:
     source = open_source(VIDEOS / "single_face.mp4")
     numbers = [f.number for f in source]
     assert numbers == list(range(1, 73))
     assert source.info.width == 640 and source.info.height == 360 and source.info.fps == pytest.approx(30.0)
 
 
-def test_stopping_early_stops_the_decoder(shared: Path) -> None:
+def test_stopping_early_stops_the_decoder() -> None:
     source = VideoFileSource(VIDEOS / "WolfgangLanger_Pexels.mp4", queue_size=2)
     for frame in source:
         if frame.number == 3:
@@ -68,7 +68,7 @@ def _truncated(d: Path) -> Path:
     return _write(d / "truncated.mp4", data[: len(data) // 3])
 
 
-def test_a_copy_with_another_extension_still_reads(tmp_path: Path, shared: Path) -> None:
+def test_a_copy_with_another_extension_still_reads(tmp_path: Path) -> None:
     copy = tmp_path / "clip.bin"
     shutil.copy(VIDEOS / "single_face.mp4", copy)
     assert sum(1 for _ in open_source(copy)) == 72
@@ -91,7 +91,7 @@ def test_a_corrupt_frame_mid_video_is_counted_and_skipped(tmp_path: Path) -> Non
     assert source.decode_errors == 1
 
 
-def test_a_container_announcing_more_frames_than_it_holds_is_not_an_error(shared: Path) -> None:
+def test_a_container_announcing_more_frames_than_it_holds_is_not_an_error() -> None:
     source = open_source(VIDEOS / "no_face.mp4")  # announces 98 frames, holds 95
     assert source.info.frames == 98
     assert sum(1 for _ in source) == 95

@@ -1,4 +1,4 @@
-"""The REST API against a real worker process, on the real shared videos."""
+"""The REST API against a real worker process, on real short videos (tests/data)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,7 @@ from tests.service.conftest import WorkerProcess, make_client, upload, wait_for
 from tests.test_cli import check_contract
 
 
-def test_upload_analyse_read_export_delete(
-    client: TestClient, worker: WorkerProcess, data_dir: Path, shared: Path
-) -> None:
+def test_upload_analyse_read_export_delete(client: TestClient, worker: WorkerProcess, data_dir: Path) -> None:
     created = upload(client, VIDEOS / "single_face.mp4", site="Museum - Hall 2", title="Morning tour", beta="12")
     assert created["status"] == "queued" and created["site"] == "Museum - Hall 2"
     done = wait_for(client, created["id"], {"done", "failed"})
@@ -81,7 +79,7 @@ def test_non_video_is_415_and_leaves_no_file(client: TestClient, data_dir: Path)
     assert list((data_dir / "uploads").iterdir()) == []
 
 
-def test_too_large_is_413_with_and_without_content_length(data_dir: Path, shared: Path) -> None:
+def test_too_large_is_413_with_and_without_content_length(data_dir: Path) -> None:
     with make_client(data_dir, max_upload_mb=1) as client:
         big = (VIDEOS / "WolfgangLanger_Pexels.mp4").read_bytes()  # 1.6 MB
         response = client.post("/api/v1/recordings", files={"file": ("big.mp4", big, "video/mp4")})
@@ -110,7 +108,7 @@ def test_too_large_is_413_with_and_without_content_length(data_dir: Path, shared
         assert list((data_dir / "uploads").iterdir()) == []
 
 
-def test_bad_settings_and_missing_things(client: TestClient, data_dir: Path, shared: Path) -> None:
+def test_bad_settings_and_missing_things(client: TestClient, data_dir: Path) -> None:
     with (VIDEOS / "single_face.mp4").open("rb") as f:
         r = client.post("/api/v1/recordings", files={"file": ("a.mp4", f, "video/mp4")}, data={"fusion": "vote"})
     assert r.status_code == 422 and "fusion" in r.json()["detail"]
@@ -122,7 +120,7 @@ def test_bad_settings_and_missing_things(client: TestClient, data_dir: Path, sha
 
 
 def test_an_undecodable_video_fails_its_job_with_the_reason(
-    client: TestClient, worker: WorkerProcess, shared: Path, tmp_path: Path
+    client: TestClient, worker: WorkerProcess, tmp_path: Path
 ) -> None:
     data = (VIDEOS / "single_face.mp4").read_bytes()
     broken = tmp_path / "broken.mp4"

@@ -27,7 +27,7 @@ def jpeg_frames(path: Path, limit: int | None = None) -> list[bytes]:
     return frames
 
 
-def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, shared: Path) -> None:
+def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess) -> None:
     frames = jpeg_frames(VIDEOS / "face_noface.mov")
     answers = []
     with client.websocket_connect("/api/v1/stream") as ws:
@@ -68,7 +68,7 @@ def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, 
     assert [s["end_frame"] for s in offline["scenes"]] == [e["end_frame"] for e in ended]
 
 
-def test_a_burst_drops_the_oldest_frames_and_says_so(client: TestClient, worker: WorkerProcess, shared: Path) -> None:
+def test_a_burst_drops_the_oldest_frames_and_says_so(client: TestClient, worker: WorkerProcess) -> None:
     frames = jpeg_frames(VIDEOS / "WolfgangLanger_Pexels.mp4", limit=40)
     with client.websocket_connect("/api/v1/stream") as ws:
         ws.send_text(json.dumps({"fps": 15}))

@@ -31,7 +31,7 @@ def _frame_rows(data: Path, rid: int) -> tuple[int, int]:
         ).fetchone()
 
 
-def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path, shared: Path) -> None:
+def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path) -> None:
     first = WorkerProcess(data_dir).start()
     rid = upload(client, VIDEOS / "WolfgangLanger_Pexels.mp4")["id"]
     partial = _wait_running_with_frames(client, rid, data_dir)
@@ -51,7 +51,7 @@ def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Pa
     assert "re-queued" in second.log.read_text()
 
 
-def test_sigterm_mid_job_requeues_cleanly(client: TestClient, data_dir: Path, shared: Path) -> None:
+def test_sigterm_mid_job_requeues_cleanly(client: TestClient, data_dir: Path) -> None:
     first = WorkerProcess(data_dir).start()
     rid = upload(client, VIDEOS / "WolfgangLanger_Pexels.mp4")["id"]
     _wait_running_with_frames(client, rid, data_dir)
@@ -67,7 +67,7 @@ def test_sigterm_mid_job_requeues_cleanly(client: TestClient, data_dir: Path, sh
     assert _frame_rows(data_dir, rid) == (472, 472)
 
 
-def test_a_burst_of_sigterms_mid_job_still_stops_cleanly(client: TestClient, data_dir: Path, shared: Path) -> None:
+def test_a_burst_of_sigterms_mid_job_still_stops_cleanly(client: TestClient, data_dir: Path) -> None:
     """`serve` stopping sends SIGTERM and its death sends another (PR_SET_PDEATHSIG): a worker once
     deadlocked in its own signal handler on the second, and outlived `serve`."""
     worker = WorkerProcess(data_dir).start()

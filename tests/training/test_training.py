@@ -34,7 +34,7 @@ def small_folder(
     return root
 
 
-def test_import_maps_labels_and_says_what_it_skipped(tmp_path: Path, shared: Path) -> None:
+def test_import_maps_labels_and_says_what_it_skipped(tmp_path: Path) -> None:
     labels = tmp_path / "labels.csv"
     labels.write_text(
         "image,emotion\nBob_Huggins_0001.jpg,anger\nmissing.jpg,happiness\nx.jpg,contempt\n"
@@ -64,7 +64,7 @@ def test_split_keeps_each_person_on_one_side() -> None:
     assert split(samples, 0.3) == (train_s, val_s)  # deterministic
 
 
-def test_train_one_epoch_writes_a_loadable_model_and_a_report(tmp_path: Path, shared: Path) -> None:
+def test_train_one_epoch_writes_a_loadable_model_and_a_report(tmp_path: Path) -> None:
     data = small_folder(tmp_path / "faces")
     out = tmp_path / "model.pt"
     report = train(data, out, TrainConfig(epochs=1, val_split=0.3), quiet=True)
@@ -81,7 +81,7 @@ def test_train_one_epoch_writes_a_loadable_model_and_a_report(tmp_path: Path, sh
     assert abs(probs.sum() - 1) < 1e-5
 
 
-def test_the_model_runs_in_analyze(tmp_path: Path, shared: Path) -> None:
+def test_the_model_runs_in_analyze(tmp_path: Path) -> None:
     data = small_folder(tmp_path / "faces")
     out = tmp_path / "mine.pt"
     assert main(["train", str(data), "--epochs", "1", "--out", str(out), "--quiet"]) == 0
@@ -124,7 +124,7 @@ def vgg_face_port_state(seed: int = 0) -> dict[str, torch.Tensor]:
     return state
 
 
-def test_vggface_loads_port_weights_and_trains_its_head(tmp_path: Path, shared: Path) -> None:
+def test_vggface_loads_port_weights_and_trains_its_head(tmp_path: Path) -> None:
     weights = tmp_path / "vgg_face_dag.pth"
     state = vgg_face_port_state()
     torch.save(state, weights)
@@ -145,7 +145,7 @@ def test_vggface_loads_port_weights_and_trains_its_head(tmp_path: Path, shared: 
         train(data, tmp_path / "x.pt", TrainConfig(backbone="vggface", epochs=1, weights=str(weights)), quiet=True)
 
 
-def test_evaluate_faces_and_stats_cli(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_evaluate_faces_and_stats_cli(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     data = small_folder(tmp_path / "faces")
     assert main(["dataset", "stats", str(data)]) == 0
     out = capsys.readouterr().out
@@ -156,7 +156,7 @@ def test_evaluate_faces_and_stats_cli(tmp_path: Path, shared: Path, capsys) -> N
     assert (tmp_path / "ev" / "confusion_minixception-ft.png").is_file()
 
 
-def test_dataset_extract_from_a_real_video(tmp_path: Path, shared: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_dataset_extract_from_a_real_video(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     assert (
         main(
             [

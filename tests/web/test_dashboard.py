@@ -29,7 +29,7 @@ def test_empty_state(server: Server, page) -> None:  # type: ignore[no-untyped-d
     page.get_by_text("There is no recording 42").wait_for()
 
 
-def test_upload_through_the_page_then_timeline(server: Server, page, shared: Path) -> None:  # type: ignore[no-untyped-def]
+def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  # type: ignore[no-untyped-def]
     page.goto(server.url + "/")
     page.set_input_files("#file", str(VIDEOS / "WolfgangLanger_Pexels.mp4"))
     page.fill("#site", "Museum - Hall 2")
@@ -84,7 +84,7 @@ def test_upload_through_the_page_then_timeline(server: Server, page, shared: Pat
     shot(page, "history")
 
 
-def test_failed_job_shows_its_reason(server: Server, page, shared: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_failed_job_shows_its_reason(server: Server, page, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     broken = tmp_path / "broken.mp4"
     broken.write_bytes((VIDEOS / "single_face.mp4").read_bytes()[:4096])
     page.goto(server.url + "/")
@@ -107,7 +107,7 @@ def test_upload_of_a_non_video_says_why(server: Server, page, tmp_path: Path) ->
     assert page.locator("#upload-error").is_visible()
 
 
-def test_live_page_follows_a_stream(server: Server, page, shared: Path) -> None:  # type: ignore[no-untyped-def]
+def test_live_page_follows_a_stream(server: Server, page) -> None:  # type: ignore[no-untyped-def]
     from websockets.sync.client import connect
 
     cap = cv2.VideoCapture(str(VIDEOS / "face_noface.mov"))
@@ -158,7 +158,7 @@ def test_tablet_layout_has_no_horizontal_scroll(server: Server, browser) -> None
     context.close()
 
 
-def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page, shared: Path) -> None:  # type: ignore[no-untyped-def]
+def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) -> None:  # type: ignore[no-untyped-def]
     import urllib.request as rq
 
     boundary = "b0undary"
