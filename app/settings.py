@@ -39,6 +39,24 @@ class Settings(BaseSettings):
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 
+    # -- self-healing and hostile input (the access/limits paragraph of the README) --
+    #: added to the worker's CPU niceness: the web process keeps answering while a job runs
+    worker_nice: int = Field(10, ge=0, le=19)
+    #: `serve` restarts a worker that died after this back-off, doubled at each death in a row
+    worker_restart_min_s: float = Field(1.0, gt=0)
+    worker_restart_max_s: float = Field(60.0, gt=0)
+    #: a worker that stayed up this long is healthy again: the back-off starts over
+    worker_stable_s: float = Field(60.0, gt=0)
+    #: largest picture (width x height, in megapixels) of any frame, image or video, read from
+    #: its header before it is decoded: a 20,000 x 20,000 PNG is refused, not decoded into 1.2 GB
+    max_megapixels: float = Field(40.0, gt=0)
+    #: an upload whose body stops arriving for this long is cut with 408 and its temp file removed
+    body_timeout_s: float = Field(30.0, gt=0)
+
+    @property
+    def max_pixels(self) -> int:
+        return int(self.max_megapixels * 1_000_000)
+
     @property
     def db_url(self) -> str:
         return self.database_url or f"sqlite:///{(self.data_dir / 'groupmood.db').resolve()}"

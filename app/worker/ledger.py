@@ -1,4 +1,9 @@
-"""The reaper: jobs whose worker died go back to the queue. Runs at start-up and every minute."""
+"""The reaper: jobs whose worker died go back to the queue.
+
+It runs in the worker (at start-up and every ``reaper_every_s``) and in ``serve`` (each time its
+worker dies, and on the same period), so a job whose worker was killed is re-queued even while no
+worker is running.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,13 @@ import socket
 import threading
 from datetime import timedelta
 
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import repository as repo
 from app.db.models import utcnow
+from app.db.session import session_scope
 from app.worker import persist
+from app.worker.queue import Queue
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.reaper")
@@ -67,6 +74,16 @@ def reap(ctx: WorkerContext, *, at_start: bool = False) -> list[int]:
     resend = ctx.writer.call(_queued) if at_start else ids
     for job_id in resend:
         ctx.queue.enqueue(job_id)
+    return ids
+
+
+def reap_without_worker(sessions: sessionmaker[Session], queue: Queue, *, stale_after_s: float) -> list[int]:
+    """The reaper as ``serve`` runs it: its own transaction (no writer thread), no worker id of its own."""
+    with session_scope(sessions) as session:
+        ids = _requeue_dead(session, stale_after_s=stale_after_s, me="")
+    for job_id in ids:
+        log.warning("job %s: its worker is gone; re-queued", job_id)
+        queue.enqueue(job_id)
     return ids
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 
@@ -49,9 +50,18 @@ def start_consumer(ctx: WorkerContext) -> Consumer:
     return consumer
 
 
+def lower_priority(settings: Settings) -> None:
+    """Analysis takes every core it gets; at a lower CPU priority it leaves the web process (and
+    its readers) the time they need. ``worker_nice`` 0 keeps the priority as it is."""
+    if settings.worker_nice:
+        niceness = os.nice(settings.worker_nice)
+        log.info("worker runs at niceness %s", niceness)
+
+
 def run_worker(settings: Settings) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("huey").setLevel(logging.WARNING)
+    lower_priority(settings)
     ctx = start_context(settings)
     live = start_live(ctx)
     reap(ctx, at_start=True)
