@@ -2,16 +2,56 @@
 
 from __future__ import annotations
 
-from datetime import datetime
-from typing import Any, Literal
+from datetime import UTC, datetime
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 Emotion = Literal["positive", "neutral", "negative"]
 
 
+def _utc(value: datetime) -> datetime:
+    """The database keeps naive UTC; answers carry the offset (``+00:00``)."""
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value
+
+
+#: a time in an answer: ISO 8601 with its UTC offset
+UtcDatetime = Annotated[datetime, AfterValidator(_utc)]
+
+
 class Message(BaseModel):
+    """Every error: one line that names the thing and the fix."""
+
     detail: str
+
+
+class FieldError(BaseModel):
+    loc: list[str | int] = Field(description="where: body, query or path, then the field")
+    msg: str
+
+
+class ValidationMessage(Message):
+    """A 422: ``detail`` is the first problem as one line, ``errors`` lists them all."""
+
+    errors: list[FieldError] = Field(default_factory=list)
+
+
+_ERRORS = {
+    400: "the request body is malformed (multipart boundary, part headers, cut short)",
+    404: "no such recording, scene or frame",
+    408: "the upload stalled before its end and was cut",
+    409: "the recording is not in a state that allows this (not done yet, running, no stored video)",
+    413: "the upload is larger than GROUPMOOD_MAX_UPLOAD_MB",
+    415: "not multipart/form-data, or the file is not a video",
+    422: "a parameter or field is invalid (out of range, unknown value, too long)",
+}
+
+
+def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the errors a route gives, each with the schema it really has."""
+    return {
+        code: {"model": ValidationMessage if code == 422 else Message, "description": _ERRORS[code]} for code in codes
+    }
 
 
 class AnalysisSettings(BaseModel):
@@ -34,9 +74,9 @@ class JobPublic(BaseModel):
     attempt: int
     progress: float
     error: str | None
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: UtcDatetime
+    started_at: UtcDatetime | None
+    finished_at: UtcDatetime | None
 
 
 class RecordingPublic(BaseModel):
@@ -54,12 +94,14 @@ class RecordingPublic(BaseModel):
     height: int
     duration_s: float | None
     decode_errors: int
+    expected_frames: int | None = Field(None, description="frames the file announces (None: it announces none)")
+    decode_warning: str | None = Field(None, description="set when the recording was not read whole")
     emotion: Emotion | None
     error: str | None
     progress: float
     scenes: int
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: UtcDatetime
+    finished_at: UtcDatetime | None
     job: JobPublic | None
 
 
@@ -119,7 +161,7 @@ class AnalysisPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
     id: int
-    created_at: datetime
+    created_at: UtcDatetime
     settings: dict[str, Any]
     emotion: Emotion | None
     frame_emotions: list[Emotion | None]
@@ -135,7 +177,7 @@ class SceneHistoryItem(ScenePublic):
     recording_id: int
     recording_title: str
     site: str | None
-    recorded_at: datetime
+    recorded_at: UtcDatetime
 
 
 class SceneHistoryPublic(BaseModel):

@@ -1,8 +1,10 @@
 """Streaming multipart uploads: to a temporary file under the data dir, with a size limit that
-holds with or without Content-Length, a content signature check, and nothing left on failure."""
+holds with or without Content-Length, a read time-out, a content signature check, and nothing left
+on failure. A malformed body (bad boundary, broken headers, no closing boundary) is a 400."""
 
 from __future__ import annotations
 
+import asyncio
 import os
 import secrets
 from dataclasses import dataclass, field
@@ -10,9 +12,15 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import HTTPException, Request, status
+from python_multipart.exceptions import FormParserError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 MAX_FIELD_BYTES = 4096
+#: RFC 2046: a boundary is 1 to 70 characters
+MAX_BOUNDARY_CHARS = 70
+#: longest accepted header line of a part (a 5,000-character file name is refused, not parsed)
+MAX_PART_HEADER_BYTES = 2048
+MAX_FILENAME_CHARS = 300
 
 
 class UploadTooLarge(Exception):
@@ -63,6 +71,7 @@ class _Receiver:
         self._name = ""
         self._value = bytearray()
         self._file: Any = None
+        self.complete = False  # the closing boundary was seen
 
     def callbacks(self) -> dict[str, Any]:
         return {
@@ -73,6 +82,7 @@ class _Receiver:
             "on_headers_finished": self._headers_finished,
             "on_part_data": self._data,
             "on_part_end": self._part_end,
+            "on_end": lambda: setattr(self, "complete", True),
         }
 
     def _part_begin(self) -> None:
@@ -87,6 +97,8 @@ class _Receiver:
         self._name = params.get(b"name", b"").decode("utf-8", "replace")
         if self._name == "file" and self._file is None:
             self.result.filename = params.get(b"filename", b"").decode("utf-8", "replace")
+            if len(self.result.filename) > MAX_FILENAME_CHARS:
+                raise _malformed(f"the file name is longer than {MAX_FILENAME_CHARS} characters")
             path = self.tmp_dir / f".upload-{secrets.token_hex(8)}"
             self.result.path = path
             self._file = path.open("wb")
@@ -118,13 +130,43 @@ class _Receiver:
             self.result.path.unlink(missing_ok=True)
 
 
-async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int) -> ParsedUpload:
-    """Parse a multipart body as it arrives. Raises 413 as soon as the file passes ``limit_bytes``."""
-    content_type, params = parse_options_header(request.headers.get("content-type", ""))
+def _malformed(reason: str) -> HTTPException:
+    return HTTPException(status.HTTP_400_BAD_REQUEST, f"malformed multipart body: {reason}")
+
+
+def _boundary(content_type_header: str) -> bytes:
+    content_type, params = parse_options_header(content_type_header)
     if content_type != b"multipart/form-data" or b"boundary" not in params:
         raise HTTPException(
             status.HTTP_415_UNSUPPORTED_MEDIA_TYPE, "send the video as multipart/form-data, field 'file'"
         )
+    boundary = params[b"boundary"]
+    if not 1 <= len(boundary) <= MAX_BOUNDARY_CHARS:
+        raise _malformed(f"the boundary must be 1 to {MAX_BOUNDARY_CHARS} characters (RFC 2046), not {len(boundary)}")
+    return boundary
+
+
+async def _chunks(request: Request, timeout_s: float) -> Any:
+    """The body's chunks; a client that sends nothing for ``timeout_s`` gets 408."""
+    stream = request.stream().__aiter__()
+    while True:
+        try:
+            chunk = await asyncio.wait_for(anext(stream), timeout_s)
+        except StopAsyncIteration:
+            return
+        except TimeoutError:
+            raise HTTPException(
+                status.HTTP_408_REQUEST_TIMEOUT,
+                f"the upload stalled: no data for {timeout_s:g} s (GROUPMOOD_BODY_TIMEOUT_S); send it again",
+                headers={"Connection": "close"},
+            ) from None
+        yield chunk
+
+
+async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int, timeout_s: float = 30.0) -> ParsedUpload:
+    """Parse a multipart body as it arrives. Raises 413 as soon as the file passes ``limit_bytes``,
+    408 when the body stalls for ``timeout_s``, 400 when it is malformed or cut short."""
+    boundary = _boundary(request.headers.get("content-type", ""))
     declared = request.headers.get("content-length")
     too_large = HTTPException(
         status.HTTP_413_CONTENT_TOO_LARGE,
@@ -134,18 +176,20 @@ async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int) -
         raise too_large
     tmp_dir.mkdir(parents=True, exist_ok=True)
     receiver = _Receiver(tmp_dir, limit_bytes)
-    parser = MultipartParser(params[b"boundary"], receiver.callbacks())
     try:
-        async for chunk in request.stream():
+        parser = MultipartParser(boundary, receiver.callbacks(), max_header_size=MAX_PART_HEADER_BYTES)
+        async for chunk in _chunks(request, timeout_s):
             parser.write(chunk)
         parser.finalize()
+        if not receiver.complete:
+            raise _malformed(f"it ends without its closing boundary (--{boundary.decode('latin-1')}--); cut short?")
     except UploadTooLarge:
         receiver.discard()
         raise too_large from None
-    except HTTPException:
+    except FormParserError as exc:  # MultipartParseError and the parser's other refusals
         receiver.discard()
-        raise
-    except BaseException:  # client went away, malformed body: leave nothing behind
+        raise _malformed(str(exc).rstrip(".")) from None
+    except BaseException:  # 400/408, client went away: leave nothing behind
         receiver.discard()
         raise
     result = receiver.result

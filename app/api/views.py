@@ -10,6 +10,7 @@ from typing import Any
 from app.api.schemas import FramePublic, JobPublic, RecordingPublic, ScenePublic
 from app.db.models import FrameRow, Job, Recording, SceneRow
 from app.pipeline.export import CSV_COLUMNS, SCHEMA
+from app.pipeline.types import decode_warning
 
 SETTINGS_KEYS = ("beta", "detector", "model", "fusion", "method")
 
@@ -31,6 +32,10 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         height=rec.height,
         duration_s=round(rec.frames / rec.fps, 3) if rec.fps else None,
         decode_errors=rec.decode_errors,
+        expected_frames=rec.expected_frames,
+        decode_warning=decode_warning(rec.frames, rec.expected_frames, rec.decode_errors)
+        if rec.status == "done"
+        else None,
         emotion=rec.emotion,  # type: ignore[arg-type]
         error=rec.error,
         progress=progress,
@@ -82,6 +87,7 @@ def analysis_document(rec: Recording, frames: Sequence[Any], scenes: Sequence[Sc
         "source": {
             "path": rec.original_name or rec.title,
             "frames": rec.frames,
+            "expected_frames": rec.expected_frames,
             "fps": rec.fps,
             "width": rec.width,
             "height": rec.height,

@@ -118,9 +118,8 @@ def print_summary(analysis: Analysis) -> None:
         f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
         f"beta={st['beta']}; {_count(faces, 'face')} read, in {with_face} of {_count(s.frames, 'frame')}"
     )
-    if s.decode_errors:
-        were = "was" if s.decode_errors == 1 else "were"
-        print(f"warning: {_count(s.decode_errors, 'frame')} could not be decoded and {were} skipped")
+    if s.decode_warning:
+        print(f"warning: {s.decode_warning}")
     print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
     for sc in analysis.scenes:
         faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))

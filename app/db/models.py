@@ -77,6 +77,8 @@ class Recording(Base):
     width: Mapped[int] = mapped_column(Integer, default=0)
     height: Mapped[int] = mapped_column(Integer, default=0)
     decode_errors: Mapped[int] = mapped_column(Integer, default=0)
+    #: frames the container announces; ``frames`` below it means the file was not read whole
+    expected_frames: Mapped[int | None] = mapped_column(Integer)
     emotion: Mapped[str | None] = mapped_column(String(10))
     error: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)

@@ -43,7 +43,14 @@ def _head(analysis: Analysis) -> dict[str, Any]:
     s = analysis.source
     return {
         "schema": SCHEMA,
-        "source": {"path": s.path, "frames": s.frames, "fps": s.fps, "width": s.width, "height": s.height},
+        "source": {
+            "path": s.path,
+            "frames": s.frames,
+            "expected_frames": s.expected_frames,
+            "fps": s.fps,
+            "width": s.width,
+            "height": s.height,
+        },
         "settings": dict(analysis.settings),
     }
 

@@ -7,7 +7,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -291,9 +291,7 @@ def analyze(
         if progress is not None:
             progress(len(results), expected)
     wall = time.perf_counter() - started
-    info = SourceInfo(
-        source.info.path, len(results), source.info.fps, source.info.width, source.info.height, source.decode_errors
-    )
+    info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)
     t = analyzer.times
     timings = {
         "wall_s": wall,

@@ -3,22 +3,31 @@
 Video decoding runs in a background thread that feeds a small bounded queue, so decoding
 overlaps detection and memory does not grow with the video's length. A decoder that stalls
 for ``timeout_s`` raises :class:`SourceError` instead of hanging.
+
+Every picture's size is read from its header (image files, the container of a video, a live
+frame's bytes) before it is decoded: over ``max_pixels`` is a :class:`SourceError`, so a small
+file announcing a huge picture (a decompression bomb) never reaches the decoder.
 """
 
 from __future__ import annotations
 
+import io
 import queue
 import threading
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Protocol
 
 import cv2
 import numpy as np
+from PIL import Image as PILImage
 
 from app.pipeline.types import Frame, Image, SourceInfo
 
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp"})
+#: the largest picture decoded by default (the service's ``max_megapixels`` setting)
+DEFAULT_MAX_PIXELS = 40_000_000
 
 
 class SourceError(Exception):
@@ -45,7 +54,14 @@ class VideoFileSource:
     #: consecutive failed reads after which the rest of the file is taken as unreadable
     MAX_CONSECUTIVE_FAILURES = 25
 
-    def __init__(self, path: str | Path, *, timeout_s: float = 30.0, queue_size: int = 16) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        timeout_s: float = 30.0,
+        queue_size: int = 16,
+        max_pixels: int = DEFAULT_MAX_PIXELS,
+    ) -> None:
         self.path = Path(path)
         self.timeout_s = timeout_s
         self.queue_size = queue_size
@@ -61,7 +77,9 @@ class VideoFileSource:
             cap.release()
         if width <= 0 or height <= 0:
             raise SourceError(self.path, "not a video OpenCV can decode (no picture size)")
-        self.info = SourceInfo(str(self.path), self._expected, fps if fps > 0 else None, width, height)
+        check_pixels(self.path, width, height, max_pixels)
+        expected = self._expected or None
+        self.info = SourceInfo(str(self.path), self._expected, fps if fps > 0 else None, width, height, 0, expected)
 
     @property
     def decode_errors(self) -> int:
@@ -130,15 +148,17 @@ class VideoFileSource:
 class ImageFolderSource:
     """Every image of a folder, in sorted file-name order, as consecutive frames."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> None:
         self.path = Path(path)
+        self.max_pixels = max_pixels
         self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
         if not self.files:
             raise SourceError(self.path, f"folder has no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
-        first = _read_image(self.files[0])
+        first = _read_image(self.files[0], max_pixels)
         self._errors = 0
         self.decode_seconds = 0.0
-        self.info = SourceInfo(str(self.path), len(self.files), None, first.shape[1], first.shape[0])
+        n = len(self.files)
+        self.info = SourceInfo(str(self.path), n, None, first.shape[1], first.shape[0], 0, n)
 
     @property
     def decode_errors(self) -> int:
@@ -147,6 +167,7 @@ class ImageFolderSource:
     def __iter__(self) -> Iterator[Frame]:
         number = 0
         for file in self.files:
+            _check_image_file(file, self.max_pixels)
             image = cv2.imread(str(file), cv2.IMREAD_COLOR)
             if image is None:
                 self._errors += 1
@@ -158,12 +179,12 @@ class ImageFolderSource:
 class ImageSource:
     """One image as a one-frame recording."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> None:
         self.path = Path(path)
         _check_file(self.path)
-        self._image = _read_image(self.path)
+        self._image = _read_image(self.path, max_pixels)
         self.decode_seconds = 0.0
-        self.info = SourceInfo(str(self.path), 1, None, self._image.shape[1], self._image.shape[0])
+        self.info = SourceInfo(str(self.path), 1, None, self._image.shape[1], self._image.shape[0], 0, 1)
 
     @property
     def decode_errors(self) -> int:
@@ -173,14 +194,49 @@ class ImageSource:
         yield Frame(1, self._image, None, self.path.name)
 
 
-def open_source(path: str | Path, *, timeout_s: float = 30.0) -> FrameSource:
+def open_source(path: str | Path, *, timeout_s: float = 30.0, max_pixels: int = DEFAULT_MAX_PIXELS) -> FrameSource:
     """The right source for a path: a folder of images, an image, or a video."""
     p = Path(path)
     if p.is_dir():
-        return ImageFolderSource(p)
+        return ImageFolderSource(p, max_pixels=max_pixels)
     if p.suffix.lower() in IMAGE_SUFFIXES:
-        return ImageSource(p)
-    return VideoFileSource(p, timeout_s=timeout_s)
+        return ImageSource(p, max_pixels=max_pixels)
+    return VideoFileSource(p, timeout_s=timeout_s, max_pixels=max_pixels)
+
+
+def check_pixels(name: str | Path, width: int, height: int, max_pixels: int) -> None:
+    if width * height > max_pixels:
+        raise SourceError(
+            name,
+            f"the picture is {width}x{height} ({width * height / 1e6:.1f} megapixels), over the limit of "
+            f"{max_pixels / 1e6:g} megapixels (the max_megapixels setting); scale it down first",
+        )
+
+
+def header_size(data: bytes | Path) -> tuple[int, int] | None:
+    """(width, height) from an image's header, without decoding its pixels; None if no image."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PILImage.DecompressionBombWarning)
+            with PILImage.open(io.BytesIO(data) if isinstance(data, bytes) else data) as image:
+                width, height = image.size
+                return int(width), int(height)
+    except PILImage.DecompressionBombError:  # Pillow's own limit (178 megapixels): over ours too
+        return (2**31 - 1, 1)
+    except (OSError, ValueError, SyntaxError):  # not an image Pillow knows, or a broken header
+        return None
+
+
+def decode_image(data: bytes, max_pixels: int = DEFAULT_MAX_PIXELS, *, name: str = "frame") -> Image:
+    """A JPEG or PNG (or any image OpenCV reads) from bytes, its size checked from the header first."""
+    size = header_size(data)
+    if size is None:
+        raise SourceError(name, "not a JPEG or PNG image")
+    check_pixels(name, *size, max_pixels)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise SourceError(name, "not a JPEG or PNG image OpenCV can decode")
+    return image
 
 
 def _check_file(path: Path) -> None:
@@ -192,7 +248,14 @@ def _check_file(path: Path) -> None:
         raise SourceError(path, "file is empty (0 bytes)")
 
 
-def _read_image(path: Path) -> Image:
+def _check_image_file(path: Path, max_pixels: int) -> None:
+    size = header_size(path)
+    if size is not None:  # an unknown header is left to OpenCV, which may still read it
+        check_pixels(path, *size, max_pixels)
+
+
+def _read_image(path: Path, max_pixels: int) -> Image:
+    _check_image_file(path, max_pixels)
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise SourceError(path, "not an image OpenCV can decode")

@@ -137,6 +137,27 @@ class SourceInfo:
     width: int
     height: int
     decode_errors: int = 0
+    #: frames the container announces (None when it announces none, as for a live stream)
+    expected_frames: int | None = None
+
+    @property
+    def decode_warning(self) -> str | None:
+        return decode_warning(self.frames, self.expected_frames, self.decode_errors)
+
+
+#: containers often announce a frame or so more than they hold: that much missing is no warning
+ANNOUNCED_SLACK = 1
+
+
+def decode_warning(frames: int, expected: int | None, decode_errors: int) -> str | None:
+    """One line when a recording was not read whole: truncated, or frames that failed to decode."""
+    parts = []
+    if expected and frames < expected - ANNOUNCED_SLACK:
+        parts.append(f"only {frames} of the {expected} frames the file announces could be decoded (truncated?)")
+    if decode_errors:
+        were = "frame could not be decoded and was" if decode_errors == 1 else "frames could not be decoded and were"
+        parts.append(f"{decode_errors} {were} skipped")
+    return "; ".join(parts) or None
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from dataclasses import replace
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,6 @@ from app.pipeline.render import render
 from app.pipeline.run import FrameAnalyzer, iter_results, summarise
 from app.pipeline.sources import SourceError, open_source
 from app.pipeline.store import FrameStore
-from app.pipeline.types import SourceInfo
 from app.worker import persist
 from app.worker.runtime import WorkerContext
 
@@ -74,7 +74,7 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
 
 
 def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig) -> None:
-    source = open_source(path)
+    source = open_source(path, max_pixels=ctx.settings.max_pixels)
     analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
     expected = source.info.frames or 0
     results = FrameStore()
@@ -103,9 +103,7 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
         if ctx.stop.is_set():
             raise Interrupted
     flush()
-    info = SourceInfo(
-        source.info.path, len(results), source.info.fps, source.info.width, source.info.height, source.decode_errors
-    )
+    info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)
     analysis = summarise(info, config, results)
     keyframes = write_keyframes(ctx, recording_id, path, analysis)
     ctx.writer.call(
@@ -116,5 +114,5 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
 
 def write_keyframes(ctx: WorkerContext, recording_id: int, path: Path, analysis: Any) -> dict[int, str]:
     out = ctx.settings.keyframes_dir / str(recording_id)
-    written = render(open_source(path), analysis, keyframes_dir=out)
+    written = render(open_source(path, max_pixels=ctx.settings.max_pixels), analysis, keyframes_dir=out)
     return {int(p.stem.split("_")[1]): str(p) for p in written}

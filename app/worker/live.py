@@ -29,8 +29,10 @@ from app.pipeline.export import face_document
 from app.pipeline.render import annotate
 from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
+from app.pipeline.sources import SourceError, decode_image
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo
 from app.worker import persist
+from app.worker.hello import Hello, HelloError, check_hello
 from app.worker.live_client import key_path
 from app.worker.runtime import WorkerContext
 
@@ -69,10 +71,12 @@ class KeyFrames:
 
 
 class LiveSession:
-    def __init__(self, ctx: WorkerContext, hello: dict[str, Any]) -> None:
+    def __init__(self, ctx: WorkerContext, hello: Hello) -> None:
         self.ctx = ctx
-        self.config = PipelineConfig.for_method(hello.get("method") or "default", beta=hello.get("beta"))
-        self.fps = float(hello["fps"]) if hello.get("fps") else None
+        self.config = PipelineConfig.for_method(
+            hello.method, beta=hello.beta, detector=hello.detector, fusion=hello.fusion
+        )
+        self.fps = hello.fps
         self.analyzer = FrameAnalyzer(self.config, make_detector(self.config), ctx.classifier(self.config.model))
         self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop)
         self.keyframes = KeyFrames()
@@ -83,15 +87,16 @@ class LiveSession:
         self.size = (0, 0)
         self.started = time.monotonic()
         settings = {**self.config.summary()}
-        title = hello.get("title") or f"Live {hello.get('robot') or 'stream'}"
+        title = hello.title or f"Live {hello.robot or 'stream'}"
         self.recording_id: int = ctx.writer.call(
-            _create_live, title=title, site=hello.get("site"), robot=hello.get("robot"), settings=settings, fps=self.fps
+            _create_live, title=title, site=hello.site, robot=hello.robot, settings=settings, fps=self.fps
         )
 
     def process(self, jpeg: bytes, client_ts: float | None) -> dict[str, Any]:
-        image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-        if image is None:
-            return {"type": "error", "message": "the frame is not a JPEG or PNG image; it was skipped"}
+        try:  # the size is read from the header first: a decompression bomb is never decoded
+            image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {len(self.frames) + 1}")
+        except SourceError as exc:
+            return {"type": "error", "message": f"{exc}; it was skipped"}
         number = len(self.frames) + 1
         self.size = (image.shape[1], image.shape[0])
         time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
@@ -212,7 +217,12 @@ def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
         if hello.get("type") == "ping":
             conn.send({"type": "pong", "worker": ctx.worker_id, "job": ctx.current_job})
             return
-        session = LiveSession(ctx, hello)
+        try:
+            checked = check_hello(hello)
+        except HelloError as exc:
+            conn.send({"type": "error", "message": f"bad first message: {exc}"})
+            return
+        session = LiveSession(ctx, checked)
         conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary()})
         while True:
             message = conn.recv()

@@ -85,7 +85,7 @@ def write_analysis(
     assert rec is not None
     src = analysis.source
     rec.frames, rec.fps, rec.width, rec.height = src.frames, src.fps, src.width, src.height
-    rec.decode_errors = src.decode_errors
+    rec.decode_errors, rec.expected_frames = src.decode_errors, src.expected_frames
     rec.emotion = None if analysis.emotion is None else str(analysis.emotion)
     rec.settings = {**rec.settings, **analysis.settings}  # the settings actually used, defaults resolved
     rec.status, rec.error, rec.finished_at = RecordingStatus.DONE, None, utcnow()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -11,7 +10,18 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import ValidationError
 
-from app.api.deps import QueueDep, SessionDep, SettingsDep
+from app.api.deps import (
+    FrameBound,
+    FrameNumber,
+    Offset,
+    QueueDep,
+    RecordingId,
+    SceneNumber,
+    SessionDep,
+    SettingsDep,
+    Since,
+    Until,
+)
 from app.api.frames import frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
@@ -21,6 +31,7 @@ from app.api.schemas import (
     RecordingPublic,
     RecordingsPublic,
     ScenesPublic,
+    error_responses,
 )
 from app.api.upload import receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
@@ -28,7 +39,34 @@ from app.db import repository as repo
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.models import ModelError, resolve_model
 
-router = APIRouter(prefix="/recordings", tags=["recordings"])
+router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
+#: the errors of a route that reads one recording
+ONE = error_responses(404, 422)
+#: the multipart body of POST /recordings, as the upload parser reads it (it is not a FastAPI form)
+UPLOAD_BODY = {
+    "required": True,
+    "content": {
+        "multipart/form-data": {
+            "schema": {
+                "type": "object",
+                "required": ["file"],
+                "properties": {
+                    "file": {"type": "string", "format": "binary", "description": "the video (mp4, mov, mkv, ...)"},
+                    "title": {"type": "string", "maxLength": 300},
+                    "site": {"type": "string", "maxLength": 200},
+                    "robot": {"type": "string", "maxLength": 200},
+                    "beta": {"type": "integer", "minimum": 1, "maximum": 1000},
+                    "detector": {"type": "string", "enum": ["yunet", "haar"]},
+                    "fusion": {"type": "string", "enum": ["predominant", "area", "mean"]},
+                    "method": {"type": "string", "enum": ["default", "paper"]},
+                    "model": {"type": "string", "maxLength": 200},
+                },
+            }
+        }
+    },
+}
+#: longest site or robot name (the title is cut at 300 characters)
+MAX_NAME_CHARS = 200
 
 
 def _get(session: Any, recording_id: int) -> Recording:
@@ -52,6 +90,12 @@ def _check_model(chosen: dict[str, Any]) -> None:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
 
+def _check_names(fields: dict[str, str]) -> None:
+    for name in ("site", "robot"):
+        if len(fields.get(name) or "") > MAX_NAME_CHARS:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"{name}: at most {MAX_NAME_CHARS} characters")
+
+
 def _settings(fields: dict[str, str]) -> dict[str, Any]:
     raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
     try:
@@ -70,10 +114,15 @@ def _settings(fields: dict[str, str]) -> dict[str, Any]:
     status_code=status.HTTP_201_CREATED,
     response_model=RecordingPublic,
     summary="Upload a recording (multipart: file; optional site, title, beta, detector, fusion, method)",
+    openapi_extra={"requestBody": UPLOAD_BODY},
+    responses=error_responses(400, 408, 413, 415, 422),
 )
 async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     upload = await receive_upload(
-        request, tmp_dir=settings.uploads_dir, limit_bytes=settings.max_upload_mb * 1024 * 1024
+        request,
+        tmp_dir=settings.uploads_dir,
+        limit_bytes=settings.max_upload_mb * 1024 * 1024,
+        timeout_s=settings.body_timeout_s,
     )
     assert upload.path is not None
     try:
@@ -83,6 +132,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
                 status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
                 f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...)",
             )
+        _check_names(upload.fields)
         engine_settings = _settings(upload.fields)
         final = store_upload(upload, settings.uploads_dir, kind)
     except BaseException:
@@ -111,9 +161,9 @@ def list_recordings(
     session: SessionDep,
     site: str | None = None,
     status_: Annotated[str | None, Query(alias="status")] = None,
-    start: datetime | None = None,
-    end: datetime | None = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    start: Since = None,
+    end: Until = None,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
 ) -> Any:
     rows, count = repo.list_recordings(
@@ -122,18 +172,13 @@ def list_recordings(
     return RecordingsPublic(data=[_public(session, r) for r in rows], count=count)
 
 
-@router.get("/{recording_id}", response_model=RecordingPublic)
-def get_recording(recording_id: int, session: SessionDep) -> Any:
+@router.get("/{recording_id}", response_model=RecordingPublic, responses=ONE)
+def get_recording(recording_id: RecordingId, session: SessionDep) -> Any:
     return _public(session, _get(session, recording_id))
 
 
-@router.get("/{recording_id}/frames", response_model=FramesPublic)
-def get_frames(
-    recording_id: int,
-    session: SessionDep,
-    start: Annotated[int | None, Query(ge=1)] = None,
-    end: Annotated[int | None, Query(ge=1)] = None,
-) -> Any:
+@router.get("/{recording_id}/frames", response_model=FramesPublic, responses=ONE)
+def get_frames(recording_id: RecordingId, session: SessionDep, start: FrameBound = None, end: FrameBound = None) -> Any:
     _get(session, recording_id)
     rows = repo.frame_tuples(session, recording_id=recording_id, start=start, end=end)
     return JSONResponse({"data": [frame_dict(r) for r in rows], "count": len(rows)})
@@ -143,15 +188,16 @@ def get_frames(
     "/{recording_id}/analyses",
     response_model=AnalysesPublic,
     summary="Every finished analysis of the recording, newest first (to compare settings or models)",
+    responses=ONE,
 )
-def get_analyses(recording_id: int, session: SessionDep) -> Any:
+def get_analyses(recording_id: RecordingId, session: SessionDep) -> Any:
     _get(session, recording_id)
     rows = repo.analyses(session, recording_id=recording_id)
     return AnalysesPublic(data=[AnalysisPublic.model_validate(r) for r in rows], count=len(rows))
 
 
-@router.get("/{recording_id}/scenes", response_model=ScenesPublic)
-def get_scenes(recording_id: int, session: SessionDep) -> Any:
+@router.get("/{recording_id}/scenes", response_model=ScenesPublic, responses=ONE)
+def get_scenes(recording_id: RecordingId, session: SessionDep) -> Any:
     _get(session, recording_id)
     rows = repo.scenes(session, recording_id=recording_id)
     return ScenesPublic(data=[scene_public(r) for r in rows], count=len(rows))
@@ -162,8 +208,12 @@ def _finished(rec: Recording) -> None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}, not done yet")
 
 
-@router.get("/{recording_id}/export.json", summary="The analysis as the engine's groupmood.analysis/1 document")
-def export_json(recording_id: int, session: SessionDep) -> JSONResponse:
+@router.get(
+    "/{recording_id}/export.json",
+    summary="The analysis as the engine's groupmood.analysis/1 document",
+    responses=error_responses(404, 409, 422),
+)
+def export_json(recording_id: RecordingId, session: SessionDep) -> JSONResponse:
     rec = _get(session, recording_id)
     _finished(rec)
     doc = analysis_document(
@@ -172,8 +222,13 @@ def export_json(recording_id: int, session: SessionDep) -> JSONResponse:
     return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.json"'})
 
 
-@router.get("/{recording_id}/export.csv", summary="One row per frame")
-def export_csv(recording_id: int, session: SessionDep) -> Response:
+@router.get(
+    "/{recording_id}/export.csv",
+    summary="One row per frame",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}, **error_responses(404, 409, 422)},
+)
+def export_csv(recording_id: RecordingId, session: SessionDep) -> Response:
     rec = _get(session, recording_id)
     _finished(rec)
     return Response(
@@ -183,8 +238,12 @@ def export_csv(recording_id: int, session: SessionDep) -> Response:
     )
 
 
-@router.get("/{recording_id}/scenes/{number}/keyframe.jpg", response_class=FileResponse)
-def keyframe(recording_id: int, number: int, session: SessionDep) -> FileResponse:
+@router.get(
+    "/{recording_id}/scenes/{number}/keyframe.jpg",
+    response_class=FileResponse,
+    responses={200: {"content": {"image/jpeg": {}}}, **ONE},
+)
+def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep) -> FileResponse:
     row = repo.scene(session, recording_id=recording_id, number=number)
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
@@ -195,8 +254,9 @@ def keyframe(recording_id: int, number: int, session: SessionDep) -> FileRespons
     "/{recording_id}/frames/{number}.jpg",
     response_class=Response,
     summary="One frame as a JPEG, with its faces and emotions drawn (boxes=0 for the raw frame)",
+    responses={200: {"content": {"image/jpeg": {}}}, **ONE},
 )
-def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool = True) -> Response:
+def frame_image(recording_id: RecordingId, number: FrameNumber, session: SessionDep, boxes: bool = True) -> Response:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(
@@ -212,8 +272,8 @@ def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
 
 
-@router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_recording(recording_id: int, session: SessionDep, settings: SettingsDep) -> Response:
+@router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT, responses=error_responses(404, 409, 422))
+def delete_recording(recording_id: RecordingId, session: SessionDep, settings: SettingsDep) -> Response:
     rec = _get(session, recording_id)
     if rec.status in (RecordingStatus.RUNNING, RecordingStatus.LIVE):
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}; wait until it ends")
@@ -226,8 +286,13 @@ def delete_recording(recording_id: int, session: SessionDep, settings: SettingsD
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-@router.post("/{recording_id}/reanalyze", status_code=status.HTTP_202_ACCEPTED, response_model=RecordingPublic)
-def reanalyze(recording_id: int, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
+@router.post(
+    "/{recording_id}/reanalyze",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=RecordingPublic,
+    responses=error_responses(404, 409, 422),
+)
+def reanalyze(recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} has no stored video to analyse again")

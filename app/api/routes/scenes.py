@@ -2,27 +2,26 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query
 
-from app.api.deps import SessionDep
-from app.api.schemas import SceneHistoryItem, SceneHistoryPublic
+from app.api.deps import Offset, SessionDep, Since, Until
+from app.api.schemas import SceneHistoryItem, SceneHistoryPublic, error_responses
 from app.api.views import scene_public
 from app.db import repository as repo
 
-router = APIRouter(prefix="/scenes", tags=["scenes"])
+router = APIRouter(prefix="/scenes", tags=["scenes"], responses=error_responses(422))
 
 
 @router.get("", response_model=SceneHistoryPublic)
 def scene_history(
     session: SessionDep,
     site: str | None = None,
-    start: datetime | None = None,
-    end: datetime | None = None,
+    start: Since = None,
+    end: Until = None,
     emotion: Literal["positive", "neutral", "negative"] | None = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=5000)] = 500,
 ) -> Any:
     rows, count = repo.scene_history(

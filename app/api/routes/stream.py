@@ -1,6 +1,7 @@
 """WS /api/v1/stream: a robot's live camera, answered frame by frame.
 
-The first message is JSON: {"site", "robot", "fps", "beta", "method", "title"} (all optional).
+The first message is JSON: {"site", "robot", "fps", "beta", "method", "title", "detector", "fusion"}
+(all optional; checked field by field in ``app/worker/hello.py``).
 Then frames: binary messages of JPEG bytes, or text {"jpeg": base64, "ts": client timestamp}.
 Each processed frame is answered with JSON (faces, frame emotion, scene, scene emotion so far,
 scene_started / scene_ended events, dropped frames). When analysis falls behind, the oldest
@@ -23,37 +24,22 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from app.api.deps import token_ok
 from app.api.live_hub import LiveHub
 from app.settings import Settings
+from app.worker.hello import HelloError, finite_number, parse_hello
 from app.worker.live_client import connect
 
 router = APIRouter(tags=["live"])
 log = logging.getLogger("groupmood.stream")
 
-HELLO_KEYS = {"site", "robot", "fps", "beta", "method", "title"}
-
 
 def _origin_ok(ws: WebSocket, settings: Settings) -> bool:
+    """Same origin is scheme and host: a page on http:// may not open the stream of an https://
+    site (nor the reverse) unless that origin is listed in GROUPMOOD_ALLOWED_ORIGINS."""
     origin = ws.headers.get("origin")
     if origin is None:  # robots and scripts send none
         return True
-    host = ws.headers.get("host", "")
-    same = origin.split("://", 1)[-1] == host
+    scheme = "https" if ws.url.scheme in ("wss", "https") else "http"
+    same = origin.lower() == f"{scheme}://{ws.headers.get('host', '')}".lower()
     return same or origin in settings.allowed_origins
-
-
-def _hello(text: str) -> dict[str, Any]:
-    hello = json.loads(text)
-    if not isinstance(hello, dict):
-        raise ValueError("the first message must be a JSON object")
-    unknown = set(hello) - HELLO_KEYS
-    if unknown:
-        raise ValueError(f"unknown fields {sorted(unknown)}; allowed: {sorted(HELLO_KEYS)}")
-    if hello.get("beta") is not None and (not isinstance(hello["beta"], int) or hello["beta"] < 1):
-        raise ValueError("beta must be a whole number of frames, at least 1")
-    if hello.get("fps") is not None and (not isinstance(hello["fps"], int | float) or hello["fps"] <= 0):
-        raise ValueError("fps must be a positive number")
-    if hello.get("method") not in (None, "default", "paper"):
-        raise ValueError("method must be default or paper")
-    return hello
 
 
 class _Inbox:
@@ -91,10 +77,15 @@ async def stream(ws: WebSocket) -> None:
         return
     await ws.accept()
     try:
-        hello = _hello(await ws.receive_text())
-    except (ValueError, KeyError) as exc:
+        message = await ws.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+        if message.get("text") is None:
+            raise HelloError("the first message must be JSON text, not binary")
+        hello = parse_hello(message["text"]).to_dict()
+    except HelloError as exc:
         await ws.send_json({"type": "error", "message": f"bad first message: {exc}"})
-        await ws.close(code=status.WS_1003_UNSUPPORTED_DATA)
+        await ws.close(code=status.WS_1003_UNSUPPORTED_DATA, reason="bad first message")
         return
     except WebSocketDisconnect:
         return
@@ -110,6 +101,9 @@ async def stream(ws: WebSocket) -> None:
         await asyncio.to_thread(conn.send, hello)
         ready = await asyncio.to_thread(conn.recv)
         await ws.send_json(ready)
+        if ready.get("type") != "ready":
+            await ws.close(code=status.WS_1003_UNSUPPORTED_DATA, reason="bad first message")
+            return
         hub: LiveHub = ws.app.state.hub
         recording_id = ready["recording"]
         hub.open(recording_id, {"site": hello.get("site"), "robot": hello.get("robot"), "title": hello.get("title")})
@@ -154,8 +148,8 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
                 return
             try:
                 body = json.loads(text)
-                inbox.put(base64.b64decode(body["jpeg"], validate=True), body.get("ts"))
-            except (ValueError, KeyError, TypeError, binascii.Error):
+                inbox.put(base64.b64decode(body["jpeg"], validate=True), finite_number(body.get("ts")))
+            except (ValueError, KeyError, TypeError, RecursionError, binascii.Error):
                 await ws.send_json({"type": "error", "message": 'text frames are {"jpeg": base64, "ts": number}'})
 
 

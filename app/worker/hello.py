@@ -1,0 +1,118 @@
+"""The first message of a live stream, checked field by field (the web process and the worker both
+check it: a bad hello is one clear error message, never a crash of the live session)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from typing import Any
+
+#: the REST API's limits: titles are cut at 300 characters there, site and robot names at 200
+MAX_TITLE_CHARS = 300
+MAX_NAME_CHARS = 200
+MAX_FPS = 1000.0
+MAX_BETA = 1000
+METHODS = ("default", "paper")
+DETECTORS = ("yunet", "haar")
+FUSIONS = ("predominant", "area", "mean")
+KEYS = ("site", "robot", "fps", "beta", "method", "title", "detector", "fusion")
+
+
+class HelloError(ValueError):
+    """A hello the stream cannot start with; the message names the field and what it must be."""
+
+
+@dataclass(frozen=True, slots=True)
+class Hello:
+    site: str | None = None
+    robot: str | None = None
+    title: str | None = None
+    fps: float | None = None
+    beta: int | None = None
+    method: str = "default"
+    detector: str | None = None
+    fusion: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _text(hello: dict[str, Any], key: str, limit: int) -> str | None:
+    value = hello.get(key)
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise HelloError(f"{key} must be a string of at most {limit} characters, not {type(value).__name__}")
+    if len(value) > limit:
+        raise HelloError(f"{key} is {len(value)} characters long; at most {limit}")
+    return value.strip() or None
+
+
+def _choice(hello: dict[str, Any], key: str, allowed: tuple[str, ...]) -> str | None:
+    value = hello.get(key)
+    if value is None:
+        return None
+    if value not in allowed:
+        raise HelloError(f"{key} must be one of {', '.join(allowed)}")
+    return str(value)
+
+
+def _fps(value: Any) -> float | None:
+    if value is None:
+        return None
+    # the range first: NaN fails it, and math.isfinite(10**400) would raise OverflowError
+    if not _is_number(value) or not 0 < value <= MAX_FPS:
+        raise HelloError(f"fps must be a finite number above 0 and at most {MAX_FPS:g}")
+    return float(value)
+
+
+def _beta(value: Any) -> int | None:
+    if value is None:
+        return None
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_BETA:
+        raise HelloError(f"beta must be a whole number of frames from 1 to {MAX_BETA}")
+    return value
+
+
+def check_hello(hello: Any) -> Hello:
+    if not isinstance(hello, dict):
+        raise HelloError("the first message must be a JSON object")
+    unknown = set(hello) - set(KEYS)
+    if unknown:
+        raise HelloError(f"unknown fields {sorted(unknown)}; allowed: {sorted(KEYS)}")
+    return Hello(
+        site=_text(hello, "site", MAX_NAME_CHARS),
+        robot=_text(hello, "robot", MAX_NAME_CHARS),
+        title=_text(hello, "title", MAX_TITLE_CHARS),
+        fps=_fps(hello.get("fps")),
+        beta=_beta(hello.get("beta")),
+        method=_choice(hello, "method", METHODS) or "default",
+        detector=_choice(hello, "detector", DETECTORS),
+        fusion=_choice(hello, "fusion", FUSIONS),
+    )
+
+
+def _no_constant(name: str) -> Any:
+    raise HelloError(f"{name} is not a JSON number")
+
+
+def parse_hello(text: str) -> Hello:
+    """The hello from its JSON text (NaN and Infinity, which Python's json takes, are refused)."""
+    try:
+        hello = json.loads(text, parse_constant=_no_constant)
+    except HelloError:
+        raise
+    except (ValueError, RecursionError):
+        raise HelloError("the first message must be JSON") from None
+    return check_hello(hello)
+
+
+def finite_number(value: Any) -> float | None:
+    """A client timestamp as a finite number, or None (it is echoed into JSON answers)."""
+    if not _is_number(value) or not -1e300 < value < 1e300:
+        return None
+    return float(value)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
