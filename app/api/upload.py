@@ -146,6 +146,16 @@ def _boundary(content_type_header: str) -> bytes:
     return boundary
 
 
+def _reason(exc: FormParserError) -> str:
+    reason = str(exc).rstrip(".")
+    if "header size" in reason:
+        return (
+            f"a part header is longer than {MAX_PART_HEADER_BYTES} bytes "
+            f"(file names are limited to {MAX_FILENAME_CHARS} characters)"
+        )
+    return reason
+
+
 async def _chunks(request: Request, timeout_s: float) -> Any:
     """The body's chunks; a client that sends nothing for ``timeout_s`` gets 408."""
     stream = request.stream().__aiter__()
@@ -188,7 +198,7 @@ async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int, t
         raise too_large from None
     except FormParserError as exc:  # MultipartParseError and the parser's other refusals
         receiver.discard()
-        raise _malformed(str(exc).rstrip(".")) from None
+        raise _malformed(_reason(exc)) from None
     except BaseException:  # 400/408, client went away: leave nothing behind
         receiver.discard()
         raise

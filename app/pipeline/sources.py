@@ -214,17 +214,52 @@ def check_pixels(name: str | Path, width: int, height: int, max_pixels: int) -> 
 
 
 def header_size(data: bytes | Path) -> tuple[int, int] | None:
-    """(width, height) from an image's header, without decoding its pixels; None if no image."""
+    """(width, height) from an image's header, without decoding its pixels; None if no image.
+    PNG and JPEG bytes (live frames) are parsed here; files and other formats by Pillow."""
+    if isinstance(data, bytes):
+        size = _png_size(data) or _jpeg_size(data)
+        if size is not None:
+            return size
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PILImage.DecompressionBombWarning)
             with PILImage.open(io.BytesIO(data) if isinstance(data, bytes) else data) as image:
                 width, height = image.size
                 return int(width), int(height)
-    except PILImage.DecompressionBombError:  # Pillow's own limit (178 megapixels): over ours too
-        return (2**31 - 1, 1)
+    except PILImage.DecompressionBombError:  # over Pillow's own limit, 2 x 89 megapixels
+        return (2 * int(PILImage.MAX_IMAGE_PIXELS or 0) + 1, 1)
     except (OSError, ValueError, SyntaxError):  # not an image Pillow knows, or a broken header
         return None
+
+
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR" or len(data) < 24:
+        return None
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+#: JPEG start-of-frame markers (baseline, progressive, lossless, ...): they carry the picture size
+_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in _SOF:
+            return int.from_bytes(data[i + 7 : i + 9], "big"), int.from_bytes(data[i + 5 : i + 7], "big")
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            i += 2
+            continue
+        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+    return None
 
 
 def decode_image(data: bytes, max_pixels: int = DEFAULT_MAX_PIXELS, *, name: str = "frame") -> Image:

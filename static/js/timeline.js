@@ -49,6 +49,11 @@
                    GM.duration(recording.duration_s), `${scenes.length} scene${scenes.length === 1 ? "" : "s"}`,
                    `method ${recording.settings.method}, β=${recording.settings.beta}, ${recording.settings.fusion} fusion, ${recording.settings.model}`];
     if (recording.decode_errors) facts.push(`${recording.decode_errors} frames could not be decoded`);
+    if (recording.decode_warning) {  // a truncated or damaged file: say so, not a silent "done"
+      const warn = $("decode-warning"); warn.hidden = false;
+      warn.textContent = `Warning: this recording was not read whole — ${recording.decode_warning}. ` +
+        "Scenes and emotions cover the decoded frames only.";
+    }
     $("facts").textContent = facts.join(" · ");
     $("export-csv").href = `/api/v1/recordings/${id}/export.csv`;
     $("export-json").href = `/api/v1/recordings/${id}/export.json`;
