@@ -216,10 +216,10 @@ def check_pixels(name: str | Path, width: int, height: int, max_pixels: int) -> 
 def header_size(data: bytes | Path) -> tuple[int, int] | None:
     """(width, height) from an image's header, without decoding its pixels; None if no image.
     PNG and JPEG bytes (live frames) are parsed here; files and other formats by Pillow."""
-    if isinstance(data, bytes):
-        size = _png_size(data) or _jpeg_size(data)
-        if size is not None:
-            return size
+    head = data if isinstance(data, bytes) else _file_head(data)
+    size = _png_size(head) or _jpeg_size(head)
+    if size is not None:
+        return size
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PILImage.DecompressionBombWarning)
@@ -230,6 +230,15 @@ def header_size(data: bytes | Path) -> tuple[int, int] | None:
         return (2 * int(PILImage.MAX_IMAGE_PIXELS or 0) + 1, 1)
     except (OSError, ValueError, SyntaxError):  # not an image Pillow knows, or a broken header
         return None
+
+
+def _file_head(path: Path, size: int = 256 * 1024) -> bytes:
+    """Enough of a file for its PNG or JPEG header (a JPEG's size may follow some EXIF segments)."""
+    try:
+        with path.open("rb") as f:
+            return f.read(size)
+    except OSError:
+        return b""
 
 
 def _png_size(data: bytes) -> tuple[int, int] | None:
