@@ -9,6 +9,8 @@ YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 #: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
+#: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
+FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
 DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
 
 

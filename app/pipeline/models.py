@@ -5,10 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from app.pipeline.assets import MINIXCEPTION_FT
+from app.pipeline.assets import FACEAPI_MANIFEST, MINIXCEPTION_FT
 
 #: names that need no file: the bundled models
-BUNDLED = ("minixception", "minixception-ft")
+BUNDLED = ("minixception", "minixception-ft", "faceapi")
 
 
 class ModelError(Exception):
@@ -21,11 +21,14 @@ def models_dir() -> Path:
 
 
 def resolve_model(model: str) -> Path | None:
-    """A model name or path -> the file (None for the bundled minixception)."""
+    """A model name or path -> the file (None for the bundled minixception; faceapi's is its
+    tfjs weights manifest)."""
     if model == "minixception":
         return None
     if model == "minixception-ft":
         return MINIXCEPTION_FT
+    if model == "faceapi":
+        return FACEAPI_MANIFEST
     path = Path(model)
     if path.suffix == ".pt" or path.exists():
         return path
@@ -33,6 +36,5 @@ def resolve_model(model: str) -> Path | None:
     if registered.exists():
         return registered
     raise ModelError(
-        f"unknown emotion model {model!r}: not minixception or minixception-ft, not a file, and not registered "
-        f"in {models_dir()}"
+        f"unknown emotion model {model!r}: not {', '.join(BUNDLED)}, not a file, and not registered in {models_dir()}"
     )

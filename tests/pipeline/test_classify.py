@@ -1,14 +1,24 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from app.pipeline.classify import TorchEmotionClassifier, padded_batch
+from app.pipeline.classify import (
+    FACEAPI_LABELS,
+    PREPROCESS,
+    FaceApiExpressionNet,
+    TorchEmotionClassifier,
+    make_classifier,
+    padded_batch,
+)
+from app.pipeline.classify.faceapi import faceapi_input, pad_to_square, resize_bilinear_tf
 from app.pipeline.crops import crop_face, to_input
 from app.pipeline.types import EMOTIONS, FaceBox
+from app.training.data import canonical_label
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "keras_reference.npz"
 
@@ -65,3 +75,99 @@ def test_crop_face_adds_margin_and_clips() -> None:
     assert crop.shape == (60, 48)  # 50 + 2*5 rows, 40 + 2*4 cols
     edge = crop_face(gray, FaceBox(90, 90, 20, 20, 1.0), margin=0.5)
     assert edge.shape == (20, 20)  # clipped to the image
+
+
+# ---- the face-api.js expression network --------------------------------------------------------
+
+FACEAPI_FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "faceapi_reference.npz"
+SHARED_FACES = Path(os.environ.get("GROUPMOOD_SHARED", Path(__file__).resolve().parents[3] / "shared")) / (
+    "data/faces-dev"
+)
+
+
+@pytest.fixture(scope="module")
+def faceapi() -> TorchEmotionClassifier:
+    return TorchEmotionClassifier.faceapi()
+
+
+def _bgr(rgb: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(rgb[..., ::-1])
+
+
+def _in_faceapi_order(probs: np.ndarray) -> np.ndarray:
+    return probs[:, [EMOTIONS.index(label) for label in FACEAPI_LABELS]]
+
+
+def test_faceapi_port_matches_the_original_tfjs_model(faceapi: TorchEmotionClassifier) -> None:
+    """Outputs recorded once from face-api.js in node (scripts/record_faceapi_reference.py):
+    112x112 inputs, which face-api feeds its network unchanged (largest difference seen: 8e-7)."""
+    ref = np.load(FACEAPI_FIXTURE)
+    probs = faceapi.predict([_bgr(s) for s in ref["squares"]])
+    np.testing.assert_allclose(_in_faceapi_order(probs), ref["square_probs"], atol=1e-4)
+    assert len(set(ref["square_probs"].argmax(1))) >= 3  # the fixture exercises several classes
+
+
+def test_faceapi_preprocessing_matches_face_apis_own(faceapi: TorchEmotionClassifier) -> None:
+    """Non-square crops: padded to a centred square and resized as face-api does it, then classified."""
+    ref = np.load(FACEAPI_FIXTURE)
+    for i, expected in enumerate(ref["crop_probs"]):
+        crop = ref[f"crop{i}"]
+        assert crop.shape[0] != crop.shape[1]
+        np.testing.assert_allclose(faceapi_input(crop).reshape(-1)[ref["pre_index"]], ref[f"crop{i}_pre"], atol=1e-3)
+        np.testing.assert_allclose(_in_faceapi_order(faceapi.predict([_bgr(crop)]))[0], expected, atol=1e-4)
+
+
+def test_faceapi_pads_to_a_centred_square_and_resizes_like_tensorflow() -> None:
+    tall = np.ones((5, 2, 3), np.float32)
+    padded = pad_to_square(tall)
+    assert padded.shape == (5, 5, 3)
+    assert padded[:, :1].sum() == 0 and padded[:, 3:].sum() == 0  # 1 before, 2 after (JS rounds .5 up)
+    assert padded[:, 1:3].min() == 1
+    wide = pad_to_square(np.ones((2, 6, 3), np.float32))
+    assert wide.shape == (6, 6, 3) and wide[:2].sum() == 0 and wide[4:].sum() == 0
+    ramp = np.arange(4, dtype=np.float32)[None, :, None].repeat(4, 0).repeat(3, 2)
+    up = resize_bilinear_tf(ramp, 8)  # no half-pixel centres: source x = out x * 4/8, clamped
+    np.testing.assert_allclose(up[0, :, 0], [0, 0.5, 1, 1.5, 2, 2.5, 3, 3])
+
+
+def test_faceapi_labels_land_in_the_engines_order() -> None:
+    assert [canonical_label(n) for n in ("neutral", "happy", "sad", "angry", "fearful", "disgusted", "surprised")] == [
+        *FACEAPI_LABELS
+    ]
+    for k, label in enumerate(FACEAPI_LABELS):
+        net = FaceApiExpressionNet()
+        with torch.no_grad():
+            net.head.weight.zero_()
+            net.head.bias.zero_()
+            net.head.bias[k] = 20.0
+        clf = TorchEmotionClassifier(net, name="t", model_labels=FACEAPI_LABELS, preprocess=PREPROCESS["faceapi"])
+        probs = clf.predict([np.zeros((30, 24, 3), np.uint8)])
+        assert EMOTIONS[int(probs.argmax())] == label and probs[0].max() > 0.99
+
+
+def test_faceapi_batches_padding_and_flip(faceapi: TorchEmotionClassifier) -> None:
+    ref = np.load(FACEAPI_FIXTURE)
+    crops = [_bgr(s) for s in ref["squares"]] + [_bgr(ref["crop0"])]
+    single = np.concatenate([faceapi.predict([c]) for c in crops])
+    np.testing.assert_allclose(faceapi.predict(crops), single, atol=1e-5)
+    np.testing.assert_allclose(faceapi.predict(crops[:3]), single[:3], atol=1e-5)
+    flipped = TorchEmotionClassifier.faceapi()
+    flipped.flip = True  # mirrors the network input: for 112x112 crops, the crop itself
+    squares = crops[:-1]
+    mirrored = np.concatenate([faceapi.predict([np.ascontiguousarray(c[:, ::-1])]) for c in squares])
+    np.testing.assert_allclose(flipped.predict(squares), (single[:-1] + mirrored) / 2, atol=1e-5)
+
+
+def test_make_classifier_faceapi_reads_real_faces() -> None:
+    if not SHARED_FACES.is_dir():
+        pytest.skip(f"needs the shared face photos in {SHARED_FACES}")
+    from app.training.faces import FaceCropper
+
+    clf = make_classifier("faceapi")
+    assert clf.name == "faceapi" and clf.labels == EMOTIONS
+    photos = {"Gray_Davis_0003.jpg": "happy", "Jayamadhuri_54.jpg": "happy", "Colin_Powell_0178.jpg": "neutral"}
+    crops, unreadable = FaceCropper().crops([SHARED_FACES / "images" / name for name in photos])
+    assert not unreadable
+    probs = clf.predict(crops)
+    assert [EMOTIONS[i] for i in probs.argmax(1)] == list(photos.values())
+    np.testing.assert_allclose(probs.sum(1), 1, atol=1e-5)
