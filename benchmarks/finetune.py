@@ -1,10 +1,15 @@
-"""Does fine-tuning the bundled mini-Xception on faces-dev beat the bundled weights?
+"""Does fine-tuning a bundled model on faces-dev (and faces-extra) beat it as shipped?
 
-    python -m benchmarks.finetune [--epochs 20] [--full]
+    python -m benchmarks.finetune [--epochs 20] [--full]                  # mini-Xception, head only
+    python -m benchmarks.finetune --backbone faceapi [--full --lr 1e-4]   # the face-api.js network
+    python -m benchmarks.finetune --backbone faceapi --extra none         # faces-dev only
 
 faces-dev is split by person: 30% of the people are held out and never seen by training (nor by
-its early stopping, which uses 18% of the rest). Both models are scored on the held-out faces,
-7-class and valence. Time and peak memory of the training are reported (goal: < 15 min, < 4 GB).
+its early stopping, which uses 18% of the rest). faces-extra (same source, neutral and happiness
+only) is split by the same rule, so a held-out person's extra photos are left out too; the
+training side is added to the training folder. Both models are scored on the held-out faces-dev
+faces, 7-class, valence and macro-F1. Time and peak memory of the training are reported (goal:
+< 15 min, < 4 GB).
 """
 
 from __future__ import annotations
@@ -25,18 +30,22 @@ OUT = ROOT / "benchmarks" / "out"
 FACES = ROOT.parent / "shared" / "data" / "faces-dev"
 HELD_OUT = 0.30
 SPLIT_SEED = 2022  # the held-out people; the accuracy benchmark uses the same split
+BASE = {"minixception": "minixception", "faceapi": "faceapi"}
 
 
-def held_out_folders(faces: Path, work: Path) -> tuple[Path, Path]:
-    """faces-dev imported, then split by person into work/train and work/test."""
-    all_dir = work / "all"
-    import_labels(faces / "labels.csv", faces / "images", all_dir)
-    folder = read_folder(all_dir)
-    train_s, test_s = split(folder.samples, HELD_OUT, SPLIT_SEED)
-    for name, samples in (("train", train_s), ("test", test_s)):
-        for s in samples:
-            (work / name / s.label).mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(s.path, work / name / s.label / s.path.name)
+def held_out_folders(faces: Path, work: Path, extra: Path | None = None) -> tuple[Path, Path]:
+    """faces-dev imported, then split by person into work/train and work/test; the training side
+    of ``extra`` (same split rule: a held-out person stays held out) joins work/train."""
+    sources = [(faces, True)] + ([(extra, False)] if extra is not None else [])
+    for i, (source, keep_test) in enumerate(sources):
+        all_dir = work / f"all{i}"
+        import_labels(source / "labels.csv", source / "images", all_dir)
+        train_s, test_s = split(read_folder(all_dir).samples, HELD_OUT, SPLIT_SEED)
+        for name, samples in (("train", train_s), ("test", test_s if keep_test else [])):
+            for s in samples:
+                (work / name / s.label).mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(s.path, work / name / s.label / s.path.name)
+        shutil.rmtree(all_dir)
     return work / "train", work / "test"
 
 
@@ -44,21 +53,41 @@ def main() -> None:
     from app.cli import evaluate_model_on_faces
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--backbone", choices=sorted(BASE), default="minixception")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--full", action="store_true", help="train the whole network, not only the head")
+    parser.add_argument("--lr", type=float, default=None)
+    parser.add_argument("--class-weights", choices=["balanced", "sqrt", "none"], default="balanced")
+    parser.add_argument("--max-minutes", type=float, default=14.0, help="training time budget")
     parser.add_argument("--faces", type=Path, default=FACES)
+    parser.add_argument(
+        "--extra", default="auto", help="faces-extra folder; 'auto': faces-extra beside --faces if there; 'none'"
+    )
     parser.add_argument("--out", type=Path, default=OUT / "finetuned.pt")
     args = parser.parse_args()
+    extra = None if args.extra == "none" else Path(args.extra)
+    if args.extra == "auto":
+        extra = args.faces.parent / "faces-extra"
+        extra = extra if (extra / "labels.csv").is_file() else None
+    print(f"training on faces-dev{f' + {extra}' if extra else ' only'} (held-out people left out)", flush=True)
+    config = TrainConfig(
+        backbone=args.backbone,
+        epochs=args.epochs,
+        freeze_backbone=not args.full,
+        lr=args.lr,
+        class_weights=args.class_weights,
+        max_minutes=args.max_minutes,
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        train_dir, test_dir = held_out_folders(args.faces, Path(tmp))
+        train_dir, test_dir = held_out_folders(args.faces, Path(tmp), extra)
         t0 = time.monotonic()
-        report = train(train_dir, args.out, TrainConfig(epochs=args.epochs, freeze_backbone=not args.full))
+        report = train(train_dir, args.out, config)
         seconds = time.monotonic() - t0
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         test = read_folder(test_dir)
         paths, truth = [s.path for s in test.samples], [s.label for s in test.samples]
         results = {}
-        for name in ("minixception", str(args.out)):
+        for name in (BASE[args.backbone], str(args.out)):
             scores, _ = evaluate_model_on_faces(name, paths, truth)
             results[name] = scores.as_dict()
             print(
@@ -68,7 +97,17 @@ def main() -> None:
     print(f"training: {report.epochs_run} epochs (best {report.best_epoch}) in {seconds:.0f} s, peak RSS {rss:.0f} MB")
     (args.out.parent / "finetune.json").write_text(
         json.dumps(
-            {"seconds": seconds, "peak_rss_mb": rss, "results": results, "full": args.full, "epochs": args.epochs},
+            {
+                "seconds": seconds,
+                "peak_rss_mb": rss,
+                "results": results,
+                "full": args.full,
+                "epochs": args.epochs,
+                "config": vars(args) | {"faces": str(args.faces), "out": str(args.out), "extra": str(extra)},
+                "epochs_run": report.epochs_run,
+                "best_epoch": report.best_epoch,
+                "val_accuracy": report.val_accuracy,
+            },
             indent=2,
         )
     )

@@ -32,3 +32,22 @@ def to_input(crops: Sequence[Image], size: int = INPUT_SIZE) -> npt.NDArray[np.f
     batch *= 2.0 / 255.0
     batch -= 1.0
     return batch
+
+
+def crop_aligned(
+    image: Image, box: FaceBox, eyes: tuple[tuple[float, float], tuple[float, float]], margin: float
+) -> Image:
+    """The face box grown by ``margin``, rotated about its centre so that the eyes are level.
+
+    ``eyes`` are the two eye centres in image pixels, the one on the image's left first (YuNet's
+    first two landmarks). The crop has the size ``crop_face`` gives an unclipped box; pixels from
+    outside the image repeat the border.
+    """
+    (x0, y0), (x1, y1) = eyes
+    angle = float(np.degrees(np.arctan2(y1 - y0, x1 - x0)))
+    cx, cy = box.x + box.w / 2, box.y + box.h / 2
+    out_w, out_h = max(1, int(round(box.w * (1 + 2 * margin)))), max(1, int(round(box.h * (1 + 2 * margin))))
+    m = cv2.getRotationMatrix2D((cx, cy), angle, 1.0)
+    m[0, 2] += out_w / 2 - cx
+    m[1, 2] += out_h / 2 - cy
+    return cv2.warpAffine(image, m, (out_w, out_h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

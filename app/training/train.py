@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -15,8 +16,17 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from app.pipeline.assets import MINIXCEPTION_WEIGHTS
-from app.pipeline.classify import PREPROCESS, MiniXception, VGGFace, _prepare, save_model
+from app.pipeline.assets import FACEAPI_MANIFEST, MINIXCEPTION_WEIGHTS
+from app.pipeline.classify import (
+    FACEAPI_LABELS,
+    PREPROCESS,
+    FaceApiExpressionNet,
+    MiniXception,
+    VGGFace,
+    _prepare,
+    load_faceapi,
+    save_model,
+)
 from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS, Image
 from app.training.data import DatasetError, Folder, read_folder, split
@@ -26,7 +36,7 @@ from app.training.metrics import confusion_png, curves_png, score
 
 @dataclass(frozen=True)
 class TrainConfig:
-    backbone: str = "minixception"  # minixception | vggface
+    backbone: str = "minixception"  # minixception | vggface | faceapi
     freeze_backbone: bool = True
     epochs: int = 20
     val_split: float = 0.18
@@ -36,6 +46,13 @@ class TrainConfig:
     seed: int = 0
     weights: str | None = None  # vggface: a VGG-Face port state dict (.pth)
     name: str | None = None
+    #: loss weights by class: "balanced" (inverse frequency), "sqrt" (its square root) or "none"
+    class_weights: str = "balanced"
+    #: a frozen backbone's features are computed once, for the crop, its mirror and this many
+    #: more augmented copies (faceapi, vggface)
+    augmented_copies: int = 2
+    #: stop after this many minutes (the best epoch so far is kept); None: no limit
+    max_minutes: float | None = None
 
 
 @dataclass(frozen=True)
@@ -51,28 +68,53 @@ class TrainReport:
 
 
 def augment(crop: Image, rng: np.random.Generator) -> Image:
-    """What a robot's camera does to faces: scale and shift, tilt, blur, far (low-res), light."""
+    """What a robot's camera does to faces: crop jitter (scale and shift), tilt, mirror, distance
+    (down to 14-60 px and back up), blur, JPEG artefacts, light."""
     h, w = crop.shape[:2]
     scale = rng.uniform(0.85, 1.1)
     angle = rng.uniform(-12, 12)
     m = cv2.getRotationMatrix2D(
-        (w / 2 + rng.uniform(-0.05, 0.05) * w, h / 2 + rng.uniform(-0.05, 0.05) * h), angle, scale
+        (w / 2 + rng.uniform(-0.06, 0.06) * w, h / 2 + rng.uniform(-0.06, 0.06) * h), angle, scale
     )
     out = cv2.warpAffine(crop, m, (w, h), borderMode=cv2.BORDER_REFLECT)
     if rng.random() < 0.5:
         out = cv2.flip(out, 1)
-    if rng.random() < 0.3:
-        side = int(rng.uniform(16, 40))
-        out = cv2.resize(cv2.resize(out, (side, side), interpolation=cv2.INTER_AREA), (w, h))
+    if rng.random() < 0.5:
+        side = int(rng.uniform(14, 60))
+        small = cv2.resize(out, (side, max(1, side * h // w)), interpolation=cv2.INTER_AREA)
+        out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     if rng.random() < 0.3:
         out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.5, 1.8))
+    if rng.random() < 0.4:
+        ok, jpeg = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.uniform(15, 70))])
+        if ok:
+            out = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)
     return cv2.convertScaleAbs(out, alpha=rng.uniform(0.7, 1.3), beta=rng.uniform(-25, 25))
 
 
-def _class_weights(labels: list[int], n_classes: int) -> torch.Tensor:
+def _mirror(crop: Image) -> Image:
+    return cv2.flip(crop, 1)
+
+
+def _shrink(crop: Image, side: int) -> Image:
+    """A crop no longer than ``side`` pixels (training keeps thousands in memory)."""
+    h, w = crop.shape[:2]
+    if max(h, w) <= side:
+        return crop
+    f = side / max(h, w)
+    return cv2.resize(crop, (max(1, round(w * f)), max(1, round(h * f))), interpolation=cv2.INTER_AREA)
+
+
+def _class_weights(labels: list[int], n_classes: int, kind: str = "balanced") -> torch.Tensor | None:
+    if kind == "none":
+        return None
+    if kind not in ("balanced", "sqrt"):
+        raise ModelError(f"unknown class weighting {kind!r}; use balanced, sqrt or none")
     counts = np.bincount(labels, minlength=n_classes).astype(np.float64)
     weights = counts.sum() / (n_classes * np.maximum(counts, 1))
-    return torch.tensor(weights, dtype=torch.float32)
+    if kind == "sqrt":
+        weights = np.sqrt(weights)
+    return torch.tensor(weights / weights[counts > 0].mean(), dtype=torch.float32)
 
 
 def _build(config: TrainConfig, labels: tuple[str, ...]) -> nn.Module:
@@ -100,7 +142,18 @@ def _build(config: TrainConfig, labels: tuple[str, ...]) -> nn.Module:
                 "state dict): a frozen random backbone learns nothing"
             )
         return net
-    raise ModelError(f"unknown backbone {config.backbone!r}; use minixception or vggface")
+    if config.backbone == "faceapi":
+        base = load_faceapi(FACEAPI_MANIFEST)
+        net = FaceApiExpressionNet(num_classes=len(labels))
+        state = base.state_dict()
+        if set(labels) <= set(FACEAPI_LABELS):  # start from face-api's head, rows in the folder's order
+            rows = [FACEAPI_LABELS.index(label) for label in labels]
+            state["head.weight"], state["head.bias"] = state["head.weight"][rows], state["head.bias"][rows]
+        else:
+            state = {k: v for k, v in state.items() if not k.startswith("head.")}
+        net.load_state_dict(state, strict=False)
+        return net
+    raise ModelError(f"unknown backbone {config.backbone!r}; use minixception, vggface or faceapi")
 
 
 def _trainable(net: nn.Module, freeze: bool) -> list[nn.Parameter]:
@@ -137,16 +190,24 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
     train_crops, bad_t = cropper.crops([s.path for s in train_s])
     val_crops, bad_v = cropper.crops([s.path for s in val_s])
     bad = set(bad_t + bad_v)
+    keep = max(128, int(PREPROCESS[config.backbone]["size"] * 1.5))
+    train_crops, val_crops = [_shrink(c, keep) for c in train_crops], [_shrink(c, keep) for c in val_crops]
     train_y = [labels.index(s.label) for s in train_s if str(s.path) not in bad]
     val_y = [labels.index(s.label) for s in val_s if str(s.path) not in bad]
     preprocess = PREPROCESS[config.backbone]
     params = _trainable(net, config.freeze_backbone)
     optimiser = torch.optim.Adam(params, lr=config.lr or (1e-3 if config.freeze_backbone else 3e-4))
-    loss_fn = nn.CrossEntropyLoss(weight=_class_weights(train_y, len(labels)))
-    frozen_features = config.backbone == "vggface" and config.freeze_backbone
-    if frozen_features:  # the backbone never changes: compute its features once (with flipped copies)
-        feats_t = _features(net, train_crops + [cv2.flip(c, 1) for c in train_crops], preprocess, quiet)
-        train_y2 = train_y + train_y
+    loss_fn = nn.CrossEntropyLoss(weight=_class_weights(train_y, len(labels), config.class_weights))
+    frozen_features = config.backbone in ("vggface", "faceapi") and config.freeze_backbone
+    if frozen_features:  # the backbone never changes: its features once (mirrored and augmented copies too)
+        feats_t = torch.cat(
+            [_features(net, train_crops, preprocess, quiet), _features(net, train_crops, preprocess, quiet, _mirror)]
+            + [
+                _features(net, train_crops, preprocess, quiet, lambda c: augment(c, rng))
+                for _ in range(config.augmented_copies)
+            ]
+        )
+        train_y2 = train_y * (2 + config.augmented_copies)
         feats_v = _features(net, val_crops, preprocess, quiet)
     history: list[dict[str, float]] = []
     best: tuple[float, int, dict[str, torch.Tensor]] | None = None
@@ -189,6 +250,8 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
             best = (val_loss, epoch, {k: v.detach().clone() for k, v in net.state_dict().items()})
         elif epoch - best[1] >= config.patience:
             break  # early stopping on validation loss
+        if config.max_minutes is not None and time.monotonic() - started > 60 * config.max_minutes:
+            break  # out of time: keep the best epoch so far
     bar.close()
     assert best is not None
     net.load_state_dict(best[2])
@@ -235,13 +298,21 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
 
 
 @torch.no_grad()
-def _features(net: nn.Module, crops: list[Image], preprocess: dict[str, Any], quiet: bool) -> torch.Tensor:
-    assert isinstance(net, VGGFace)
+def _features(
+    net: nn.Module,
+    crops: list[Image],
+    preprocess: dict[str, Any],
+    quiet: bool,
+    transform: Callable[[Image], Image] | None = None,
+) -> torch.Tensor:
+    """The backbone's features of ``crops`` (each transformed first, a chunk at a time)."""
+    assert isinstance(net, VGGFace | FaceApiExpressionNet)
     net.eval()
     out = []
-    for start in tqdm(range(0, len(crops), 16), desc="backbone features", disable=quiet or None, leave=False):
-        out.append(net.features(_prepare(crops[start : start + 16], preprocess)))
-    return torch.cat(out) if out else torch.zeros((0, 512))
+    for start in tqdm(range(0, len(crops), 32), desc="backbone features", disable=quiet or None, leave=False):
+        chunk = crops[start : start + 32]
+        out.append(net.features(_prepare([transform(c) for c in chunk] if transform else chunk, preprocess)))
+    return torch.cat(out)
 
 
 @torch.no_grad()

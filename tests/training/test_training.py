@@ -174,3 +174,45 @@ def test_dataset_extract_from_a_real_video(tmp_path: Path, shared: Path, capsys)
     crops = sorted((tmp_path / "ds" / "happy").glob("*.jpg"))
     assert 1 <= len(crops) < 72  # near-identical consecutive crops were skipped
     assert "near-duplicates" in capsys.readouterr().out
+
+
+def test_faceapi_head_and_full_training_write_loadable_models(tmp_path: Path, shared: Path) -> None:
+    data = small_folder(tmp_path / "faces", per_class=4)
+    head = train(
+        data,
+        tmp_path / "fa_head.pt",
+        TrainConfig(backbone="faceapi", epochs=2, val_split=0.3, augmented_copies=1),
+        quiet=True,
+    )
+    assert head.labels == ("happy", "sad", "surprise", "neutral")
+    blob = torch.load(tmp_path / "fa_head.pt", weights_only=True)
+    assert blob["arch"] == "faceapi" and blob["preprocess"]["size"] == 112
+    base = TorchEmotionClassifier.faceapi()
+    loaded = make_classifier(str(tmp_path / "fa_head.pt"))
+    assert isinstance(loaded, TorchEmotionClassifier)
+    assert torch.equal(loaded.net.dense2.conv1.pointwise.weight, base.net.dense2.conv1.pointwise.weight)  # frozen
+    crops = [np.full((70, 50, 3), 90, np.uint8), np.zeros((40, 40, 3), np.uint8)]
+    probs = loaded.predict(crops)
+    assert probs.shape == (2, 7) and probs[:, EMOTIONS.index("angry")].max() == 0.0
+    np.testing.assert_allclose(probs.sum(1), 1, atol=1e-5)
+    full = tmp_path / "fa_full.pt"
+    train(data, full, TrainConfig(backbone="faceapi", epochs=1, val_split=0.3, freeze_backbone=False), quiet=True)
+    tuned = make_classifier(str(full))
+    assert isinstance(tuned, TorchEmotionClassifier)
+    assert not torch.equal(tuned.net.dense2.conv1.pointwise.weight, base.net.dense2.conv1.pointwise.weight)
+    assert tuned.predict(crops).shape == (2, 7)
+
+
+def test_augment_keeps_the_crop_shape_and_class_weights_are_bounded() -> None:
+    from app.training.train import _class_weights, augment
+
+    rng = np.random.default_rng(0)
+    crop = np.random.default_rng(1).integers(0, 256, (90, 70, 3), dtype=np.uint8)
+    for _ in range(20):
+        out = augment(crop, rng)
+        assert out.shape == crop.shape and out.dtype == np.uint8
+    balanced = _class_weights([0] * 90 + [1] * 10, 3)
+    sqrt = _class_weights([0] * 90 + [1] * 10, 3, "sqrt")
+    assert balanced is not None and sqrt is not None
+    assert float(balanced[1] / balanced[0]) == pytest.approx(9.0) and float(sqrt[1] / sqrt[0]) == pytest.approx(3.0)
+    assert _class_weights([0, 1], 2, "none") is None
