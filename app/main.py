@@ -12,6 +12,7 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
 
 from app import __version__
+from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
 from app.api.live_hub import LiveHub
 from app.api.routes import health, recordings, scenes, stream
@@ -45,8 +46,9 @@ def create_app(
     api = [Depends(require_token)]
     app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
-    app.include_router(health.router, prefix="/api/v1", dependencies=api)
-    app.include_router(stream.router, prefix="/api/v1")  # checks its token itself (query parameter)
+    app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
+    app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
+    _install_auth(app, settings)
     _install_error_handlers(app)
     static = ROOT / "static"
     if static.is_dir():
@@ -58,6 +60,14 @@ def create_app(
     except ImportError:  # the dashboard is optional for API-only deployments
         pass
     return app
+
+
+def _install_auth(app: FastAPI, settings: Settings) -> None:
+    """Token mode: every route (pages, docs, REST, websockets) behind AuthMiddleware; tokens kept
+    out of uvicorn's logs. See app/api/auth.py."""
+    app.state.auth_limiter = FailureLimiter(settings.auth_failures_per_minute)
+    app.add_middleware(AuthMiddleware, settings=settings, limiter=app.state.auth_limiter)
+    install_log_redaction(settings)
 
 
 def _install_error_handlers(app: FastAPI) -> None:

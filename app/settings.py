@@ -39,6 +39,21 @@ class Settings(BaseSettings):
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 
+    # ---- access and privacy (README: "Access" and "Privacy") ----
+    #: how long a browser stays logged in after /login
+    session_hours: float = 12.0
+    #: wrong tokens or cookies one client address may send per minute before it gets 429
+    auth_failures_per_minute: int = 10
+    #: blur every detected face in the images the service stores or serves (key frames, frame
+    #: images, the live view); the CLI's --blur-faces does the same for its files
+    blur_faces: bool = False
+    #: delete an uploaded video once it is analysed (its results and key frames stay)
+    delete_uploads: bool = False
+    #: recordings older than this many days are deleted, files and rows; 0 keeps them forever
+    retention_days: float = 0.0
+    #: how often the worker looks for recordings past their retention
+    retention_every_s: float = 3600.0
+
     @property
     def db_url(self) -> str:
         return self.database_url or f"sqlite:///{(self.data_dir / 'groupmood.db').resolve()}"
@@ -58,6 +73,15 @@ class Settings(BaseSettings):
     @property
     def requires_token(self) -> bool:
         return self.host not in LOOPBACK
+
+    @property
+    def token_mode(self) -> bool:
+        """Every route wants the token (or a login cookie): a non-loopback bind, or a token set."""
+        return self.requires_token or bool(self.api_token)
+
+    @property
+    def session_secret_path(self) -> Path:
+        return self.data_dir / "session_secret"
 
     def ensure_token(self) -> str | None:
         """For a non-loopback bind: the token, created and stored under the data dir if unset.

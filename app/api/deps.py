@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import hmac
 from collections.abc import Iterator
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 from sqlalchemy.orm import Session
 
+from app.api.auth import is_authenticated
 from app.settings import Settings
 from app.worker.queue import Queue
 
@@ -28,21 +28,10 @@ def get_queue(request: Request) -> Queue:
     return queue
 
 
-def token_ok(settings: Settings, supplied: str | None) -> bool:
-    if not settings.requires_token and not settings.api_token:
-        return True
-    return supplied is not None and hmac.compare_digest(supplied, settings.api_token)
-
-
-def bearer(request: Request) -> str | None:
-    header = request.headers.get("authorization", "")
-    if header.lower().startswith("bearer "):
-        return header[7:].strip()
-    return request.headers.get("x-api-token")
-
-
 def require_token(request: Request) -> None:
-    if not token_ok(get_settings(request), bearer(request)):
+    """Defence in depth: AuthMiddleware authenticates every request (bearer token or login cookie)
+    and marks it; a route reached without that mark is refused."""
+    if not is_authenticated(request):
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
             "a valid API token is required (Authorization: Bearer …)",

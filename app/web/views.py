@@ -3,21 +3,96 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Request
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from app import __version__
+from app.api.auth import (
+    FailureLimiter,
+    check_cookie,
+    clear_cookie_header,
+    cookie_header,
+    foreign_origin,
+    login_target,
+    make_cookie,
+    session_key,
+    token_matches,
+)
+from app.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 templates = Jinja2Templates(directory=str(ROOT / "templates"))
 router = APIRouter(include_in_schema=False)
 
 
-def _page(request: Request, name: str, **context: Any) -> HTMLResponse:
-    return templates.TemplateResponse(request, name, {"version": __version__, **context})
+def _page(request: Request, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
+    token_mode = request.app.state.settings.token_mode
+    return templates.TemplateResponse(
+        request, name, {"version": __version__, "token_mode": token_mode, **context}, status_code=status_code
+    )
+
+
+# ---- log in and out (token mode; see app/api/auth.py) ------------------------------------------
+
+
+def _client(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+@router.get("/login", response_class=HTMLResponse)
+def login_page(request: Request, next: str = "/") -> Response:
+    settings: Settings = request.app.state.settings
+    if not settings.token_mode:
+        return RedirectResponse(login_target(next), status_code=303)
+    cookie = request.cookies.get("groupmood_session")
+    if cookie and check_cookie(session_key(settings), cookie) == "ok":
+        return RedirectResponse(login_target(next), status_code=303)
+    return _page(request, "login.html", page="login", next=login_target(next), error=None)
+
+
+@router.post("/login", response_class=HTMLResponse)
+def login(request: Request, token: Annotated[str, Form()] = "", next: Annotated[str, Form()] = "/") -> Response:
+    """Takes the token once and answers with the session cookie; the browser never keeps the token."""
+    settings: Settings = request.app.state.settings
+    target = login_target(next)
+    if not settings.token_mode:
+        return RedirectResponse(target, status_code=303)
+    if foreign_origin(request, settings, required=False) is not None:
+        return _page(request, "login.html", 403, page="login", next=target, error="Log in from this server's own page.")
+    limiter: FailureLimiter = request.app.state.auth_limiter
+    wait = limiter.retry_after(_client(request))
+    if wait is not None:
+        page = _page(
+            request,
+            "login.html",
+            429,
+            page="login",
+            next=target,
+            error=f"Too many wrong tokens from this address. Try again in {wait} s.",
+        )
+        page.headers["Retry-After"] = str(wait)
+        return page
+    if not token_matches(settings, token.strip()):
+        limiter.fail(_client(request))
+        error = "That token is not right. It is in the data folder's api_token file, or GROUPMOOD_API_TOKEN."
+        return _page(request, "login.html", 401, page="login", next=target, error=error)
+    lifetime = int(settings.session_hours * 3600)
+    response = RedirectResponse(target, status_code=303)
+    secure = request.url.scheme == "https"
+    response.headers.append(
+        "set-cookie", cookie_header(make_cookie(session_key(settings), lifetime), max_age=lifetime, secure=secure)
+    )
+    return response
+
+
+@router.post("/logout")
+def logout(request: Request) -> Response:
+    response = RedirectResponse("/login", status_code=303)
+    response.headers.append("set-cookie", clear_cookie_header(secure=request.url.scheme == "https"))
+    return response
 
 
 @router.get("/", response_class=HTMLResponse)

@@ -1,14 +1,16 @@
-// Shared helpers: the API client (with the token when the server asks for one), formatting, badges.
+// Shared helpers: the API client, formatting, badges. In token mode the browser is logged in by
+// an HttpOnly session cookie (/login), sent with every request; scripts never see the token.
 "use strict";
 const GM = (() => {
-  const params = new URLSearchParams(location.search);
-  if (params.get("token")) localStorage.setItem("groupmood-token", params.get("token"));
-  const token = () => localStorage.getItem("groupmood-token");
+  localStorage.removeItem("groupmood-token");  // older versions kept the token here
+
+  function toLogin() {
+    location.assign(`/login?next=${encodeURIComponent(location.pathname + location.search)}`);
+  }
 
   async function api(path, options = {}) {
-    const headers = Object.assign({}, options.headers || {});
-    if (token()) headers["Authorization"] = `Bearer ${token()}`;
-    const response = await fetch(path, Object.assign({}, options, { headers }));
+    const response = await fetch(path, Object.assign({ credentials: "same-origin" }, options));
+    if (response.status === 401) toLogin();
     if (!response.ok) {
       let detail = `${response.status} ${response.statusText}`;
       try { detail = (await response.json()).detail || detail; } catch (e) { /* not JSON */ }
@@ -44,8 +46,7 @@ const GM = (() => {
   function wsUrl(path) {
     const url = new URL(path, location.href);
     url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
-    if (token()) url.searchParams.set("token", token());
     return url.toString();
   }
-  return { api, badge, duration, date, el, COLORS, EMOTION_COLORS, token, wsUrl };
+  return { api, badge, duration, date, el, COLORS, EMOTION_COLORS, toLogin, wsUrl };
 })();

@@ -36,7 +36,6 @@
     }
     const xhr = new XMLHttpRequest();  // XHR: fetch has no upload progress
     xhr.open("POST", "/api/v1/recordings");
-    if (GM.token()) xhr.setRequestHeader("Authorization", `Bearer ${GM.token()}`);
     progressBox.hidden = false; errorBox.hidden = true; button.disabled = true;
     xhr.upload.onprogress = (ev) => {
       if (!ev.lengthComputable) return;
@@ -46,6 +45,7 @@
     xhr.onload = () => {
       let body = {};
       try { body = JSON.parse(xhr.responseText); } catch (err) { /* keep {} */ }
+      if (xhr.status === 401) { GM.toLogin(); return; }
       if (xhr.status === 201) {
         statusLine.textContent = `Uploaded. Analysing “${body.title}” — follow it below or open its timeline.`;
         bar.style.width = "100%"; choose(null); fileInput.value = ""; refresh();

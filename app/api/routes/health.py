@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from sqlalchemy import text
 
+from app.api.auth import is_authenticated
 from app.api.deps import QueueDep, SessionDep, SettingsDep
 from app.api.schemas import Health
 from app.worker.live_client import ping
@@ -15,7 +16,7 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/health", response_model=Health)
-def health(session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
+def health(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     detail: dict[str, str] = {}
     try:
         session.execute(text("SELECT 1"))
@@ -38,5 +39,5 @@ def health(session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
         database=database,
         queue=queue_ok,
         worker=worker,
-        detail=detail,
+        detail=detail if is_authenticated(request) else {},  # token mode: no host, pid or error text
     )

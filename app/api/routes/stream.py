@@ -20,7 +20,7 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 
-from app.api.deps import token_ok
+from app.api.auth import is_authenticated
 from app.api.live_hub import LiveHub
 from app.settings import Settings
 from app.worker.live_client import connect
@@ -83,7 +83,7 @@ class _Inbox:
 @router.websocket("/stream")
 async def stream(ws: WebSocket) -> None:
     settings: Settings = ws.app.state.settings
-    if not token_ok(settings, ws.query_params.get("token") or ws.headers.get("x-api-token")):
+    if not is_authenticated(ws):  # AuthMiddleware: ?token=, Authorization: Bearer, or the login cookie
         await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason="a valid API token is required (?token=...)")
         return
     if not _origin_ok(ws, settings):
@@ -186,7 +186,7 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
 async def watch(ws: WebSocket, recording_id: int) -> None:
     """A dashboard viewer of a live stream: each answer as JSON, followed by its frame as JPEG bytes."""
     settings: Settings = ws.app.state.settings
-    if not token_ok(settings, ws.query_params.get("token")) or not _origin_ok(ws, settings):
+    if not is_authenticated(ws) or not _origin_ok(ws, settings):
         await ws.close(code=status.WS_1008_POLICY_VIOLATION)
         return
     hub: LiveHub = ws.app.state.hub
