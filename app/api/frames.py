@@ -6,7 +6,9 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 
+from app.pipeline.privacy import blur_faces
 from app.pipeline.render import annotate
 from app.pipeline.types import EMOTIONS, Face, FaceBox, FrameResult, Scene, Valence
 
@@ -32,10 +34,15 @@ def read_frame(path: Path, number: int) -> Any:
         cap.release()
 
 
-def frame_jpeg(path: Path, number: int, row: Any, scene: Any | None, *, boxes: bool = True) -> bytes | None:
+def frame_jpeg(
+    path: Path, number: int, row: Any, scene: Any | None, *, boxes: bool = True, blur: bool = False
+) -> bytes | None:
+    """The frame as a JPEG, its faces drawn (``boxes``) and/or blurred (``blur``: the privacy setting)."""
     image = read_frame(path, number)
     if image is None:
         return None
+    if blur and row is not None:
+        image = blur_faces(image, (f.box for f in _result(number, row).faces))
     if boxes and row is not None:
         sc = None
         if scene is not None:
@@ -44,3 +51,13 @@ def frame_jpeg(path: Path, number: int, row: Any, scene: Any | None, *, boxes: b
         image = annotate(image, _result(number, row), sc)
     ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
     return data.tobytes() if ok else None
+
+
+def blurred_jpeg(jpeg: bytes, faces: list[dict[str, Any]]) -> bytes:
+    """A live frame as the dashboard's viewers get it with ``blur_faces``: its faces blurred."""
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if image is None or not faces:
+        return jpeg if image is not None else b""
+    boxes = [FaceBox(f["x"], f["y"], f["w"], f["h"], f.get("score", 1.0)) for f in faces]
+    ok, data = cv2.imencode(".jpg", blur_faces(image, boxes), [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return data.tobytes() if ok else b""

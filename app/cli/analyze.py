@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from app.cli.common import add_engine_options, engine_config, print_summary, run_analysis
@@ -23,6 +24,7 @@ examples:
   groupmood analyze visit.mp4
   groupmood analyze visit.mp4 --json visit.json --keyframes visit-keyframes/
   groupmood analyze frames/ --method paper --beta 15 --csv frames.csv
+  groupmood analyze visit.mp4 --annotate visit-blurred.mp4 --blur-faces
 """
 
 
@@ -40,6 +42,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--csv", type=Path, metavar="OUT.csv", help="write one row per frame")
     a.add_argument("--keyframes", type=Path, metavar="DIR", help="write an annotated key frame per scene")
     a.add_argument("--annotate", type=Path, metavar="OUT.mp4", help="write the video with boxes and emotions")
+    a.add_argument(
+        "--blur-faces",
+        action="store_true",
+        help="blur every detected face in --keyframes and --annotate (visitors stay unrecognisable)",
+    )
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(run=run)
 
@@ -49,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     from app.pipeline.render import render
     from app.pipeline.sources import open_source
 
+    if args.blur_faces and not (args.keyframes or args.annotate):
+        print("groupmood: --blur-faces changes only --keyframes and --annotate; neither was given", file=sys.stderr)
     config = engine_config(args)
     analysis = run_analysis(args.input, config, quiet=args.quiet)
     print_summary(analysis)
@@ -59,7 +68,13 @@ def run(args: argparse.Namespace) -> int:
         write_csv(analysis, args.csv)
         print(f"wrote {args.csv}")
     if args.keyframes or args.annotate:
-        written = render(open_source(args.input), analysis, keyframes_dir=args.keyframes, video_path=args.annotate)
+        written = render(
+            open_source(args.input),
+            analysis,
+            keyframes_dir=args.keyframes,
+            video_path=args.annotate,
+            blur=args.blur_faces,
+        )
         if args.keyframes:
             print(f"wrote {sum(1 for p in written if p.suffix == '.jpg')} key frames to {args.keyframes}")
         if args.annotate:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 
+from app.pipeline.privacy import blur_faces
 from app.pipeline.types import Analysis, Frame, FrameResult, Image, Scene, Valence
 
 #: BGR colours readable by colour-blind people (Okabe-Ito blue, grey, vermillion); the dashboard
@@ -29,9 +30,10 @@ def _text(image: Image, text: str, org: tuple[int, int], color: tuple[int, int, 
     cv2.putText(image, text, (x + 2, y - base // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, ink, thickness, cv2.LINE_AA)
 
 
-def annotate(image: Image, result: FrameResult, scene: Scene | None) -> Image:
-    """A copy of the frame with face boxes, labels, the frame emotion and the scene emotion."""
-    out = image.copy()
+def annotate(image: Image, result: FrameResult, scene: Scene | None, *, blur: bool = False) -> Image:
+    """A copy of the frame with face boxes, labels, the frame emotion and the scene emotion;
+    with ``blur``, every face is blurred beyond recognition first (``privacy.blur_faces``)."""
+    out = blur_faces(image, (f.box for f in result.faces)) if blur else image.copy()
     scale = max(0.45, out.shape[0] / 900)
     for face in result.faces:
         b = face.box
@@ -54,8 +56,10 @@ def render(
     *,
     keyframes_dir: Path | None = None,
     video_path: Path | None = None,
+    blur: bool = False,
 ) -> list[Path]:
-    """A second pass over the source: key-frame JPEGs (``scene_NNN.jpg``) and/or an annotated video."""
+    """A second pass over the source: key-frame JPEGs (``scene_NNN.jpg``) and/or an annotated video;
+    with ``blur``, the faces in both are blurred."""
     by_number = {f.number: f for f in analysis.frames}
     scene_for = {s.key_frame: s for s in analysis.scenes}
     scene_of = analysis.scene_of()
@@ -76,10 +80,10 @@ def render(
                     h, w = frame.image.shape[:2]
                     fps = analysis.source.fps or 10.0
                     writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
-                writer.write(annotate(frame.image, result, scene))
+                writer.write(annotate(frame.image, result, scene, blur=blur))
             if keyframes_dir is not None and frame.number in scene_for:
                 path = keyframes_dir / f"scene_{scene_for[frame.number].number:03d}.jpg"
-                cv2.imwrite(str(path), annotate(frame.image, result, scene), [cv2.IMWRITE_JPEG_QUALITY, 88])
+                cv2.imwrite(str(path), annotate(frame.image, result, scene, blur=blur), [cv2.IMWRITE_JPEG_QUALITY, 88])
                 written.append(path)
             elif video_path is None and len(written) == len(analysis.scenes):
                 break

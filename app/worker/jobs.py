@@ -112,9 +112,21 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
         persist.write_analysis, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=job_id
     )
     log.info("job %s: done, %s frames, %s scenes", job_id, len(results), len(analysis.scenes))
+    if ctx.settings.delete_uploads:
+        delete_upload(ctx, recording_id, path)
+
+
+def delete_upload(ctx: WorkerContext, recording_id: int, path: Path) -> None:
+    """Privacy: the analysed video goes; its results and (blurred, if set) key frames stay."""
+    if ctx.settings.uploads_dir.resolve() not in path.resolve().parents:
+        log.warning("job for recording %s: %s is not under the uploads folder; not deleted", recording_id, path)
+        return
+    path.unlink(missing_ok=True)
+    ctx.writer.call(persist.forget_source, recording_id=recording_id)
+    log.info("recording %s: uploaded video deleted after analysis (delete_uploads)", recording_id)
 
 
 def write_keyframes(ctx: WorkerContext, recording_id: int, path: Path, analysis: Any) -> dict[int, str]:
     out = ctx.settings.keyframes_dir / str(recording_id)
-    written = render(open_source(path), analysis, keyframes_dir=out)
+    written = render(open_source(path), analysis, keyframes_dir=out, blur=ctx.settings.blur_faces)
     return {int(p.stem.split("_")[1]): str(p) for p in written}

@@ -132,7 +132,11 @@ class LiveSession:
             image = cv2.imdecode(np.frombuffer(best.jpeg, np.uint8), cv2.IMREAD_COLOR)
             out = self.ctx.settings.keyframes_dir / str(self.recording_id) / f"scene_{scene.number:03d}.jpg"
             out.parent.mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(out), annotate(image, self.frames[best.number - 1], scene), [cv2.IMWRITE_JPEG_QUALITY, 88])
+            cv2.imwrite(
+                str(out),
+                annotate(image, self.frames[best.number - 1], scene, blur=self.ctx.settings.blur_faces),
+                [cv2.IMWRITE_JPEG_QUALITY, 88],
+            )
             path = str(out)
         self._flush()
         row = persist.scene_row(scene, self.frames, path)

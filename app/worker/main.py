@@ -14,6 +14,7 @@ from app.settings import Settings
 from app.worker.ledger import reap, start_reaper
 from app.worker.live import LiveServer
 from app.worker.queue import make_queue
+from app.worker.retention import start_retention
 from app.worker.runtime import WorkerContext, install
 from app.worker.writer import Writer
 
@@ -56,6 +57,7 @@ def run_worker(settings: Settings) -> None:
     live = start_live(ctx)
     reap(ctx, at_start=True)
     start_reaper(ctx)
+    start_retention(ctx)
     consumer = start_consumer(ctx)
 
     def on_signal(signum: int, frame: object) -> None:

@@ -112,6 +112,13 @@ def write_analysis(
         job.status, job.progress, job.finished_at = JobStatus.DONE, 1.0, utcnow()
 
 
+def forget_source(session: Session, *, recording_id: int) -> None:
+    """The uploaded video was deleted (``delete_uploads``): the recording keeps no video."""
+    rec = session.get(Recording, recording_id)
+    if rec is not None:
+        rec.source_path = ""
+
+
 def fail(session: Session, *, recording_id: int, job_id: int | None, error: str) -> None:
     rec = session.get(Recording, recording_id)
     if rec is not None:

@@ -169,7 +169,7 @@
     const img = $("frame-image");
     img.src = `/api/v1/recordings/${id}/frames/${n}.jpg`;
     img.alt = `Frame ${n}: ${f.faces.length} face(s), ${f.emotion || "no face"}`;
-    img.onerror = () => { img.removeAttribute("src"); img.alt = "This recording keeps no video to show frames from (live streams keep only key frames)."; };
+    img.onerror = () => { img.removeAttribute("src"); img.alt = "This recording keeps no video to show frames from (live streams keep only key frames, and the server may delete uploads once analysed)."; };
     $("frame-facts").replaceChildren(GM.el("span", { text: `Frame ${n}${f.time_s != null ? ` · ${f.time_s.toFixed(2)} s` : ""} · scene ${f.scene} · ` }), GM.badge(f.emotion));
     const list = $("face-list"); list.replaceChildren();
     if (!f.faces.length) list.append(GM.el("li", { text: "No face in this frame." }));

@@ -196,7 +196,9 @@ def keyframe(recording_id: int, number: int, session: SessionDep) -> FileRespons
     response_class=Response,
     summary="One frame as a JPEG, with its faces and emotions drawn (boxes=0 for the raw frame)",
 )
-def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool = True) -> Response:
+def frame_image(
+    recording_id: int, number: int, session: SessionDep, settings: SettingsDep, boxes: bool = True
+) -> Response:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(
@@ -206,7 +208,7 @@ def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool
     if not rows:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no analysed frame {number}")
     scene = repo.scene(session, recording_id=rec.id, number=rows[0].scene) if rows[0].scene else None
-    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes)
+    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes, blur=settings.blur_faces)
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})

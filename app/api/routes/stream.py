@@ -21,6 +21,7 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 
 from app.api.auth import is_authenticated
+from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
 from app.settings import Settings
 from app.worker.live_client import connect
@@ -175,6 +176,8 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
         answer["dropped"] = inbox.dropped
         answer["latency_ms"] = round((time.perf_counter() - received) * 1000, 1)
         if answer.get("type") == "frame":
+            if ws.app.state.settings.blur_faces:  # privacy: viewers never see a face
+                jpeg = await asyncio.to_thread(blurred_jpeg, jpeg, answer.get("faces", []))
             hub.publish(recording_id, answer, jpeg)
         try:
             await ws.send_json(answer)
