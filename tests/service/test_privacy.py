@@ -1,0 +1,127 @@
+"""Visitors' faces: blurred in every stored or served image, uploads deleted once analysed, and
+recordings deleted past their retention (real worker processes, the real demo clip, real YuNet)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from datetime import timedelta
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select, update
+
+from app.db.models import FrameRow, Recording, utcnow
+from app.pipeline.assets import DEMO_VIDEO
+from app.pipeline.config import PipelineConfig
+from app.pipeline.detect import make_detector
+from tests.service.conftest import ROOT, WorkerProcess, make_client, upload, wait_for
+
+DETECTOR = make_detector(PipelineConfig.for_method("default"))  # the engine's own detector
+
+
+def faces_in(jpeg: bytes) -> int:
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    assert image is not None, "not a JPEG"
+    return len(DETECTOR.detect(image))
+
+
+def served_images(client: TestClient, rid: int, frames: int, **params: Any) -> list[bytes]:
+    images = []
+    for n in range(1, frames + 1):
+        response = client.get(f"/api/v1/recordings/{rid}/frames/{n}.jpg", params=params)
+        assert response.status_code == 200, response.text
+        images.append(response.content)
+    return images
+
+
+def test_blur_leaves_no_detectable_face(data_dir: Path) -> None:
+    worker = WorkerProcess(data_dir, GROUPMOOD_BLUR_FACES="1").start()
+    try:
+        with make_client(data_dir, blur_faces=True) as client:
+            rid = upload(client, DEMO_VIDEO)["id"]
+            done = wait_for(client, rid, {"done", "failed"})
+            assert done["status"] == "done", done
+            frames = done["frames"]
+            analysed = client.get(f"/api/v1/recordings/{rid}/frames").json()["data"]
+            with_face = sum(1 for f in analysed if f["faces"])
+            assert with_face > frames // 2  # the engine saw the visitor...
+
+            scenes = client.get(f"/api/v1/recordings/{rid}/scenes").json()["data"]
+            keyframes = [client.get(s["keyframe_url"]).content for s in scenes]
+            stored = sorted((data_dir / "keyframes" / str(rid)).glob("*.jpg"))
+            assert len(keyframes) == len(stored) == len(scenes) >= 1
+            for jpeg in keyframes + [p.read_bytes() for p in stored]:
+                assert faces_in(jpeg) == 0  # ...and no picture shows a face
+            for boxes in ("1", "0"):
+                found = [faces_in(j) for j in served_images(client, rid, frames, boxes=boxes)]
+                assert sum(found) == 0, f"faces found in frames {[i + 1 for i, n in enumerate(found) if n]}"
+
+        with make_client(data_dir, blur_faces=False) as plain:  # the same frames unblurred: faces found
+            found = [faces_in(j) for j in served_images(plain, rid, frames, boxes="0")]
+            assert sum(1 for n in found if n) >= with_face - 2
+            key = scenes[0]["key_frame"]
+            assert faces_in(plain.get(f"/api/v1/recordings/{rid}/frames/{key}.jpg").content) >= 1
+    finally:
+        worker.stop()
+
+
+def test_cli_blur_faces_in_keyframes_and_annotated_video(tmp_path: Path) -> None:
+    out = tmp_path / "kf"
+    video = tmp_path / "annotated.mp4"
+    cmd = [sys.executable, "-m", "app.cli", "analyze", str(DEMO_VIDEO), "--quiet", "--blur-faces"]
+    cmd += ["--keyframes", str(out), "--annotate", str(video)]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    keyframes = sorted(out.glob("*.jpg"))
+    assert keyframes and all(faces_in(p.read_bytes()) == 0 for p in keyframes)
+    cap = cv2.VideoCapture(str(video))
+    read = found = 0
+    while True:
+        ok, image = cap.read()
+        if not ok:
+            break
+        read += 1
+        found += len(DETECTOR.detect(image))
+    cap.release()
+    assert read == 72 and found == 0
+
+
+def test_delete_uploads_then_retention(data_dir: Path) -> None:
+    env = {"GROUPMOOD_DELETE_UPLOADS": "1", "GROUPMOOD_RETENTION_DAYS": "1", "GROUPMOOD_RETENTION_EVERY_S": "0.5"}
+    worker = WorkerProcess(data_dir, **env).start()
+    try:
+        with make_client(data_dir) as client:
+            old, new = upload(client, DEMO_VIDEO)["id"], upload(client, DEMO_VIDEO)["id"]
+            for rid in (old, new):
+                assert wait_for(client, rid, {"done", "failed"})["status"] == "done"
+            # the videos are gone, results and key frames stay, and the API says so
+            assert list((data_dir / "uploads").glob("*")) == []
+            assert client.get(f"/api/v1/recordings/{old}").json()["frames"] == 72
+            keyframe = client.get(client.get(f"/api/v1/recordings/{old}/scenes").json()["data"][0]["keyframe_url"])
+            assert keyframe.status_code == 200
+            frame = client.get(f"/api/v1/recordings/{old}/frames/10.jpg")
+            assert frame.status_code == 404 and "keeps no video" in frame.json()["detail"]
+            assert client.post(f"/api/v1/recordings/{old}/reanalyze", json={}).status_code == 409
+
+            sessions = client.app.state.sessions  # type: ignore[attr-defined]
+            with sessions() as session:
+                session.execute(
+                    update(Recording).where(Recording.id == old).values(created_at=utcnow() - timedelta(days=2))
+                )
+                session.commit()
+            deadline = time.monotonic() + 30
+            while client.get(f"/api/v1/recordings/{old}").status_code != 404:
+                assert time.monotonic() < deadline, "the expired recording was not deleted"
+                time.sleep(0.2)
+            with sessions() as session:
+                count = session.scalar(select(func.count()).select_from(FrameRow).where(FrameRow.recording_id == old))
+                assert count == 0
+            assert not (data_dir / "keyframes" / str(old)).exists()
+            assert client.get(f"/api/v1/recordings/{new}").json()["status"] == "done"  # within retention: kept
+            assert (data_dir / "keyframes" / str(new)).is_dir()
+    finally:
+        worker.stop()
