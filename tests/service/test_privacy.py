@@ -123,5 +123,13 @@ def test_delete_uploads_then_retention(data_dir: Path) -> None:
             assert not (data_dir / "keyframes" / str(old)).exists()
             assert client.get(f"/api/v1/recordings/{new}").json()["status"] == "done"  # within retention: kept
             assert (data_dir / "keyframes" / str(new)).is_dir()
+
+        # this worker stored its key frames unblurred: they show the face; with blur_faces the API
+        # still serves them blurred (blurring turned on after the fact)
+        stored = sorted((data_dir / "keyframes" / str(new)).glob("*.jpg"))
+        assert stored and all(faces_in(p.read_bytes()) >= 1 for p in stored)
+        with make_client(data_dir, blur_faces=True) as blurred:
+            for scene in blurred.get(f"/api/v1/recordings/{new}/scenes").json()["data"]:
+                assert faces_in(blurred.get(scene["keyframe_url"]).content) == 0
     finally:
         worker.stop()

@@ -12,7 +12,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import ValidationError
 
 from app.api.deps import QueueDep, SessionDep, SettingsDep
-from app.api.frames import frame_jpeg
+from app.api.frames import blurred_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
@@ -184,10 +184,14 @@ def export_csv(recording_id: int, session: SessionDep) -> Response:
 
 
 @router.get("/{recording_id}/scenes/{number}/keyframe.jpg", response_class=FileResponse)
-def keyframe(recording_id: int, number: int, session: SessionDep) -> FileResponse:
+def keyframe(recording_id: int, number: int, session: SessionDep, settings: SettingsDep) -> Response:
     row = repo.scene(session, recording_id=recording_id, number=number)
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
+    if settings.blur_faces:  # also key frames stored before blurring was turned on
+        faces = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
+        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces[0].faces if faces else [])
+        return Response(data, media_type="image/jpeg")
     return FileResponse(row.keyframe_path, media_type="image/jpeg")
 
 
