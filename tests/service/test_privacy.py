@@ -3,6 +3,7 @@ recordings deleted past their retention (real worker processes, the real demo cl
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -131,5 +132,36 @@ def test_delete_uploads_then_retention(data_dir: Path) -> None:
         with make_client(data_dir, blur_faces=True) as blurred:
             for scene in blurred.get(f"/api/v1/recordings/{new}/scenes").json()["data"]:
                 assert faces_in(blurred.get(scene["keyframe_url"]).content) == 0
+    finally:
+        worker.stop()
+
+
+def test_live_viewers_and_live_key_frames_see_no_face(data_dir: Path) -> None:
+    cap = cv2.VideoCapture(str(DEMO_VIDEO))
+    frames = []
+    while len(frames) < 30:
+        ok, image = cap.read()
+        assert ok
+        frames.append(cv2.imencode(".jpg", image)[1].tobytes())
+    cap.release()
+    assert faces_in(frames[0]) == 1  # what the robot sends shows the face
+    worker = WorkerProcess(data_dir, GROUPMOOD_BLUR_FACES="1").start()
+    try:
+        with make_client(data_dir, blur_faces=True) as client, client.websocket_connect("/api/v1/stream") as robot:
+            robot.send_text(json.dumps({"site": "Hall", "fps": 15}))
+            rid = robot.receive_json()["recording"]
+            seen = []
+            with client.websocket_connect(f"/api/v1/recordings/{rid}/live") as viewer:
+                for jpeg in frames:
+                    robot.send_bytes(jpeg)
+                    answer = robot.receive_json()
+                    assert viewer.receive_json()["frame"] == answer["frame"]
+                    seen.append((answer, viewer.receive_bytes()))
+                robot.send_text("end")
+                assert robot.receive_json()["type"] == "closed"
+            assert sum(1 for answer, _ in seen if answer["faces"]) > 20
+            assert [faces_in(jpeg) for _, jpeg in seen] == [0] * len(seen)
+            stored = sorted((data_dir / "keyframes" / str(rid)).glob("*.jpg"))
+            assert stored and all(faces_in(p.read_bytes()) == 0 for p in stored)
     finally:
         worker.stop()
