@@ -22,7 +22,7 @@ from app.api.deps import (
     Since,
     Until,
 )
-from app.api.frames import frame_jpeg
+from app.api.frames import blurred_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
@@ -243,10 +243,14 @@ def export_csv(recording_id: RecordingId, session: SessionDep) -> Response:
     response_class=FileResponse,
     responses={200: {"content": {"image/jpeg": {}}}, **ONE},
 )
-def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep) -> FileResponse:
+def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep, settings: SettingsDep) -> Response:
     row = repo.scene(session, recording_id=recording_id, number=number)
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
+    if settings.blur_faces:  # also key frames stored before blurring was turned on
+        faces = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
+        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces[0].faces if faces else [])
+        return Response(data, media_type="image/jpeg")
     return FileResponse(row.keyframe_path, media_type="image/jpeg")
 
 
@@ -256,7 +260,9 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
     summary="One frame as a JPEG, with its faces and emotions drawn (boxes=0 for the raw frame)",
     responses={200: {"content": {"image/jpeg": {}}}, **ONE},
 )
-def frame_image(recording_id: RecordingId, number: FrameNumber, session: SessionDep, boxes: bool = True) -> Response:
+def frame_image(
+    recording_id: RecordingId, number: FrameNumber, session: SessionDep, settings: SettingsDep, boxes: bool = True
+) -> Response:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(
@@ -266,7 +272,7 @@ def frame_image(recording_id: RecordingId, number: FrameNumber, session: Session
     if not rows:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no analysed frame {number}")
     scene = repo.scene(session, recording_id=rec.id, number=rows[0].scene) if rows[0].scene else None
-    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes)
+    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes, blur=settings.blur_faces)
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})

@@ -21,7 +21,8 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 
-from app.api.deps import token_ok
+from app.api.auth import is_authenticated
+from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
 from app.settings import Settings
 from app.worker.hello import HelloError, finite_number, parse_hello
@@ -69,7 +70,7 @@ class _Inbox:
 @router.websocket("/stream")
 async def stream(ws: WebSocket) -> None:
     settings: Settings = ws.app.state.settings
-    if not token_ok(settings, ws.query_params.get("token") or ws.headers.get("x-api-token")):
+    if not is_authenticated(ws):  # AuthMiddleware: ?token=, Authorization: Bearer, or the login cookie
         await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason="a valid API token is required (?token=...)")
         return
     if not _origin_ok(ws, settings):
@@ -169,6 +170,8 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
         answer["dropped"] = inbox.dropped
         answer["latency_ms"] = round((time.perf_counter() - received) * 1000, 1)
         if answer.get("type") == "frame":
+            if ws.app.state.settings.blur_faces:  # privacy: viewers never see a face
+                jpeg = await asyncio.to_thread(blurred_jpeg, jpeg, answer.get("faces", []))
             hub.publish(recording_id, answer, jpeg)
         try:
             await ws.send_json(answer)
@@ -180,7 +183,7 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
 async def watch(ws: WebSocket, recording_id: int) -> None:
     """A dashboard viewer of a live stream: each answer as JSON, followed by its frame as JPEG bytes."""
     settings: Settings = ws.app.state.settings
-    if not token_ok(settings, ws.query_params.get("token")) or not _origin_ok(ws, settings):
+    if not is_authenticated(ws) or not _origin_ok(ws, settings):
         await ws.close(code=status.WS_1008_POLICY_VIOLATION)
         return
     hub: LiveHub = ws.app.state.hub
