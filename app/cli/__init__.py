@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from app.cli import analyze, dataset, evaluate, faces, serve, train
+from app.cli import analyze, dataset, evaluate, faces, inspect, serve, stream, train
 from app.cli.common import EXIT_USAGE
 from app.cli.faces import evaluate_model_on_faces
 
@@ -22,7 +22,7 @@ of the biggest face in each block of --beta frames (Quiroz et al., 2022).
 """
 
 #: in the order ``groupmood --help`` lists them
-COMMANDS = (analyze, evaluate, serve, dataset, train, faces)
+COMMANDS = (analyze, inspect, evaluate, serve, stream, dataset, train, faces)
 
 
 def build_parser() -> argparse.ArgumentParser:

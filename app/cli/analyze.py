@@ -23,6 +23,7 @@ examples:
   groupmood analyze visit.mp4
   groupmood analyze visit.mp4 --json visit.json --keyframes visit-keyframes/
   groupmood analyze frames/ --method paper --beta 15 --csv frames.csv
+  groupmood analyze run.bag --topic /pepper/camera/front/image_raw
 """
 
 
@@ -34,7 +35,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         epilog=ANALYZE_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    a.add_argument("input", type=Path, help="video file (mp4, avi, mkv, mov...), folder of images, or an image")
+    a.add_argument(
+        "input",
+        type=Path,
+        help="video file (mp4, avi, mkv, mov...), folder of images, an image, or a ROS bag "
+        "(.bag, .db3, .mcap, ROS 2 bag folder)",
+    )
+    a.add_argument(
+        "--topic",
+        default=None,
+        help="ROS bags: the image topic to read (needed when the bag has several; `groupmood inspect` lists them)",
+    )
     add_engine_options(a)
     a.add_argument("--json", type=Path, metavar="OUT.json", help="write the full analysis (groupmood.analysis/1)")
     a.add_argument("--csv", type=Path, metavar="OUT.csv", help="write one row per frame")
@@ -50,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from app.pipeline.sources import open_source
 
     config = engine_config(args)
-    analysis = run_analysis(args.input, config, quiet=args.quiet)
+    analysis = run_analysis(args.input, config, quiet=args.quiet, topic=args.topic)
     print_summary(analysis)
     if args.json:
         write_json(analysis, args.json)
@@ -59,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
         write_csv(analysis, args.csv)
         print(f"wrote {args.csv}")
     if args.keyframes or args.annotate:
-        written = render(open_source(args.input), analysis, keyframes_dir=args.keyframes, video_path=args.annotate)
+        written = render(
+            open_source(args.input, topic=args.topic), analysis, keyframes_dir=args.keyframes, video_path=args.annotate
+        )
         if args.keyframes:
             print(f"wrote {sum(1 for p in written if p.suffix == '.jpg')} key frames to {args.keyframes}")
         if args.annotate:

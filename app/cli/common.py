@@ -66,7 +66,7 @@ def engine_config(args: argparse.Namespace) -> PipelineConfig:
     )
 
 
-def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis:
+def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool, topic: str | None = None) -> Analysis:
     from tqdm import tqdm
 
     from app.pipeline.classify import make_classifier
@@ -74,7 +74,7 @@ def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis
     from app.pipeline.run import analyze
     from app.pipeline.sources import open_source
 
-    source = open_source(path)
+    source = open_source(path, topic=topic)
     detector, classifier = make_detector(config), make_classifier(config.model)
     bar = tqdm(
         total=source.info.frames or None,

@@ -173,9 +173,16 @@ class ImageSource:
         yield Frame(1, self._image, None, self.path.name)
 
 
-def open_source(path: str | Path, *, timeout_s: float = 30.0) -> FrameSource:
-    """The right source for a path: a folder of images, an image, or a video."""
+def open_source(path: str | Path, *, timeout_s: float = 30.0, topic: str | None = None) -> FrameSource:
+    """The right source for a path: a ROS bag (``topic``: its image topic), a folder of images,
+    an image, or a video."""
+    from app.pipeline import rosbag
+
     p = Path(path)
+    if rosbag.is_bag(p):
+        return rosbag.RosBagSource(p, topic=topic)
+    if topic is not None:
+        raise SourceError(p, "--topic is for ROS bags (.bag, .db3, .mcap or a ROS 2 bag folder)")
     if p.is_dir():
         return ImageFolderSource(p)
     if p.suffix.lower() in IMAGE_SUFFIXES:
