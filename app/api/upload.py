@@ -19,8 +19,17 @@ class UploadTooLarge(Exception):
     pass
 
 
+#: ROS bags, by their first bytes -> the suffix the engine opens them by. A ROS 2 bag folder is
+#: uploaded as its one storage file (.db3 or .mcap): the engine reads it without metadata.yaml.
+BAG_SIGNATURES = {b"#ROSBAG V2.0\n": "bag", b"SQLite format 3\x00": "db3", b"\x89MCAP0\r\n": "mcap"}
+BAG_KINDS = frozenset(BAG_SIGNATURES.values())
+
+
 def sniff_video(head: bytes) -> str | None:
-    """The container named by a file's first bytes, or None if it is not a video we know."""
+    """The container named by a file's first bytes (a video or a ROS bag), or None if we know none."""
+    for magic, kind in BAG_SIGNATURES.items():
+        if head.startswith(magic):
+            return kind
     if len(head) >= 12 and head[4:8] == b"ftyp":
         return "mp4"  # MP4, MOV, 3GP, M4V
     if len(head) >= 8 and head[4:8] in (b"moov", b"mdat", b"wide", b"free", b"skip"):

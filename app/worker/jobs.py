@@ -58,7 +58,8 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     beat.start()
     ctx.current_job = job_id
     try:
-        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]))
+        topic = claim["settings"].get("topic")
+        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]), topic)
     except Interrupted:
         log.info("job %s: worker stopping, job re-queued", job_id)
         ctx.writer.call(persist.requeue, job_id=job_id)
@@ -73,8 +74,10 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
         ctx.current_job = None
 
 
-def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig) -> None:
-    source = open_source(path)
+def _analyse(
+    ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig, topic: str | None = None
+) -> None:
+    source = open_source(path, topic=topic)
     analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
     expected = source.info.frames or 0
     results = FrameStore()
@@ -107,14 +110,16 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
         source.info.path, len(results), source.info.fps, source.info.width, source.info.height, source.decode_errors
     )
     analysis = summarise(info, config, results)
-    keyframes = write_keyframes(ctx, recording_id, path, analysis)
+    keyframes = write_keyframes(ctx, recording_id, path, analysis, topic)
     ctx.writer.call(
         persist.write_analysis, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=job_id
     )
     log.info("job %s: done, %s frames, %s scenes", job_id, len(results), len(analysis.scenes))
 
 
-def write_keyframes(ctx: WorkerContext, recording_id: int, path: Path, analysis: Any) -> dict[int, str]:
+def write_keyframes(
+    ctx: WorkerContext, recording_id: int, path: Path, analysis: Any, topic: str | None = None
+) -> dict[int, str]:
     out = ctx.settings.keyframes_dir / str(recording_id)
-    written = render(open_source(path), analysis, keyframes_dir=out)
+    written = render(open_source(path, topic=topic), analysis, keyframes_dir=out)
     return {int(p.stem.split("_")[1]): str(p) for p in written}

@@ -22,7 +22,7 @@ from app.api.schemas import (
     RecordingsPublic,
     ScenesPublic,
 )
-from app.api.upload import receive_upload, sniff_video, store_upload
+from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
 from app.db import repository as repo
 from app.db.models import Recording, RecordingStatus
@@ -69,7 +69,8 @@ def _settings(fields: dict[str, str]) -> dict[str, Any]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=RecordingPublic,
-    summary="Upload a recording (multipart: file; optional site, title, beta, detector, fusion, method)",
+    summary="Upload a recording or a ROS bag (multipart: file; optional site, title, topic, beta, detector, "
+    "fusion, method)",
 )
 async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     upload = await receive_upload(
@@ -81,9 +82,15 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         if kind is None:
             raise HTTPException(
                 status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-                f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...)",
+                f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...) "
+                "or a ROS bag (.bag, .db3, .mcap)",
             )
         engine_settings = _settings(upload.fields)
+        topic = upload.fields.get("topic", "").strip()
+        if topic and kind not in BAG_KINDS:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
+        if topic:
+            engine_settings["topic"] = topic
         final = store_upload(upload, settings.uploads_dir, kind)
     except BaseException:
         upload.path.unlink(missing_ok=True)
@@ -235,6 +242,8 @@ def reanalyze(recording_id: int, body: AnalysisSettings, session: SessionDep, qu
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
     _check_model(engine_settings)
+    if rec.settings.get("topic"):  # a bag's image topic is part of the recording, not of the method
+        engine_settings["topic"] = rec.settings["topic"]
     rec.settings = engine_settings
     job = repo.create_job(session, recording=rec, settings=engine_settings)
     session.commit()
