@@ -29,12 +29,16 @@ from app.pipeline.export import face_document
 from app.pipeline.render import annotate
 from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
-from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo
-from app.worker import persist
+from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo, Valence
+from app.worker import live_resume, persist
 from app.worker.live_client import key_path
+from app.worker.live_resume import ResumePoint
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.live")
+
+#: how long a resume waits for the broken session of its recording to finish closing
+RESUME_WAIT_S = 10.0
 
 
 @dataclass
@@ -69,7 +73,11 @@ class KeyFrames:
 
 
 class LiveSession:
-    def __init__(self, ctx: WorkerContext, hello: dict[str, Any]) -> None:
+    """One robot stream: each frame analysed as it comes, answered with faces, emotions and scene
+    events (``scene_started``, ``scene_ended``, ``emotion_changed``), stored as a live recording.
+    ``resume`` continues a recording whose stream broke (see :mod:`app.worker.live_resume`)."""
+
+    def __init__(self, ctx: WorkerContext, hello: dict[str, Any], resume: ResumePoint | None = None) -> None:
         self.ctx = ctx
         self.config = PipelineConfig.for_method(hello.get("method") or "default", beta=hello.get("beta"))
         self.fps = float(hello["fps"]) if hello.get("fps") else None
@@ -82,16 +90,43 @@ class LiveSession:
         self.last_flush = time.monotonic()
         self.size = (0, 0)
         self.started = time.monotonic()
+        #: the running group emotion (the current scene's so far), for ``emotion_changed``
+        self.emotion: Valence | None = None
+        if resume is not None:
+            self.recording_id = resume.recording_id
+            self._replay(resume.frames)
+            return
         settings = {**self.config.summary()}
         title = hello.get("title") or f"Live {hello.get('robot') or 'stream'}"
-        self.recording_id: int = ctx.writer.call(
+        self.recording_id = ctx.writer.call(
             _create_live, title=title, site=hello.get("site"), robot=hello.get("robot"), settings=settings, fps=self.fps
         )
 
-    def process(self, jpeg: bytes, client_ts: float | None) -> dict[str, Any]:
+    def _replay(self, frames: tuple[FrameResult, ...]) -> None:
+        """The scene state of the stored frames: Algorithm 1 over their areas (scenes already stored)."""
+        for frame in frames:
+            self.frames.append(frame)
+            for span in self.segmenter.push(frame.biggest_face_area):
+                self.scenes += build_scenes(self.frames, [span], self.config.polar_weight)
+        self.emotion = self._running_emotion()
+        last = frames[-1].time_s if frames else None
+        if last is not None and not self.fps:  # the clock goes on from the last stored frame
+            self.started = time.monotonic() - last - 1e-3
+
+    def _running_emotion(self) -> Valence | None:
+        return scene_emotion(self.frames[self.segmenter.current_scene_start - 1 :], self.config.polar_weight)
+
+    def _time(self, number: int) -> float | None:
+        return self.frames[number - 1].time_s if 0 < number <= len(self.frames) else None
+
+    def _scene_started(self, scene: int, start_frame: int) -> dict[str, Any]:
+        start = self._time(start_frame)
+        return {"type": "scene_started", "scene": scene, "start_frame": start_frame, "start_s": start}
+
+    def process(self, jpeg: bytes, client_ts: float | None, seq: int | None = None) -> dict[str, Any]:
         image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
         if image is None:
-            return {"type": "error", "message": "the frame is not a JPEG or PNG image; it was skipped"}
+            return {"type": "error", "seq": seq, "message": "the frame is not a JPEG or PNG image; it was skipped"}
         number = len(self.frames) + 1
         self.size = (image.shape[1], image.shape[0])
         time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
@@ -99,18 +134,30 @@ class LiveSession:
         self.frames.append(result)
         events: list[dict[str, Any]] = []
         if number == 1:
-            events.append({"type": "scene_started", "scene": 1, "start_frame": 1})
+            events.append(self._scene_started(1, 1))
         self.keyframes.push(result.biggest_face_area, number, jpeg)
         for span in self.segmenter.push(result.biggest_face_area):
             events += self._close(span)
-            events.append({"type": "scene_started", "scene": span.number + 1, "start_frame": span.end_frame + 1})
+            events.append(self._scene_started(span.number + 1, span.end_frame + 1))
         self.pending.append(persist.frame_row(result))
         if len(self.pending) >= 15 or time.monotonic() - self.last_flush > 1.0:
             self._flush()
-        current = self.frames[self.segmenter.current_scene_start - 1 :]
-        emotion = scene_emotion(current, self.config.polar_weight)
+        emotion = self._running_emotion()
+        if emotion != self.emotion:
+            events.append(
+                {
+                    "type": "emotion_changed",
+                    "scene": self.segmenter.current_scene,
+                    "emotion": None if emotion is None else str(emotion),
+                    "previous": None if self.emotion is None else str(self.emotion),
+                    "frame": number,
+                    "time_s": round(time_s, 3),
+                }
+            )
+            self.emotion = emotion
         return {
             "type": "frame",
+            "seq": seq,
             "frame": number,
             "time_s": round(time_s, 3),
             "client_ts": client_ts,
@@ -143,7 +190,10 @@ class LiveSession:
                 "scene": scene.number,
                 "start_frame": scene.start_frame,
                 "end_frame": scene.end_frame,
+                "start_s": row["start_s"],
+                "end_s": row["end_s"],
                 "emotion": None if scene.emotion is None else str(scene.emotion),
+                "people": row["people"],
             }
         ]
 
@@ -154,7 +204,9 @@ class LiveSession:
             )
         self.pending, self.last_flush = [], time.monotonic()
 
-    def finish(self, dropped: int) -> dict[str, Any]:
+    def finish(self, dropped: int, *, abrupt: bool = False) -> dict[str, Any]:
+        """Close the last scene and store the whole analysis; ``abrupt``: the stream broke without
+        ``"end"``, so the recording stays resumable."""
         events = []
         for span in self.segmenter.finish():
             events += self._close(span)
@@ -169,7 +221,7 @@ class LiveSession:
         self.ctx.writer.call(
             persist.write_analysis, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, job_id=None
         )
-        self.ctx.writer.call(_note_dropped, recording_id=self.recording_id, dropped=dropped)
+        self.ctx.writer.call(_note_end, recording_id=self.recording_id, dropped=dropped, abrupt=abrupt)
         return {
             "type": "closed",
             "recording": self.recording_id,
@@ -196,44 +248,69 @@ def _add_scene(session: Any, *, recording_id: int, row: dict[str, Any]) -> None:
     session.merge(SceneRow(recording_id=recording_id, **row))
 
 
-def _note_dropped(session: Any, *, recording_id: int, dropped: int) -> None:
+def _note_end(session: Any, *, recording_id: int, dropped: int, abrupt: bool) -> None:
     from app.db.models import Recording
 
     rec = session.get(Recording, recording_id)
     if rec is not None:
-        rec.settings = {**rec.settings, "dropped_frames": dropped}
+        total = dropped + int(rec.settings.get("dropped_before_resume", 0))
+        rec.settings = {**rec.settings, "dropped_frames": total, "ended": "abrupt" if abrupt else "end"}
+
+
+def _open_session(ctx: WorkerContext, hello: dict[str, Any]) -> tuple[LiveSession, dict[str, Any]]:
+    """A new session, or the continuation of ``hello["resume"]`` when that recording allows it."""
+    resume_id = hello.pop("resume", None)
+    note: dict[str, Any] = {}
+    if resume_id is not None:
+        if live_resume.claim(resume_id, wait_s=RESUME_WAIT_S):
+            try:
+                point = ctx.writer.call(live_resume.load, recording_id=resume_id)
+                session = LiveSession(ctx, hello, point)
+                return session, {"resumed": True, "frames": len(point.frames)}
+            except live_resume.NotResumable as exc:
+                live_resume.release(resume_id)
+                note = {"resumed": False, "resume_refused": str(exc)}
+        else:
+            note = {"resumed": False, "resume_refused": f"recording {resume_id} is still streaming"}
+    session = LiveSession(ctx, hello)
+    live_resume.claim(session.recording_id)
+    return session, {**note, "frames": 0}
 
 
 def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
     session: LiveSession | None = None
     dropped = 0
+    ended = False
     try:
         hello = conn.recv()
         if hello.get("type") == "ping":
             conn.send({"type": "pong", "worker": ctx.worker_id, "job": ctx.current_job})
             return
-        session = LiveSession(ctx, hello)
-        conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary()})
+        session, note = _open_session(ctx, hello)
+        conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary(), **note})
         while True:
             message = conn.recv()
             if message[0] == "frame":
-                _, jpeg, client_ts, dropped = message
-                conn.send(session.process(jpeg, client_ts))
+                _, jpeg, client_ts, dropped, *rest = message
+                conn.send(session.process(jpeg, client_ts, rest[0] if rest else None))
             elif message[0] == "end":
                 dropped = message[1]
+                ended = True
                 break
     except (EOFError, ConnectionError):
-        pass  # the web side went away: close the recording below
+        pass  # the web side went away: close the recording below, resumable
     except Exception:
         log.exception("live stream failed")
     finally:
         if session is not None:
             try:
-                summary = session.finish(dropped)
+                summary = session.finish(dropped, abrupt=not ended)
                 with contextlib.suppress(OSError, ValueError):
                     conn.send(summary)
             except Exception:
                 log.exception("could not close live recording %s", session.recording_id)
+            finally:
+                live_resume.release(session.recording_id)
         conn.close()
 
 

@@ -44,7 +44,7 @@ def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, 
         closed = ws.receive_json()
     assert [a["frame"] for a in answers] == list(range(1, len(frames) + 1))
     assert all(a["dropped"] == 0 for a in answers)
-    assert answers[0]["events"][0] == {"type": "scene_started", "scene": 1, "start_frame": 1}
+    assert answers[0]["events"][0] == {"type": "scene_started", "scene": 1, "start_frame": 1, "start_s": 0.0}
     assert answers[1]["client_ts"] == pytest.approx(1 / 26)
     assert answers[0]["faces"] and answers[0]["faces"][0]["label"] and answers[0]["emotion"] is not None
     assert answers[-1]["faces"] == [] and answers[-1]["emotion"] is None  # the face has gone

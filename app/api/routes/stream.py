@@ -1,10 +1,13 @@
 """WS /api/v1/stream: a robot's live camera, answered frame by frame.
 
-The first message is JSON: {"site", "robot", "fps", "beta", "method", "title"} (all optional).
-Then frames: binary messages of JPEG bytes, or text {"jpeg": base64, "ts": client timestamp}.
-Each processed frame is answered with JSON (faces, frame emotion, scene, scene emotion so far,
-scene_started / scene_ended events, dropped frames). When analysis falls behind, the oldest
-waiting frames are dropped: the queue holds ``ws_queue_frames`` frames.
+The first message is JSON: {"site", "robot", "fps", "beta", "method", "title", "resume"} (all
+optional; ``resume``: the recording id of an earlier ``ready``, to continue that recording after
+the stream broke). Then frames: binary messages of JPEG bytes, or text {"jpeg": base64, "ts":
+client timestamp}. Each processed frame is answered with JSON (``seq``: the number of the
+message it answers, counting the messages after the hello from 1; faces, frame emotion, scene,
+scene emotion so far, scene_started / scene_ended / emotion_changed events, dropped frames).
+When analysis falls behind, the oldest waiting frames are dropped: the queue holds
+``ws_queue_frames`` frames.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from app.worker.live_client import connect
 router = APIRouter(tags=["live"])
 log = logging.getLogger("groupmood.stream")
 
-HELLO_KEYS = {"site", "robot", "fps", "beta", "method", "title"}
+HELLO_KEYS = {"site", "robot", "fps", "beta", "method", "title", "resume"}
 
 
 def _origin_ok(ws: WebSocket, settings: Settings) -> bool:
@@ -51,27 +54,35 @@ def _hello(text: str) -> dict[str, Any]:
         raise ValueError("beta must be a whole number of frames, at least 1")
     if hello.get("fps") is not None and (not isinstance(hello["fps"], int | float) or hello["fps"] <= 0):
         raise ValueError("fps must be a positive number")
+    resume = hello.get("resume")
+    if resume is not None and (not isinstance(resume, int) or isinstance(resume, bool) or resume < 1):
+        raise ValueError("resume must be the recording id the server gave in its ready message")
     if hello.get("method") not in (None, "default", "paper"):
         raise ValueError("method must be default or paper")
     return hello
+
+
+#: a frame waiting for analysis: JPEG bytes, client time stamp, when it arrived, its seq
+Waiting = tuple[bytes, float | None, float, int]
 
 
 class _Inbox:
     """The frames waiting for analysis: at most ``size``; a new frame pushes out the oldest."""
 
     def __init__(self, size: int) -> None:
-        self.frames: deque[tuple[bytes, float | None, float]] = deque(maxlen=size)
+        self.frames: deque[Waiting] = deque(maxlen=size)
         self.dropped = 0
+        self.seq = 0  # messages received after the hello
         self.closed = False
         self.ready = asyncio.Event()
 
-    def put(self, jpeg: bytes, ts: float | None) -> None:
+    def put(self, jpeg: bytes, ts: float | None, seq: int) -> None:
         if len(self.frames) == self.frames.maxlen:
             self.dropped += 1
-        self.frames.append((jpeg, ts, time.perf_counter()))
+        self.frames.append((jpeg, ts, time.perf_counter(), seq))
         self.ready.set()
 
-    async def get(self) -> tuple[bytes, float | None, float] | None:
+    async def get(self) -> Waiting | None:
         while not self.frames:
             if self.closed:
                 return None
@@ -145,18 +156,21 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
             if len(data) > limit:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
                 return
-            inbox.put(data, None)
+            inbox.seq += 1
+            inbox.put(data, None, inbox.seq)
         elif text is not None:
             if len(text) > limit * 4 // 3 + 1024:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
                 return
             if text.strip() == '"end"' or text.strip() == "end":
                 return
+            inbox.seq += 1
             try:
                 body = json.loads(text)
-                inbox.put(base64.b64decode(body["jpeg"], validate=True), body.get("ts"))
+                inbox.put(base64.b64decode(body["jpeg"], validate=True), body.get("ts"), inbox.seq)
             except (ValueError, KeyError, TypeError, binascii.Error):
-                await ws.send_json({"type": "error", "message": 'text frames are {"jpeg": base64, "ts": number}'})
+                message = 'text frames are {"jpeg": base64, "ts": number}'
+                await ws.send_json({"type": "error", "seq": inbox.seq, "message": message})
 
 
 async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recording_id: int) -> None:
@@ -164,10 +178,10 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
         item = await inbox.get()
         if item is None:
             return
-        jpeg, ts, received = item
+        jpeg, ts, received, seq = item
 
-        def roundtrip(jpeg: bytes = jpeg, ts: float | None = ts) -> dict[str, Any]:
-            conn.send(("frame", jpeg, ts, inbox.dropped))
+        def roundtrip(jpeg: bytes = jpeg, ts: float | None = ts, seq: int = seq) -> dict[str, Any]:
+            conn.send(("frame", jpeg, ts, inbox.dropped, seq))
             answer: dict[str, Any] = conn.recv()
             return answer
 
