@@ -1,0 +1,246 @@
+"""``groupmood stream`` against a real ``groupmood serve`` on loopback: a video, a ROS bag, Ctrl-C,
+and a server restart mid-stream that the client rides out by resuming the same recording."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from app.client import describe, stream_url
+from tests.bags import DEMO_CLIP, ROOT, video_frames, write_bag
+from tests.web.conftest import free_port
+
+TIMEOUT = 240  # seconds any one client run may take
+
+
+@pytest.mark.parametrize(
+    ("server", "token", "url"),
+    [
+        ("http://127.0.0.1:8000", None, "ws://127.0.0.1:8000/api/v1/stream"),
+        ("https://robots.example.org/", "t0k", "wss://robots.example.org/api/v1/stream?token=t0k"),
+        ("ws://10.0.0.2:9000", None, "ws://10.0.0.2:9000/api/v1/stream"),
+        ("wss://h/groupmood", None, "wss://h/groupmood/api/v1/stream"),
+        ("ws://h:1/api/v1/stream", None, "ws://h:1/api/v1/stream"),
+        ("127.0.0.1:8000", None, "ws://127.0.0.1:8000/api/v1/stream"),
+    ],
+)
+def test_server_urls_map_to_the_stream_endpoint(server: str, token: str | None, url: str) -> None:
+    assert stream_url(server, token) == url
+
+
+def test_a_server_url_that_is_not_one() -> None:
+    with pytest.raises(ValueError, match="--server 'ftp://x'"):
+        stream_url("ftp://x")
+
+
+@pytest.mark.parametrize(
+    ("event", "line"),
+    [
+        ({"type": "scene_started", "scene": 2, "start_frame": 31, "start_s": 12.4}, "scene 2 started at 12.4 s"),
+        (
+            {"type": "scene_ended", "scene": 1, "emotion": "positive", "people": 3, "start_s": 0.0, "end_s": 12.3},
+            "scene 1 ended: positive, 3 people (0.0-12.3 s)",
+        ),
+        ({"type": "scene_ended", "scene": 4, "emotion": None, "people": 0}, "scene 4 ended: no face, 0 people"),
+        ({"type": "emotion_changed", "scene": 2, "emotion": "negative"}, "scene 2: group emotion now negative"),
+    ],
+)
+def test_event_lines(event: dict[str, Any], line: str) -> None:
+    assert describe(event) == line
+
+
+class Serve:
+    """``groupmood serve`` on a loopback port (fixed, so it can come back on it) and a data dir."""
+
+    def __init__(self, data: Path, port: int) -> None:
+        self.data, self.port = data, port
+        self.url = f"http://127.0.0.1:{port}"
+        self.log = data.parent / f"serve-{port}-{time.monotonic_ns()}.log"
+        data.parent.mkdir(parents=True, exist_ok=True)
+        with self.log.open("wb") as out:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "app.cli", "serve", "--data", str(data), "--port", str(port)],
+                cwd=ROOT,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, "GROUPMOOD_HEARTBEAT_S": "1"},
+            )
+        deadline = time.monotonic() + 120
+        while not self.healthy():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"server did not start:\n{self.log.read_text()}")
+            time.sleep(0.3)
+
+    def healthy(self) -> bool:
+        try:
+            with urllib.request.urlopen(f"{self.url}/api/v1/health", timeout=2) as r:
+                return b'"worker":true' in r.read()
+        except OSError:
+            return False
+
+    def get(self, path: str) -> Any:
+        with urllib.request.urlopen(f"{self.url}/api/v1{path}", timeout=10) as r:
+            return json.loads(r.read())
+
+    def kill(self) -> None:
+        """SIGKILL the web process; its worker (which gets SIGTERM from the kernel) must be gone too."""
+        children = Path(f"/proc/{self.proc.pid}/task/{self.proc.pid}/children").read_text().split()
+        self.proc.kill()
+        self.proc.wait(30)
+        deadline = time.monotonic() + 60
+        while any(Path(f"/proc/{pid}").exists() and _alive(int(pid)) for pid in children):
+            assert time.monotonic() < deadline, "the worker outlived its serve"
+            time.sleep(0.1)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(40)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "State:\tZ" not in status
+
+
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Serve]:
+    s = Serve(tmp_path_factory.mktemp("serve") / "data", free_port())
+    yield s
+    s.stop()
+
+
+def stream(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "stream", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def finish(proc: subprocess.Popen[str]) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=TIMEOUT)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"the client did not finish in {TIMEOUT} s:\n{err}") from None
+
+
+def answers_of(stdout: str) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in stdout.splitlines() if line.strip()]
+
+
+def test_stream_the_demo_video_fast_with_json_lines(serve: Serve) -> None:
+    proc = stream(str(DEMO_CLIP), "--server", serve.url, "--fast", "--json-lines", "--robot", "qt-1", "--beta", "5")
+    out, err = finish(proc)
+    assert proc.returncode == 0, err
+    answers = answers_of(out)
+    frames = [a for a in answers if a["type"] == "frame"]
+    assert [a["seq"] for a in frames] == list(range(1, 73))  # --fast: none dropped, every seq answered
+    assert [a["frame"] for a in frames] == list(range(1, 73))
+    closed = answers[-1]
+    assert closed["type"] == "closed" and closed["frames"] == 72
+    assert "scene 1 started at 0.0 s" in err  # with --json-lines the event lines go to stderr
+    assert "72 frames sent, 72 answered, 0 dropped; latency p50" in err
+    events = [e for a in answers for e in a.get("events", [])]
+    ended = [e for e in events if e["type"] == "scene_ended"]
+    assert len(ended) == closed["scenes"] and ended[0]["people"] == 1 and ended[0]["start_s"] == 0.0
+    assert any(e["type"] == "emotion_changed" for e in events)
+    rec = serve.get(f"/recordings/{closed['recording']}")
+    assert rec["status"] == "done" and rec["frames"] == 72 and rec["robot"] == "qt-1"
+
+
+def test_stream_a_bag_paced_by_its_stamps(serve: Serve, tmp_path: Path) -> None:
+    stamps = [i / 10 for i in range(10)] + [3.0 + i / 10 for i in range(10)]  # a 2-second gap
+    bag = write_bag(tmp_path / "visit.bag", video_frames(limit=20), kind="jpeg", stamps_s=stamps)
+    proc = stream(str(bag), "--server", serve.url, "--max-side", "320", "--jpeg-quality", "70", "--fps", "10")
+    out, err = finish(proc)
+    assert proc.returncode == 0, err
+    assert out.splitlines()[0] == "scene 1 started at 0.0 s"
+    assert "scene 1 ended: " in out and "1 person" in out
+    summary = out.splitlines()[-1]
+    assert summary.startswith("20 frames sent, ")
+    rid = int(summary.rsplit("recording ", 1)[1])
+    rec = serve.get(f"/recordings/{rid}")
+    assert rec["status"] == "done" and rec["width"] == 320 and rec["height"] == 180
+    answered = int(summary.split(" answered")[0].rsplit(" ", 1)[1])
+    assert rec["frames"] == answered
+
+
+def test_ctrl_c_ends_the_stream_cleanly(serve: Serve, tmp_path: Path) -> None:
+    bag = write_bag(tmp_path / "long.bag", video_frames(limit=60), kind="jpeg", stamps_s=[i / 5 for i in range(60)])
+    proc = stream(str(bag), "--server", serve.url)  # 12 s paced
+    assert proc.stdout is not None
+    first = proc.stdout.readline()
+    assert first.startswith("scene 1 started"), first
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = finish(proc)
+    assert proc.returncode == 0, err
+    assert "stopping: ending the stream" in err
+    summary = out.splitlines()[-1]
+    sent = int(summary.split(" frames sent")[0])
+    assert 0 < sent < 60
+    rid = int(summary.rsplit("recording ", 1)[1])
+    rec = serve.get(f"/recordings/{rid}")
+    assert rec["status"] == "done" and rec["settings"]["ended"] == "end"
+
+
+def test_the_client_resumes_the_recording_after_the_server_restarts(tmp_path: Path) -> None:
+    data, port = tmp_path / "data", free_port()
+    bag = write_bag(tmp_path / "walk.bag", video_frames(limit=72), kind="jpeg", stamps_s=[i / 8 for i in range(72)])
+    first = Serve(data, port)
+    proc = stream(str(bag), "--server", first.url, "--json-lines", "--retries", "30")
+    assert proc.stdout is not None
+    before = []
+    try:
+        while len(before) < 12:
+            line = proc.stdout.readline()
+            assert line, f"the client stopped early: {proc.stderr.read() if proc.stderr else ''}"
+            before.append(json.loads(line))
+        first.kill()
+        second = Serve(data, port)
+        try:
+            out, err = finish(proc)
+            rest = answers_of(out)
+            assert proc.returncode == 0, err
+            rid = int(err.split("streaming to recording ", 1)[1].split(" ", 1)[0])
+            assert f"resumed recording {rid} at frame " in err, err
+            closed = rest[-1]
+            assert closed["type"] == "closed" and closed["recording"] == rid
+            after = [a for a in rest if a["type"] == "frame"]
+            resumed_at = int(err.split(f"resumed recording {rid} at frame ", 1)[1].split()[0])
+            assert after and after[0]["frame"] == resumed_at  # numbering goes on from the stored frames
+            assert [a["frame"] for a in after] == list(range(resumed_at, resumed_at + len(after)))
+            assert after[0]["scene"] >= before[-1]["scene"]
+            rec = second.get(f"/recordings/{rid}")
+            assert rec["status"] == "done" and rec["frames"] == closed["frames"] == after[-1]["frame"]
+            stored = second.get(f"/recordings/{rid}/frames")["data"]
+            assert [f["number"] for f in stored] == list(range(1, rec["frames"] + 1))
+        finally:
+            second.stop()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        first.stop()
