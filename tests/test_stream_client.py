@@ -244,3 +244,31 @@ def test_the_client_resumes_the_recording_after_the_server_restarts(tmp_path: Pa
         if proc.poll() is None:
             proc.kill()
         first.stop()
+
+
+def test_the_client_as_a_library_calls_back_on_events(serve: Serve, tmp_path: Path) -> None:
+    from app.client import FrameFeed, StreamClient
+
+    bag = write_bag(tmp_path / "lib.bag", video_frames(limit=15), kind="png")
+    events: list[dict[str, Any]] = []
+    status: list[str] = []
+    client = StreamClient(
+        serve.url, hello={"robot": "nao", "beta": 3}, fast=True, on_event=events.append, on_status=status.append
+    )
+    summary = client.run(FrameFeed(str(bag), encoding=None))
+    assert (summary.sent, summary.answered, summary.dropped) == (15, 15, 0)
+    assert events[0]["type"] == "scene_started" and events[-1]["type"] == "scene_ended"
+    assert events[-1]["end_frame"] == 15 and summary.closed is not None
+    assert status == [f"streaming to recording {summary.recordings[0]} ({client.url})"]
+
+
+def test_the_client_needs_no_torch() -> None:
+    code = "import sys, app.client, app.cli.stream; assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
+
+
+def test_an_unreachable_server_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    proc = stream(str(DEMO_CLIP), "--server", f"http://127.0.0.1:{free_port()}", "--retries", "1")
+    out, err = finish(proc)
+    assert proc.returncode == 2
+    assert "the server stayed unreachable after 1 retries" in err and "Traceback" not in err

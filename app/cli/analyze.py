@@ -30,7 +30,7 @@ examples:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a = sub.add_parser(
         "analyze",
-        help="analyse a video, an image folder or an image",
+        help="analyse a video, an image folder, an image or a ROS bag",
         description="Analyse a recording: faces, emotions, scenes.",
         epilog=ANALYZE_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
