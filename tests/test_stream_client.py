@@ -272,3 +272,44 @@ def test_an_unreachable_server_is_one_line_and_exit_2(tmp_path: Path) -> None:
     out, err = finish(proc)
     assert proc.returncode == 2
     assert "the server stayed unreachable after 1 retries" in err and "Traceback" not in err
+
+
+def test_stream_a_network_camera_url(serve: Serve) -> None:
+    """An MJPEG-over-HTTP camera (what IP cameras serve), read by OpenCV/FFmpeg as a live source."""
+    import http.server
+    import threading
+
+    import cv2
+
+    jpegs = [cv2.imencode(".jpg", f)[1].tobytes() for f in video_frames(limit=30)]
+
+    class Camera(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            self.send_response(200)
+            self.send_header("Content-Type", "multipart/x-mixed-replace;boundary=frame")
+            self.end_headers()
+            for j in jpegs:
+                self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(j))
+                self.wfile.write(j + b"\r\n")
+                time.sleep(0.05)
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    camera = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Camera)
+    threading.Thread(target=camera.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{camera.server_address[1]}/video.mjpg"
+        proc = stream(url, "--server", serve.url, "--json-lines")
+        out, err = finish(proc)
+    finally:
+        camera.shutdown()
+        camera.server_close()
+    assert proc.returncode == 0, err
+    answers = answers_of(out)
+    frames = [a for a in answers if a["type"] == "frame"]
+    assert "30 frames sent, " in err and frames
+    seqs = [a["seq"] for a in frames]
+    assert seqs == sorted(seqs) and set(seqs) <= set(range(1, 31))  # dropped ones are missing, in order
+    rec = serve.get(f"/recordings/{answers[-1]['recording']}")
+    assert rec["status"] == "done" and rec["frames"] == len(frames)

@@ -161,7 +161,7 @@ class StreamClient:
         import websockets
 
         self._stop = asyncio.Event()
-        if "fps" not in self.hello and feed.fps:
+        if "fps" not in self.hello and feed.fps and not feed.live:  # a camera's own figure is a guess
             self.hello["fps"] = round(feed.fps, 3)
         frames = iter(feed)
         failures = 0
