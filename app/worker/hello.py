@@ -15,7 +15,7 @@ MAX_BETA = 1000
 METHODS = ("default", "paper")
 DETECTORS = ("yunet", "haar")
 FUSIONS = ("predominant", "area", "mean")
-KEYS = ("site", "robot", "fps", "beta", "method", "title", "detector", "fusion")
+KEYS = ("site", "robot", "fps", "beta", "method", "title", "detector", "fusion", "resume")
 
 
 class HelloError(ValueError):
@@ -32,6 +32,8 @@ class Hello:
     method: str = "default"
     detector: str | None = None
     fusion: str | None = None
+    #: the recording id of an earlier ``ready``: continue that recording after the stream broke
+    resume: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -74,6 +76,14 @@ def _beta(value: Any) -> int | None:
     return value
 
 
+def _resume(value: Any) -> int | None:
+    if value is None:
+        return None
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value < 2**63:
+        raise HelloError("resume must be the recording id the server gave in its ready message")
+    return value
+
+
 def check_hello(hello: Any) -> Hello:
     if not isinstance(hello, dict):
         raise HelloError("the first message must be a JSON object")
@@ -89,6 +99,7 @@ def check_hello(hello: Any) -> Hello:
         method=_choice(hello, "method", METHODS) or "default",
         detector=_choice(hello, "detector", DETECTORS),
         fusion=_choice(hello, "fusion", FUSIONS),
+        resume=_resume(hello.get("resume")),
     )
 
 

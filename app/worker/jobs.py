@@ -58,7 +58,8 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     beat.start()
     ctx.current_job = job_id
     try:
-        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]))
+        topic = claim["settings"].get("topic")
+        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]), topic)
     except Interrupted:
         log.info("job %s: worker stopping, job re-queued", job_id)
         ctx.writer.call(persist.requeue, job_id=job_id)
@@ -73,8 +74,10 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
         ctx.current_job = None
 
 
-def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig) -> None:
-    source = open_source(path, max_pixels=ctx.settings.max_pixels)
+def _analyse(
+    ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig, topic: str | None = None
+) -> None:
+    source = open_source(path, max_pixels=ctx.settings.max_pixels, topic=topic)
     analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
     expected = source.info.frames or 0
     results = FrameStore()
@@ -105,7 +108,7 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     flush()
     info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)
     analysis = summarise(info, config, results)
-    keyframes = write_keyframes(ctx, recording_id, path, analysis)
+    keyframes = write_keyframes(ctx, recording_id, path, analysis, topic)
     ctx.writer.call(
         persist.write_analysis, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=job_id
     )
@@ -124,9 +127,14 @@ def delete_upload(ctx: WorkerContext, recording_id: int, path: Path) -> None:
     log.info("recording %s: uploaded video deleted after analysis (delete_uploads)", recording_id)
 
 
-def write_keyframes(ctx: WorkerContext, recording_id: int, path: Path, analysis: Any) -> dict[int, str]:
+def write_keyframes(
+    ctx: WorkerContext, recording_id: int, path: Path, analysis: Any, topic: str | None = None
+) -> dict[int, str]:
     out = ctx.settings.keyframes_dir / str(recording_id)
     written = render(
-        open_source(path, max_pixels=ctx.settings.max_pixels), analysis, keyframes_dir=out, blur=ctx.settings.blur_faces
+        open_source(path, max_pixels=ctx.settings.max_pixels, topic=topic),
+        analysis,
+        keyframes_dir=out,
+        blur=ctx.settings.blur_faces,
     )
     return {int(p.stem.split("_")[1]): str(p) for p in written}

@@ -33,7 +33,7 @@ from app.api.schemas import (
     ScenesPublic,
     error_responses,
 )
-from app.api.upload import receive_upload, sniff_video, store_upload
+from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
 from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
 from app.db import repository as repo
 from app.db.models import Recording, RecordingStatus
@@ -51,7 +51,12 @@ UPLOAD_BODY = {
                 "type": "object",
                 "required": ["file"],
                 "properties": {
-                    "file": {"type": "string", "format": "binary", "description": "the video (mp4, mov, mkv, ...)"},
+                    "file": {
+                        "type": "string",
+                        "format": "binary",
+                        "description": "the video (mp4, mov, mkv, ...) or ROS bag (.bag, .db3, .mcap)",
+                    },
+                    "topic": {"type": "string", "maxLength": 300, "description": "a ROS bag's image topic"},
                     "title": {"type": "string", "maxLength": 300},
                     "site": {"type": "string", "maxLength": 200},
                     "robot": {"type": "string", "maxLength": 200},
@@ -113,7 +118,8 @@ def _settings(fields: dict[str, str]) -> dict[str, Any]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=RecordingPublic,
-    summary="Upload a recording (multipart: file; optional site, title, beta, detector, fusion, method)",
+    summary="Upload a recording or a ROS bag (multipart: file; optional site, title, topic, beta, detector, "
+    "fusion, method)",
     openapi_extra={"requestBody": UPLOAD_BODY},
     responses=error_responses(400, 408, 413, 415, 422),
 )
@@ -130,10 +136,16 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         if kind is None:
             raise HTTPException(
                 status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-                f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...)",
+                f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...) "
+                "or a ROS bag (.bag, .db3, .mcap)",
             )
         _check_names(upload.fields)
         engine_settings = _settings(upload.fields)
+        topic = upload.fields.get("topic", "").strip()
+        if topic and kind not in BAG_KINDS:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
+        if topic:
+            engine_settings["topic"] = topic
         final = store_upload(upload, settings.uploads_dir, kind)
     except BaseException:
         upload.path.unlink(missing_ok=True)
@@ -306,6 +318,8 @@ def reanalyze(recording_id: RecordingId, body: AnalysisSettings, session: Sessio
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
     _check_model(engine_settings)
+    if rec.settings.get("topic"):  # a bag's image topic is part of the recording, not of the method
+        engine_settings["topic"] = rec.settings["topic"]
     rec.settings = engine_settings
     job = repo.create_job(session, recording=rec, settings=engine_settings)
     session.commit()
