@@ -29,6 +29,11 @@ SCENE_EVENTS = ("scene_started", "scene_ended", "emotion_changed")
 Event = dict[str, Any]
 
 
+class ServerBusy(ConnectionError):
+    """The server answered but cannot take the stream yet (e.g. its worker is restarting): retried
+    like a lost connection."""
+
+
 class StreamError(Exception):
     """The stream cannot go on: the server refused it, or it stayed unreachable. Names the fix."""
 
@@ -202,6 +207,8 @@ class StreamClient:
             hello["resume"] = self.recording_id
         await ws.send(json.dumps(hello))
         ready: Event = json.loads(await asyncio.wait_for(ws.recv(), 60))
+        if ready.get("type") != "ready" and ready.get("retry_after_s") is not None:
+            raise ServerBusy(f"the server is not ready: {ready.get('message', ready)}")
         if ready.get("type") != "ready":
             raise StreamError(f"{self.url}: the server refused the stream: {ready.get('message', ready)}")
         previous, self.recording_id = self.recording_id, int(ready["recording"])

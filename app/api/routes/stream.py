@@ -100,7 +100,8 @@ async def stream(ws: WebSocket) -> None:
     try:
         conn = await asyncio.to_thread(connect, settings)
     except (OSError, EOFError):
-        await ws.send_json({"type": "error", "message": "the analysis worker is not running"})
+        # a worker restarting (serve supervises it) is a passing state: clients retry after a while
+        await ws.send_json({"type": "error", "message": "the analysis worker is not running", "retry_after_s": 2})
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
     inbox = _Inbox(settings.ws_queue_frames)
