@@ -70,11 +70,17 @@ def load_demo(settings: Settings) -> None:
     print(f"groupmood: queued the demo recording ({DEMO_VIDEO.name})", flush=True)
 
 
+def _stop_on_sigterm(_signum: int, _frame: object) -> None:
+    """uvicorn re-raises the SIGTERM it caught after its shutdown: end through ``finally`` (the worker stops too)."""
+    raise SystemExit(0)
+
+
 def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool = True, **_: object) -> int:
     import uvicorn
 
     from app.main import create_app
 
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     new_token = settings.ensure_token()
     if new_token:
