@@ -94,7 +94,8 @@ def clear_cookie_header(*, secure: bool) -> str:
 
 
 class FailureLimiter:
-    """Failed authentications per client IP over the last minute, in memory (per process)."""
+    """Failed authentications per client IP over the last minute, in memory (per process). Used from
+    the event loop only (the middleware and the async login route): no lock."""
 
     def __init__(self, per_minute: int, max_clients: int = LIMITER_MAX_CLIENTS) -> None:
         self.per_minute = per_minute
@@ -138,6 +139,8 @@ class Verdict:
     method: Method | None
     #: wrong credentials were offered (counts towards the rate limit)
     failed: bool = False
+    #: the failed credential was a session cookie (stale after a token change, or forged)
+    cookie: bool = False
     reason: str = "a valid API token is required (log in at /login, or send Authorization: Bearer TOKEN)"
 
 
@@ -170,7 +173,7 @@ def authenticate(conn: HTTPConnection, settings: Settings, key: bytes) -> Verdic
             return Verdict("cookie")
         if state == "expired":
             return Verdict(None, reason="the session has expired; log in again at /login")
-        return Verdict(None, failed=True, reason="the session cookie is not valid; log in again at /login")
+        return Verdict(None, failed=True, cookie=True, reason="the session cookie is not valid; log in again at /login")
     return Verdict(None)
 
 
@@ -245,14 +248,19 @@ class AuthMiddleware:
             await _deny(scope, send, 429, reason, {"Retry-After": str(wait)})
             return
         verdict = authenticate(conn, self.settings, self.key)
-        if verdict.failed:
+        if verdict.failed and not (public and verdict.cookie):  # a stale cookie on /login is no guess
             self.limiter.fail(_client(scope))
             log.warning("failed authentication from %s on %s: %s", _client(scope), scope["path"], verdict.reason)
+        if public:  # the login form checks its own Origin; logging out is harmless
+            if verdict.method is not None:
+                state["auth"] = verdict.method
+            await self.app(scope, receive, send)
+            return
         if verdict.method is None:
-            if public:
-                await self.app(scope, receive, send)
-            else:
-                await _deny(scope, send, 401, verdict.reason, {"WWW-Authenticate": "Bearer"})
+            headers = {"WWW-Authenticate": "Bearer"}
+            if COOKIE in conn.cookies:  # stale or forged: the browser stops sending it
+                headers["Set-Cookie"] = clear_cookie_header(secure=conn.url.scheme == "https")
+            await _deny(scope, send, 401, verdict.reason, headers)
             return
         if verdict.method == "cookie" and (unsafe or scope["type"] == "websocket"):
             origin = foreign_origin(conn, self.settings, required=True)
@@ -288,7 +296,8 @@ async def _deny(scope: Scope, send: Send, status: int, reason: str, headers: dic
     if status == 401 and _wants_page(scope):
         target = scope["path"] + (f"?{scope['query_string'].decode('latin-1')}" if scope["query_string"] else "")
         status, body, ctype = 303, b"", "text/plain"
-        extra = {"Location": f"/login?next={quote(target, safe='')}"}
+        extra = {k: v for k, v in extra.items() if k == "Set-Cookie"}
+        extra["Location"] = f"/login?next={quote(target, safe='')}"
     else:
         body, ctype = json.dumps({"detail": reason}).encode(), "application/json"
     raw = [(b"content-type", ctype.encode()), (b"content-length", str(len(body)).encode())]

@@ -43,7 +43,7 @@ def _client(request: Request) -> str:
 
 
 @router.get("/login", response_class=HTMLResponse)
-def login_page(request: Request, next: str = "/") -> Response:
+async def login_page(request: Request, next: str = "/") -> Response:
     settings: Settings = request.app.state.settings
     if not settings.token_mode:
         return RedirectResponse(login_target(next), status_code=303)
@@ -54,7 +54,7 @@ def login_page(request: Request, next: str = "/") -> Response:
 
 
 @router.post("/login", response_class=HTMLResponse)
-def login(request: Request, token: Annotated[str, Form()] = "", next: Annotated[str, Form()] = "/") -> Response:
+async def login(request: Request, token: Annotated[str, Form()] = "", next: Annotated[str, Form()] = "/") -> Response:
     """Takes the token once and answers with the session cookie; the browser never keeps the token."""
     settings: Settings = request.app.state.settings
     target = login_target(next)
@@ -89,7 +89,7 @@ def login(request: Request, token: Annotated[str, Form()] = "", next: Annotated[
 
 
 @router.post("/logout")
-def logout(request: Request) -> Response:
+async def logout(request: Request) -> Response:
     response = RedirectResponse("/login", status_code=303)
     response.headers.append("set-cookie", clear_cookie_header(secure=request.url.scheme == "https"))
     return response

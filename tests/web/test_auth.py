@@ -137,7 +137,8 @@ def test_rest_with_bearer_and_with_cookie_and_csrf(web: WebOnly) -> None:
     assert call(web.url + "/api/v1/recordings", headers=cookie)[0] == 200
     assert call(web.url + "/", headers={**cookie, "Accept": "text/html"})[0] == 200
     forged = {"Cookie": cookie["Cookie"][:-4] + "0000"}
-    assert call(web.url + "/api/v1/recordings", headers=forged)[0] == 401
+    status, headers, _ = call(web.url + "/api/v1/recordings", headers=forged)
+    assert status == 401 and "Max-Age=0" in headers["Set-Cookie"]  # the browser drops a bad cookie
 
     # a browser's state-changing request with the cookie must come from this server's page
     status, _, body = call(web.url + "/api/v1/recordings/1", "DELETE", {**cookie, "Origin": "http://evil.example"})
@@ -247,3 +248,64 @@ def test_browser_login_timeline_live_logout(token_server: Server, page) -> None:
     assert call(url + "/api/v1/recordings")[0] == 401
     token_server.stop()
     assert TOKEN not in token_server.log.read_text()
+
+
+# ---- the pieces, without a server ----------------------------------------------------------------
+
+
+def test_session_cookie_signature_and_expiry() -> None:
+    from app.api.auth import check_cookie, make_cookie
+
+    key = b"k" * 32
+    cookie = make_cookie(key, 60, now=1000.0)
+    assert check_cookie(key, cookie, now=1030.0) == "ok"
+    assert check_cookie(key, cookie, now=1061.0) == "expired"
+    assert check_cookie(b"other" * 8, cookie, now=1030.0) == "forged"
+    payload, _, sig = cookie.rpartition(".")
+    later = payload.replace(payload.split(".")[1], "99999999999")
+    assert check_cookie(key, f"{later}.{sig}", now=1030.0) == "forged"  # a longer life is not for free
+    assert check_cookie(key, "garbage", now=1030.0) == "forged"
+
+
+def test_the_limiter_counts_a_sliding_minute_per_client() -> None:
+    from app.api.auth import FailureLimiter
+
+    limiter = FailureLimiter(per_minute=3, max_clients=2)
+    for t in (0.0, 10.0, 20.0):
+        assert limiter.retry_after("a", now=t) is None
+        limiter.fail("a", now=t)
+    assert limiter.retry_after("a", now=21.0) == 39  # until the first failure is a minute old
+    assert limiter.retry_after("b", now=21.0) is None  # per client
+    assert limiter.retry_after("a", now=60.5) is None
+    limiter.fail("b", now=61.0)
+    limiter.fail("c", now=61.0)
+    assert len(limiter._failures) == 2  # memory stays bounded: the oldest client is forgotten
+
+
+def test_login_goes_back_to_this_server_only() -> None:
+    from app.api.auth import login_target
+
+    assert login_target("/recordings/3?x=1") == "/recordings/3?x=1"
+    for evil in ["https://evil.example/", "//evil.example/", "/\\evil.example", "", None]:
+        assert login_target(evil) == "/"
+
+
+def test_redaction_of_log_records() -> None:
+    import logging
+
+    from app.api.auth import RedactTokens
+
+    record = logging.LogRecord(
+        "uvicorn.access",
+        logging.INFO,
+        __file__,
+        1,
+        '%s - "%s %s"',
+        ("127.0.0.1", "GET", "/api/v1/stream?site=a&token=s3cret&x=1"),
+        None,
+    )
+    RedactTokens("s3cret").filter(record)
+    assert record.getMessage() == '127.0.0.1 - "GET /api/v1/stream?site=a&token=[redacted]&x=1"'
+    record = logging.LogRecord("x", logging.INFO, __file__, 1, "saw s3cret in a header", None, None)
+    RedactTokens("s3cret").filter(record)
+    assert "s3cret" not in record.getMessage()
