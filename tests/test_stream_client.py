@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -62,9 +63,11 @@ def test_event_lines(event: dict[str, Any], line: str) -> None:
 class Serve:
     """``groupmood serve`` on a loopback port (fixed, so it can come back on it) and a data dir."""
 
-    def __init__(self, data: Path, port: int) -> None:
+    def __init__(self, data: Path, port: int, **env: str) -> None:
         self.data, self.port = data, port
         self.url = f"http://127.0.0.1:{port}"
+        token = env.get("GROUPMOOD_API_TOKEN")
+        self.headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.log = data.parent / f"serve-{port}-{time.monotonic_ns()}.log"
         data.parent.mkdir(parents=True, exist_ok=True)
         with self.log.open("wb") as out:
@@ -73,23 +76,28 @@ class Serve:
                 cwd=ROOT,
                 stdout=out,
                 stderr=subprocess.STDOUT,
-                env={**os.environ, "GROUPMOOD_HEARTBEAT_S": "1"},
+                env={**os.environ, "GROUPMOOD_HEARTBEAT_S": "1", **env},
             )
         deadline = time.monotonic() + 120
         while not self.healthy():
             if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
                 raise RuntimeError(f"server did not start:\n{self.log.read_text()}")
             time.sleep(0.3)
 
     def healthy(self) -> bool:
         try:
-            with urllib.request.urlopen(f"{self.url}/api/v1/health", timeout=2) as r:
+            request = urllib.request.Request(f"{self.url}/api/v1/health", headers=self.headers)
+            with urllib.request.urlopen(request, timeout=2) as r:
                 return b'"worker":true' in r.read()
+        except urllib.error.HTTPError:
+            return False
         except OSError:
             return False
 
     def get(self, path: str) -> Any:
-        with urllib.request.urlopen(f"{self.url}/api/v1{path}", timeout=10) as r:
+        request = urllib.request.Request(f"{self.url}/api/v1{path}", headers=self.headers)
+        with urllib.request.urlopen(request, timeout=10) as r:
             return json.loads(r.read())
 
     def kill(self) -> None:
@@ -313,3 +321,18 @@ def test_stream_a_network_camera_url(serve: Serve) -> None:
     assert seqs == sorted(seqs) and set(seqs) <= set(range(1, 31))  # dropped ones are missing, in order
     rec = serve.get(f"/recordings/{answers[-1]['recording']}")
     assert rec["status"] == "done" and rec["frames"] == len(frames)
+
+
+def test_the_token_is_checked(tmp_path: Path) -> None:
+    server = Serve(tmp_path / "data", free_port(), GROUPMOOD_API_TOKEN="s3cret-token")
+    try:
+        bag = write_bag(tmp_path / "t.bag", video_frames(limit=5), kind="jpeg")
+        refused = stream(str(bag), "--server", server.url, "--token", "wrong")
+        out, err = finish(refused)
+        assert refused.returncode == 2 and "(HTTP 403): check --token" in err and "Traceback" not in err
+        ok = stream(str(bag), "--server", server.url, "--token", "s3cret-token", "--fast")
+        out, err = finish(ok)
+        assert ok.returncode == 0, err
+        assert out.splitlines()[-1].startswith("5 frames sent, 5 answered, 0 dropped")
+    finally:
+        server.stop()

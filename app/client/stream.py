@@ -175,8 +175,9 @@ class StreamClient:
             except CallbackError as exc:
                 raise exc.original from None
             except (OSError, TimeoutError, EOFError, websockets.exceptions.WebSocketException) as exc:
-                if self._source_done:  # "end" was sent: the server closes the recording itself
-                    self.on_status(f"connection lost after the last frame ({_why(exc)})")
+                _refused(exc, self.url)
+                if self._source_done or self._stop.is_set():  # the server closes the recording itself
+                    self.on_status(f"connection lost at the end of the stream ({_why(exc)})")
                     return self.summary
                 if self.summary.answered > answered:  # the connection worked for a while: a new outage
                     failures = 0
@@ -203,7 +204,10 @@ class StreamClient:
         await ws.send(json.dumps(hello))
         ready: Event = json.loads(await asyncio.wait_for(ws.recv(), 60))
         if ready.get("type") != "ready":
-            raise StreamError(f"{self.url}: the server refused the stream: {ready.get('message', ready)}")
+            message = str(ready.get("message", ready))
+            if "worker is not running" in message:  # e.g. a server restarting: its worker comes up later
+                raise ConnectionError(message)
+            raise StreamError(f"{self.url}: the server refused the stream: {message}")
         previous, self.recording_id = self.recording_id, int(ready["recording"])
         self.summary.recordings.append(self.recording_id)
         if previous is None:
@@ -296,6 +300,22 @@ class StreamClient:
                 self.summary.closed = answer
                 return
         raise ConnectionError(f"the server closed the stream ({ws.close_code or 'no close code'})")
+
+
+def _refused(exc: BaseException, url: str) -> None:
+    """Raise StreamError when the server answered the handshake with a refusal retrying cannot fix."""
+    from websockets.exceptions import InvalidStatus
+
+    if not isinstance(exc, InvalidStatus):
+        return
+    code = exc.response.status_code
+    if code in (401, 403):
+        raise StreamError(
+            f"{url}: the server refused the connection (HTTP {code}): check --token and that --server is the "
+            "service's base URL"
+        ) from None
+    if code == 404:
+        raise StreamError(f"{url}: no groupmood stream there (HTTP 404): check --server") from None
 
 
 def _call(callback: Callable[[Event], None], arg: Event) -> None:
