@@ -279,14 +279,15 @@ class StreamClient:
                 continue
             answer: Event = json.loads(message)
             kind = answer.get("type")
-            sent = conn.in_flight.pop(answer.get("seq"), None) if answer.get("seq") is not None else None
+            seq = answer.get("seq")
+            sent = conn.in_flight.pop(seq, None) if isinstance(seq, int) else None
             if kind == "frame":
                 self.summary.answered += 1
                 if sent is not None:
                     self.summary.latencies_ms.append((time.monotonic() - sent) * 1000)
                 # frames sent before this one and still unanswered were dropped by the server
-                for seq in [s for s in conn.in_flight if s < answer.get("seq", 0)]:
-                    conn.in_flight.pop(seq)
+                for earlier in [s for s in conn.in_flight if isinstance(seq, int) and s < seq]:
+                    conn.in_flight.pop(earlier)
             elif kind == "error":
                 self.summary.errors += 1 if sent is not None else 0
                 self.on_status(f"server: {answer.get('message')}")

@@ -169,8 +169,8 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
                 body = json.loads(text)
                 inbox.put(base64.b64decode(body["jpeg"], validate=True), body.get("ts"), inbox.seq)
             except (ValueError, KeyError, TypeError, binascii.Error):
-                message = 'text frames are {"jpeg": base64, "ts": number}'
-                await ws.send_json({"type": "error", "seq": inbox.seq, "message": message})
+                hint = 'text frames are {"jpeg": base64, "ts": number}'
+                await ws.send_json({"type": "error", "seq": inbox.seq, "message": hint})
 
 
 async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recording_id: int) -> None:
