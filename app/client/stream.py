@@ -180,8 +180,9 @@ class StreamClient:
             except CallbackError as exc:
                 raise exc.original from None
             except (OSError, TimeoutError, EOFError, websockets.exceptions.WebSocketException) as exc:
-                if self._source_done:  # "end" was sent: the server closes the recording itself
-                    self.on_status(f"connection lost after the last frame ({_why(exc)})")
+                _refused(exc, self.url)
+                if self._source_done or self._stop.is_set():  # the server closes the recording itself
+                    self.on_status(f"connection lost at the end of the stream ({_why(exc)})")
                     return self.summary
                 if self.summary.answered > answered:  # the connection worked for a while: a new outage
                     failures = 0
@@ -210,7 +211,10 @@ class StreamClient:
         if ready.get("type") != "ready" and ready.get("retry_after_s") is not None:
             raise ServerBusy(f"the server is not ready: {ready.get('message', ready)}")
         if ready.get("type") != "ready":
-            raise StreamError(f"{self.url}: the server refused the stream: {ready.get('message', ready)}")
+            message = str(ready.get("message", ready))
+            if "worker is not running" in message:  # e.g. a server restarting: its worker comes up later
+                raise ConnectionError(message)
+            raise StreamError(f"{self.url}: the server refused the stream: {message}")
         previous, self.recording_id = self.recording_id, int(ready["recording"])
         self.summary.recordings.append(self.recording_id)
         if previous is None:
@@ -282,14 +286,15 @@ class StreamClient:
                 continue
             answer: Event = json.loads(message)
             kind = answer.get("type")
-            sent = conn.in_flight.pop(answer.get("seq"), None) if answer.get("seq") is not None else None
+            seq = answer.get("seq")
+            sent = conn.in_flight.pop(seq, None) if isinstance(seq, int) else None
             if kind == "frame":
                 self.summary.answered += 1
                 if sent is not None:
                     self.summary.latencies_ms.append((time.monotonic() - sent) * 1000)
                 # frames sent before this one and still unanswered were dropped by the server
-                for seq in [s for s in conn.in_flight if s < answer.get("seq", 0)]:
-                    conn.in_flight.pop(seq)
+                for earlier in [s for s in conn.in_flight if isinstance(seq, int) and s < seq]:
+                    conn.in_flight.pop(earlier)
             elif kind == "error":
                 self.summary.errors += 1 if sent is not None else 0
                 self.on_status(f"server: {answer.get('message')}")
@@ -303,6 +308,22 @@ class StreamClient:
                 self.summary.closed = answer
                 return
         raise ConnectionError(f"the server closed the stream ({ws.close_code or 'no close code'})")
+
+
+def _refused(exc: BaseException, url: str) -> None:
+    """Raise StreamError when the server answered the handshake with a refusal retrying cannot fix."""
+    from websockets.exceptions import InvalidStatus
+
+    if not isinstance(exc, InvalidStatus):
+        return
+    code = exc.response.status_code
+    if code in (401, 403):
+        raise StreamError(
+            f"{url}: the server refused the connection (HTTP {code}): check --token and that --server is the "
+            "service's base URL"
+        ) from None
+    if code == 404:
+        raise StreamError(f"{url}: no groupmood stream there (HTTP 404): check --server") from None
 
 
 def _call(callback: Callable[[Event], None], arg: Event) -> None:
