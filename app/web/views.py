@@ -11,6 +11,7 @@ from fastapi.templating import Jinja2Templates
 
 from app import __version__
 from app.api.auth import (
+    COOKIE,
     FailureLimiter,
     check_cookie,
     clear_cookie_header,
@@ -47,7 +48,7 @@ async def login_page(request: Request, next: str = "/") -> Response:
     settings: Settings = request.app.state.settings
     if not settings.token_mode:
         return RedirectResponse(login_target(next), status_code=303)
-    cookie = request.cookies.get("groupmood_session")
+    cookie = request.cookies.get(COOKIE)
     if cookie and check_cookie(session_key(settings), cookie) == "ok":
         return RedirectResponse(login_target(next), status_code=303)
     return _page(request, "login.html", page="login", next=login_target(next), error=None)
