@@ -55,48 +55,29 @@ def login_cookie(url: str) -> str:
     return cookie.split(";", 1)[0]
 
 
-class WebOnly:
-    """`groupmood serve --no-worker` in token mode: the web process alone, its output captured."""
+class WebOnly(Server):
+    """`groupmood serve --no-worker` in token mode: the web process alone, its output captured
+    (no torch, so it starts in a second); stopped as conftest's Server is."""
 
     def __init__(self, data: Path, **env: str) -> None:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.log = data.parent / f"web-{self.port}.log"
+        cmd = [sys.executable, "-m", "app.cli", "serve", "--no-worker", "--data", str(data), "--port", str(self.port)]
         with self.log.open("wb") as out:
-            self.proc = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "app.cli",
-                    "serve",
-                    "--no-worker",
-                    "--data",
-                    str(data),
-                    "--port",
-                    str(self.port),
-                ],
-                cwd=ROOT,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                env={**os.environ, "GROUPMOOD_API_TOKEN": TOKEN, **env},
-            )
+            env = {**os.environ, "GROUPMOOD_API_TOKEN": TOKEN, **env}
+            self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + 60
-        while True:
-            try:
-                if call(self.url + "/api/v1/health")[0] == 200:
-                    return
-            except OSError:
-                pass
+        while not self._answers():
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"server did not start:\n{self.log.read_text()}")
             time.sleep(0.2)
 
-    def stop(self) -> None:
-        self.proc.terminate()
+    def _answers(self) -> bool:
         try:
-            self.proc.wait(20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
+            return bool(call(self.url + "/api/v1/health")[0] == 200)
+        except OSError:
+            return False
 
 
 @pytest.fixture
