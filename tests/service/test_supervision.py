@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sqlite3
 import time
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
@@ -46,12 +47,14 @@ def test_kill_9_of_the_worker_mid_job_is_healed_without_an_operator(serve: Serve
     rid = serve.upload(VIDEOS / VIDEO)["id"]
     _wait_mid_job(serve, rid)
     first = serve.worker_pid()
-    killed_at = time.monotonic()
+    killed_at = datetime.now(UTC)
     signal_pid(first, signal.SIGKILL)
-    done = serve.wait_for(rid, {"done", "failed"}, timeout=60)
-    assert time.monotonic() - killed_at < 60
+    # healed within a minute: re-queued and taken up again by a new worker; the analysis itself
+    # then takes what the machine gives it (8 s on a quiet one, minutes on a crowded one)
+    done = serve.wait_for(rid, {"done", "failed"}, timeout=240)
     assert done["status"] == "done", done
     assert done["job"]["status"] == "done" and done["job"]["attempt"] == 2
+    assert datetime.fromisoformat(done["job"]["started_at"]) - killed_at < timedelta(seconds=60)
     assert done["frames"] == 472 and _frames(serve.data, rid) == (472, 472)
     second = serve.worker_pid()
     assert second != first and not pid_alive(first)
@@ -103,7 +106,7 @@ def test_a_stop_signal_mid_job_exits_0_leaves_no_process_and_the_job_finishes_af
 
     again = ServeProcess(serve.data).start()
     try:
-        done = again.wait_for(rid, {"done", "failed"}, timeout=90)
+        done = again.wait_for(rid, {"done", "failed"}, timeout=240)
     finally:
         again.stop()
     assert done["status"] == "done" and done["job"]["attempt"] == 2
