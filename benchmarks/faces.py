@@ -205,8 +205,8 @@ def video_faces(
     print(f"video: {len(truth)} faces in {n_videos} walk videos of held-out people (margin {margin})", flush=True)
     h = np.asarray(heights)
     results: dict[str, Any] = {"faces": len(truth), "bins": [list(b) for b in BINS], "models": {}}
-    header = "".join(f"{f'{lo}-{hi}' if hi < 10_000 else f'{lo}+':>14}" for lo, hi in BINS)
-    print(f"  {'model':<34}{'all':>14}{header}   (valence / 7-class per face)")
+    header = "".join(f"{f'{lo}-{hi}' if hi < 10_000 else f'{lo}+':>16}" for lo, hi in BINS)
+    print(f"  {'model':<26}{'all':>13}{header}   (valence / 7-class per face, faces)")
     for model in models:
         classifier = make_classifier(model)
         for variant, crops, flip in (
@@ -222,11 +222,10 @@ def video_faces(
                 by_bin.append(scores_of([truth[i] for i in sel], probs[sel]) if len(sel) else {"n": 0})
             results["models"][f"{model}{variant}"] = {"all": overall, "by_height": by_bin}
             cells = "".join(
-                f"{b['valence']:>7.0%}/{b['acc7']:<4.0%}({b['n']})"[:14].rjust(14) if b["n"] else f"{'-':>14}"
-                for b in by_bin
+                f"{b['valence']:.0%}/{b['acc7']:.0%} ({b['n']})".rjust(16) if b["n"] else "-".rjust(16) for b in by_bin
             )
             print(
-                f"  {Path(model).stem + variant:<34}{overall['valence']:>8.1%}/{overall['acc7']:<5.0%}{cells}",
+                f"  {Path(model).stem + variant:<26}{overall['valence']:>7.1%}/{overall['acc7']:<5.0%}{cells}",
                 flush=True,
             )
     return results
