@@ -210,6 +210,10 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
         train_y2 = train_y * (2 + config.augmented_copies)
         feats_v = _features(net, val_crops, preprocess, quiet)
     history: list[dict[str, float]] = []
+
+    def out_of_time() -> bool:
+        return config.max_minutes is not None and time.monotonic() - started > 60 * config.max_minutes
+
     best: tuple[float, int, dict[str, torch.Tensor]] | None = None
     bar = tqdm(range(1, config.epochs + 1), desc="training", unit="epoch", disable=quiet or None)
     for epoch in bar:
@@ -218,6 +222,8 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
         total = correct = 0
         running = 0.0
         for start in range(0, len(order), config.batch_size):
+            if start and out_of_time():
+                break  # the epoch is cut short; it is still validated
             idx = order[start : start + config.batch_size]
             if frozen_features:
                 logits = net.head(feats_t[idx])
@@ -250,8 +256,8 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
             best = (val_loss, epoch, {k: v.detach().clone() for k, v in net.state_dict().items()})
         elif epoch - best[1] >= config.patience:
             break  # early stopping on validation loss
-        if config.max_minutes is not None and time.monotonic() - started > 60 * config.max_minutes:
-            break  # out of time: keep the best epoch so far
+        if out_of_time():
+            break  # keep the best epoch so far
     bar.close()
     assert best is not None
     net.load_state_dict(best[2])
