@@ -193,9 +193,12 @@ def video_faces(
         labels: list[str] = []
         for g in groups:
             labels += [g.people[0].label] * frames_per_group
-        path = out / f"faces_walk_{v + 1}.mp4"
-        frames = walk_frames(groups, frames_per_group=frames_per_group, start_px=30, end_px=200, seed=400 + v)
-        write_video(frames, path, 15.0)
+        path = out / f"faces_walk_{v + 1}_{frames_per_group}f.mp4"
+        if not path.is_file():  # the videos are deterministic: made once, then reused
+            frames = walk_frames(groups, frames_per_group=frames_per_group, start_px=30, end_px=200, seed=400 + v)
+            tmp = path.with_name(f".{path.name}")
+            write_video(frames, tmp, 15.0)
+            tmp.replace(path)
         for frame, label in zip(_frames(path), labels, strict=True):
             for f in detector.detect(frame):
                 crops_plain.append(crop_face(frame, f.box, margin))
@@ -237,6 +240,7 @@ def main() -> None:
     parser.add_argument("--models", nargs="+", default=list(MODELS), help="model names or files")
     parser.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.1, 0.2], help="crop margins to try")
     parser.add_argument("--videos", type=int, default=2, help="walk videos (0: photos only)")
+    parser.add_argument("--photos", action=argparse.BooleanOptionalAction, default=True, help="part 1")
     parser.add_argument("--frames-per-group", type=int, default=60)
     parser.add_argument("--engine", action="store_true", help="also the engine's per-frame valence per model")
     parser.add_argument("--out", type=Path, default=OUT)
@@ -245,7 +249,9 @@ def main() -> None:
         raise SystemExit(f"{args.faces}: no labels.csv; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    report: dict[str, Any] = {"models": args.models, "photos": photos(args.faces, args.models, args.margins)}
+    report: dict[str, Any] = {"models": args.models}
+    if args.photos:
+        report["photos"] = photos(args.faces, args.models, args.margins)
     if args.videos:
         margin = PipelineConfig().crop_margin
         report["video_faces"] = video_faces(
@@ -259,8 +265,9 @@ def main() -> None:
             print("engine, default method, per-frame valence on benchmarks/accuracy.py's walk videos:", flush=True)
             report["engine_walks"] = walks(args.faces, args.videos, configs, args.out)
     report["seconds"] = time.monotonic() - t0
-    (args.out / "faces.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {args.out / 'faces.json'} ({report['seconds']:.0f} s)")
+    name = "faces.json" if args.photos and args.videos else f"faces_{'photos' if args.photos else 'video'}.json"
+    (args.out / name).write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / name} ({report['seconds']:.0f} s)")
 
 
 if __name__ == "__main__":
