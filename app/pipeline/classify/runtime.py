@@ -69,8 +69,10 @@ class TorchEmotionClassifier:
     #: Crops per batch offline, by network. A batch's activations are a transient on top of the
     #: steady memory, ~1 MB a mini-Xception crop; `python -m benchmarks.classifier` measured
     #: 1.44 ms a crop and +16 MB at 16, 1.44 ms and +32 MB at 32, 1.97 ms and +5 MB at 8.
-    #: VGG-16 at 224x224 takes tens of MB a crop.
-    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8}
+    #: face-api (112x112 RGB), measured on a loaded machine (`--model faceapi`): fastest a crop at
+    #: 16 (177 ms against 215 at 8 and 250 at 32, minixception-ft 52 ms then), +38 MB at 16, +20 MB
+    #: at 8, +55 MB at 32. VGG-16 at 224x224 takes tens of MB a crop.
+    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8, "FaceApiExpressionNet": 16}
 
     def __init__(
         self,
