@@ -58,7 +58,8 @@ def _add_engine_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--model",
         default=None,
-        help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), a file or a name",
+        help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), faceapi "
+        "(face-api.js), a file or a name",
     )
     p.add_argument(
         "--min-face",
