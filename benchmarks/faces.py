@@ -179,7 +179,13 @@ def _frames(path: Path) -> Iterator[Image]:
 
 
 def video_faces(
-    faces: Path, models: Sequence[str], n_videos: int, frames_per_group: int, margin: float, out: Path
+    faces: Path,
+    models: Sequence[str],
+    n_videos: int,
+    frames_per_group: int,
+    margin: float,
+    out: Path,
+    variants: bool = True,
 ) -> dict[str, Any]:
     """Per-face scores by face height on walk videos of one-label groups (YuNet at full resolution)."""
     from benchmarks.accuracy import held_out
@@ -216,7 +222,7 @@ def video_faces(
             ("", crops_plain, False),
             (" +flip", crops_plain, True),
             (" +align", crops_aligned, False),
-        ):
+        )[: 3 if variants else 1]:
             probs = predict(classifier, crops, flip)
             overall = scores_of(truth, probs)
             by_bin = []
@@ -241,6 +247,9 @@ def main() -> None:
     parser.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.1, 0.2], help="crop margins to try")
     parser.add_argument("--videos", type=int, default=2, help="walk videos (0: photos only)")
     parser.add_argument("--photos", action=argparse.BooleanOptionalAction, default=True, help="part 1")
+    parser.add_argument(
+        "--video-variants", action=argparse.BooleanOptionalAction, default=True, help="flip and align on video too"
+    )
     parser.add_argument("--frames-per-group", type=int, default=60)
     parser.add_argument("--engine", action="store_true", help="also the engine's per-frame valence per model")
     parser.add_argument("--out", type=Path, default=OUT)
@@ -255,7 +264,7 @@ def main() -> None:
     if args.videos:
         margin = PipelineConfig().crop_margin
         report["video_faces"] = video_faces(
-            args.faces, args.models, args.videos, args.frames_per_group, margin, args.out
+            args.faces, args.models, args.videos, args.frames_per_group, margin, args.out, args.video_variants
         )
         if args.engine:
             from benchmarks.accuracy import walks
