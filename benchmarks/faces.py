@@ -179,7 +179,13 @@ def _frames(path: Path) -> Iterator[Image]:
 
 
 def video_faces(
-    faces: Path, models: Sequence[str], n_videos: int, frames_per_group: int, margin: float, out: Path
+    faces: Path,
+    models: Sequence[str],
+    n_videos: int,
+    frames_per_group: int,
+    margin: float,
+    out: Path,
+    variants: bool = True,
 ) -> dict[str, Any]:
     """Per-face scores by face height on walk videos of one-label groups (YuNet at full resolution)."""
     from benchmarks.accuracy import held_out
@@ -193,9 +199,12 @@ def video_faces(
         labels: list[str] = []
         for g in groups:
             labels += [g.people[0].label] * frames_per_group
-        path = out / f"faces_walk_{v + 1}.mp4"
-        frames = walk_frames(groups, frames_per_group=frames_per_group, start_px=30, end_px=200, seed=400 + v)
-        write_video(frames, path, 15.0)
+        path = out / f"faces_walk_{v + 1}_{frames_per_group}f.mp4"
+        if not path.is_file():  # the videos are deterministic: made once, then reused
+            frames = walk_frames(groups, frames_per_group=frames_per_group, start_px=30, end_px=200, seed=400 + v)
+            tmp = path.with_name(f".{path.name}")
+            write_video(frames, tmp, 15.0)
+            tmp.replace(path)
         for frame, label in zip(_frames(path), labels, strict=True):
             for f in detector.detect(frame):
                 crops_plain.append(crop_face(frame, f.box, margin))
@@ -205,15 +214,15 @@ def video_faces(
     print(f"video: {len(truth)} faces in {n_videos} walk videos of held-out people (margin {margin})", flush=True)
     h = np.asarray(heights)
     results: dict[str, Any] = {"faces": len(truth), "bins": [list(b) for b in BINS], "models": {}}
-    header = "".join(f"{f'{lo}-{hi}' if hi < 10_000 else f'{lo}+':>14}" for lo, hi in BINS)
-    print(f"  {'model':<34}{'all':>14}{header}   (valence / 7-class per face)")
+    header = "".join(f"{f'{lo}-{hi}' if hi < 10_000 else f'{lo}+':>16}" for lo, hi in BINS)
+    print(f"  {'model':<26}{'all':>13}{header}   (valence / 7-class per face, faces)")
     for model in models:
         classifier = make_classifier(model)
         for variant, crops, flip in (
             ("", crops_plain, False),
             (" +flip", crops_plain, True),
             (" +align", crops_aligned, False),
-        ):
+        )[: 3 if variants else 1]:
             probs = predict(classifier, crops, flip)
             overall = scores_of(truth, probs)
             by_bin = []
@@ -222,11 +231,10 @@ def video_faces(
                 by_bin.append(scores_of([truth[i] for i in sel], probs[sel]) if len(sel) else {"n": 0})
             results["models"][f"{model}{variant}"] = {"all": overall, "by_height": by_bin}
             cells = "".join(
-                f"{b['valence']:>7.0%}/{b['acc7']:<4.0%}({b['n']})"[:14].rjust(14) if b["n"] else f"{'-':>14}"
-                for b in by_bin
+                f"{b['valence']:.0%}/{b['acc7']:.0%} ({b['n']})".rjust(16) if b["n"] else "-".rjust(16) for b in by_bin
             )
             print(
-                f"  {Path(model).stem + variant:<34}{overall['valence']:>8.1%}/{overall['acc7']:<5.0%}{cells}",
+                f"  {Path(model).stem + variant:<26}{overall['valence']:>7.1%}/{overall['acc7']:<5.0%}{cells}",
                 flush=True,
             )
     return results
@@ -238,6 +246,10 @@ def main() -> None:
     parser.add_argument("--models", nargs="+", default=list(MODELS), help="model names or files")
     parser.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.1, 0.2], help="crop margins to try")
     parser.add_argument("--videos", type=int, default=2, help="walk videos (0: photos only)")
+    parser.add_argument("--photos", action=argparse.BooleanOptionalAction, default=True, help="part 1")
+    parser.add_argument(
+        "--video-variants", action=argparse.BooleanOptionalAction, default=True, help="flip and align on video too"
+    )
     parser.add_argument("--frames-per-group", type=int, default=60)
     parser.add_argument("--engine", action="store_true", help="also the engine's per-frame valence per model")
     parser.add_argument("--out", type=Path, default=OUT)
@@ -246,11 +258,13 @@ def main() -> None:
         raise SystemExit(f"{args.faces}: no labels.csv; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    report: dict[str, Any] = {"models": args.models, "photos": photos(args.faces, args.models, args.margins)}
+    report: dict[str, Any] = {"models": args.models}
+    if args.photos:
+        report["photos"] = photos(args.faces, args.models, args.margins)
     if args.videos:
         margin = PipelineConfig().crop_margin
         report["video_faces"] = video_faces(
-            args.faces, args.models, args.videos, args.frames_per_group, margin, args.out
+            args.faces, args.models, args.videos, args.frames_per_group, margin, args.out, args.video_variants
         )
         if args.engine:
             from benchmarks.accuracy import walks
@@ -260,8 +274,9 @@ def main() -> None:
             print("engine, default method, per-frame valence on benchmarks/accuracy.py's walk videos:", flush=True)
             report["engine_walks"] = walks(args.faces, args.videos, configs, args.out)
     report["seconds"] = time.monotonic() - t0
-    (args.out / "faces.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {args.out / 'faces.json'} ({report['seconds']:.0f} s)")
+    name = "faces.json" if args.photos and args.videos else f"faces_{'photos' if args.photos else 'video'}.json"
+    (args.out / name).write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / name} ({report['seconds']:.0f} s)")
 
 
 if __name__ == "__main__":
