@@ -8,15 +8,7 @@ from typing import Any
 import cv2
 
 from app.pipeline.render import annotate
-from app.pipeline.types import EMOTIONS, Face, FaceBox, FrameResult, Scene, Valence
-
-
-def _result(number: int, row: Any) -> FrameResult:
-    faces = tuple(
-        Face(FaceBox(f["x"], f["y"], f["w"], f["h"], f["score"]), tuple(f["probs"][e] for e in EMOTIONS), f["track"])
-        for f in row.faces
-    )
-    return FrameResult(number, row.time_s, row.file, faces, Valence(row.emotion) if row.emotion else None)
+from app.pipeline.types import FrameResult, Scene, Valence
 
 
 def read_frame(path: Path, number: int) -> Any:
@@ -32,15 +24,15 @@ def read_frame(path: Path, number: int) -> Any:
         cap.release()
 
 
-def frame_jpeg(path: Path, number: int, row: Any, scene: Any | None, *, boxes: bool = True) -> bytes | None:
+def frame_jpeg(path: Path, number: int, result: FrameResult, scene: Any | None, *, boxes: bool = True) -> bytes | None:
     image = read_frame(path, number)
     if image is None:
         return None
-    if boxes and row is not None:
+    if boxes:
         sc = None
         if scene is not None:
             emotion = Valence(scene.emotion) if scene.emotion else None
             sc = Scene(scene.number, scene.start_frame, scene.end_frame, emotion, scene.key_frame)
-        image = annotate(image, _result(number, row), sc)
+        image = annotate(image, result, sc)
     ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
     return data.tobytes() if ok else None

@@ -78,6 +78,7 @@ class FacePublic(BaseModel):
     label: str
     valence: Emotion
     probs: dict[str, float]
+    reliability: float | None = Field(None, description="how far the reading can be trusted, 0-1")
 
 
 class FramePublic(BaseModel):
@@ -88,11 +89,55 @@ class FramePublic(BaseModel):
     scene: int
     faces: list[FacePublic]
     biggest_area: float = Field(0.0, description="area of the biggest detected face, judged or not (px²)")
+    confidence: float | None = Field(None, description="how sure the frame emotion is, 0-1")
 
 
 class FramesPublic(BaseModel):
     data: list[FramePublic]
     count: int
+
+
+class SceneBand(BaseModel):
+    number: int
+    start_frame: int
+    end_frame: int
+    emotion: Emotion | None
+
+
+class BlockMaxima(BaseModel):
+    """Algorithm 1's blocks of β frames in the window: each block's biggest face (blocks with none left out)."""
+
+    beta: int
+    frame: list[int]
+    area: list[float]
+
+
+class TimelineCompare(BaseModel):
+    id: int
+    emotions: dict[str, list[int]]
+    scenes: list[dict[str, Any]]
+
+
+class TimelinePublic(BaseModel):
+    """Bins i = 0..bins-1 cover frames bin_start[i]..bin_end[i]; the lists are parallel."""
+
+    recording: int
+    frames: int = Field(description="frames analysed so far")
+    start: int
+    end: int
+    beta: int
+    bin_frames: int = Field(description="frames per bin (16 or a multiple of it when zoomed out)")
+    bins: int
+    bin_start: list[int]
+    bin_end: list[int]
+    frame_count: list[int]
+    emotions: dict[str, list[int]] = Field(description="frames per emotion: positive, neutral, negative, none")
+    faces: dict[str, list[int]] = Field(description="faces per label, summed over the bin's frames")
+    biggest_area: list[float]
+    biggest_frame: list[int | None]
+    scenes: list[SceneBand]
+    blocks: BlockMaxima | None = Field(description="present when the window holds no more blocks than bins")
+    compare: TimelineCompare | None
 
 
 class ScenePublic(BaseModel):

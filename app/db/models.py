@@ -6,7 +6,7 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, MetaData, String, Text
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, MetaData, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 NAMING = {
@@ -104,18 +104,25 @@ class Job(Base):
     finished_at: Mapped[datetime | None] = mapped_column()
 
 
-class FrameRow(Base):
-    """One analysed frame; keyed on (recording, number) so a re-run can never duplicate it."""
+class FrameChunk(Base):
+    """Up to 512 consecutive analysed frames of a recording, packed (the format: ``app/db/chunks.py``).
 
-    __tablename__ = "frame"
+    Keyed on (recording, chunk): a re-run or a re-sent frame replaces its chunk, so a frame is never
+    stored twice. ``bins`` is the chunk's timeline summary (per 16 frames); it comes before the
+    frame and face arrays so that reading it alone touches little of the row.
+    """
+
+    __tablename__ = "frame_chunk"
     recording_id: Mapped[int] = mapped_column(ForeignKey("recording.id", ondelete="CASCADE"), primary_key=True)
-    number: Mapped[int] = mapped_column(Integer, primary_key=True)
-    time_s: Mapped[float | None] = mapped_column(Float)
-    file: Mapped[str | None] = mapped_column(String(300))
-    emotion: Mapped[str | None] = mapped_column(String(10))
-    scene: Mapped[int] = mapped_column(Integer, default=0)
-    biggest_area: Mapped[float] = mapped_column(Float, default=0.0)
-    faces: Mapped[list[Any]] = mapped_column(default=list)
+    chunk: Mapped[int] = mapped_column(Integer, primary_key=True)
+    first_frame: Mapped[int] = mapped_column(Integer)
+    last_frame: Mapped[int] = mapped_column(Integer)
+    frame_count: Mapped[int] = mapped_column(Integer)
+    face_count: Mapped[int] = mapped_column(Integer)
+    files: Mapped[list[Any] | None] = mapped_column(JSON)  # one name per frame (image folders), else null
+    bins: Mapped[bytes] = mapped_column(LargeBinary)
+    frames: Mapped[bytes] = mapped_column(LargeBinary)
+    faces: Mapped[bytes] = mapped_column(LargeBinary)
 
 
 class SceneRow(Base):

@@ -3,17 +3,19 @@ single writer thread writes pipeline results (frames, scenes, job progress)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterator, Sequence
 from datetime import datetime
 from typing import Any
 
+import numpy as np
 from sqlalchemy import delete, func, select, update
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
+from app.db import chunks
+from app.db.chunks import Packed
 from app.db.models import (
     AnalysisRow,
-    FrameRow,
+    FrameChunk,
     Job,
     JobStatus,
     Recording,
@@ -23,6 +25,7 @@ from app.db.models import (
     Site,
     utcnow,
 )
+from app.pipeline.types import FrameResult
 
 
 def _get_or_create(session: Session, model: type[Site] | type[Robot], name: str | None) -> Any:
@@ -119,35 +122,62 @@ def list_sites(session: Session) -> list[Site]:
     return list(session.scalars(select(Site).order_by(Site.name)))
 
 
-def frames(session: Session, *, recording_id: int, start: int | None = None, end: int | None = None) -> list[FrameRow]:
-    query = select(FrameRow).where(FrameRow.recording_id == recording_id)
+def _chunk_range(query: Any, start: int | None, end: int | None) -> Any:
     if start is not None:
-        query = query.where(FrameRow.number >= start)
+        query = query.where(FrameChunk.chunk >= chunks.chunk_of(max(1, start)))
     if end is not None:
-        query = query.where(FrameRow.number <= end)
-    return list(session.scalars(query.order_by(FrameRow.number)))
+        query = query.where(FrameChunk.chunk <= chunks.chunk_of(max(1, end)))
+    return query
 
 
-def frame_tuples(session: Session, *, recording_id: int, start: int | None = None, end: int | None = None) -> list[Any]:
-    """Like :func:`frames`, as plain rows (no ORM objects): the fast path for long recordings."""
-    query = select(
-        FrameRow.number,
-        FrameRow.time_s,
-        FrameRow.file,
-        FrameRow.emotion,
-        FrameRow.scene,
-        FrameRow.faces,
-        FrameRow.biggest_area,
-    ).where(FrameRow.recording_id == recording_id)
-    if start is not None:
-        query = query.where(FrameRow.number >= start)
-    if end is not None:
-        query = query.where(FrameRow.number <= end)
-    return list(session.execute(query.order_by(FrameRow.number)))
+def frames(session: Session, *, recording_id: int, start: int | None = None, end: int | None = None) -> Packed:
+    """Frames start..end (inclusive, 1-based; None: open), decoded from their chunks."""
+    query = select(FrameChunk.frames, FrameChunk.faces, FrameChunk.files).where(FrameChunk.recording_id == recording_id)
+    rows = session.execute(_chunk_range(query, start, end).order_by(FrameChunk.chunk))
+    return chunks.select(chunks.concat(chunks.unpack(*row) for row in rows), start, end)
+
+
+def iter_frames(
+    session: Session,
+    *,
+    recording_id: int,
+    start: int | None = None,
+    end: int | None = None,
+    chunks_per_read: int = 8,
+) -> Iterator[Packed]:
+    """Frames start..end a few chunks at a time: memory stays flat however long the recording is."""
+    after = -1 if start is None else chunks.chunk_of(max(1, start)) - 1
+    while True:
+        query = select(FrameChunk.chunk, FrameChunk.frames, FrameChunk.faces, FrameChunk.files).where(
+            FrameChunk.recording_id == recording_id, FrameChunk.chunk > after
+        )
+        rows = list(session.execute(_chunk_range(query, None, end).order_by(FrameChunk.chunk).limit(chunks_per_read)))
+        if not rows:
+            return
+        after = rows[-1][0]
+        yield chunks.select(chunks.concat(chunks.unpack(*row[1:]) for row in rows), start, end)
+
+
+def frame_bins(session: Session, *, recording_id: int, start: int, end: int) -> list[tuple[int, bytes]]:
+    """The stored summaries (chunk, bins) of the chunks holding frames start..end."""
+    query = select(FrameChunk.chunk, FrameChunk.bins).where(FrameChunk.recording_id == recording_id)
+    return [(c, b) for c, b in session.execute(_chunk_range(query, start, end).order_by(FrameChunk.chunk))]
 
 
 def frame_count(session: Session, *, recording_id: int) -> int:
-    return session.scalar(select(func.count()).where(FrameRow.recording_id == recording_id)) or 0
+    return session.scalar(select(func.sum(FrameChunk.frame_count)).where(FrameChunk.recording_id == recording_id)) or 0
+
+
+def last_frame(session: Session, *, recording_id: int) -> int:
+    return session.scalar(select(func.max(FrameChunk.last_frame)).where(FrameChunk.recording_id == recording_id)) or 0
+
+
+def scene_spans(session: Session, *, recording_id: int) -> list[tuple[int, int, int]]:
+    """(number, start_frame, end_frame) of each scene, in frame order: a frame's scene comes from here."""
+    query = select(SceneRow.number, SceneRow.start_frame, SceneRow.end_frame).where(
+        SceneRow.recording_id == recording_id
+    )
+    return [(n, s, e) for n, s, e in session.execute(query.order_by(SceneRow.start_frame))]
 
 
 def scenes(session: Session, *, recording_id: int) -> list[SceneRow]:
@@ -196,7 +226,7 @@ def analyses(session: Session, *, recording_id: int) -> list[AnalysisRow]:
 def delete_recording(session: Session, *, recording: Recording) -> None:
     rid = recording.id
     session.execute(delete(AnalysisRow).where(AnalysisRow.recording_id == rid))
-    session.execute(delete(FrameRow).where(FrameRow.recording_id == rid))
+    session.execute(delete(FrameChunk).where(FrameChunk.recording_id == rid))
     session.execute(delete(SceneRow).where(SceneRow.recording_id == rid))
     session.execute(delete(Job).where(Job.recording_id == rid))
     session.delete(recording)
@@ -205,27 +235,31 @@ def delete_recording(session: Session, *, recording: Recording) -> None:
 # ---- pipeline results (the worker's writer) ---------------------------------------------------
 
 
-def upsert_frames(session: Session, *, recording_id: int, rows: Sequence[dict[str, Any]]) -> None:
-    """Insert or overwrite frames keyed on (recording, number): a re-run never duplicates a frame."""
+def upsert_frames(session: Session, *, recording_id: int, rows: Sequence[FrameResult | dict[str, Any]]) -> None:
+    """Store frames (results, or dicts in the JSON shape); a frame already stored is replaced, never
+    duplicated: each chunk row is read, merged and written back whole."""
     if not rows:
         return
-    values = [{"recording_id": recording_id, **r} for r in rows]
-    if session.bind is not None and session.bind.dialect.name == "sqlite":
-        stmt = sqlite_insert(FrameRow).values(values)
-        cols = {c: stmt.excluded[c] for c in ("time_s", "file", "emotion", "scene", "biggest_area", "faces")}
-        session.execute(stmt.on_conflict_do_update(index_elements=["recording_id", "number"], set_=cols))
-        return
-    for v in values:  # portable fallback for other databases
-        session.merge(FrameRow(**v))
-
-
-def set_frame_scenes(session: Session, *, recording_id: int, spans: Iterable[tuple[int, int, int]]) -> None:
-    for number, start, end in spans:
-        session.execute(
-            update(FrameRow)
-            .where(FrameRow.recording_id == recording_id, FrameRow.number.between(start, end))
-            .values(scene=number)
-        )
+    results = [r if isinstance(r, FrameResult) else chunks.result_from_document(r) for r in rows]
+    packed = chunks.pack(sorted(results, key=lambda r: r.number))
+    numbers = packed.frames["number"]
+    for c in np.unique((numbers - 1) // chunks.FRAMES_PER_CHUNK).tolist():
+        part = chunks.select(packed, c * chunks.FRAMES_PER_CHUNK + 1, (c + 1) * chunks.FRAMES_PER_CHUNK)
+        row = session.get(FrameChunk, (recording_id, c))
+        if row is not None:
+            part = chunks.merge(chunks.unpack(row.frames, row.faces, row.files), part)
+        else:
+            row = FrameChunk(recording_id=recording_id, chunk=c)
+            session.add(row)
+        row.first_frame = int(part.frames["number"][0])
+        row.last_frame = int(part.frames["number"][-1])
+        row.frame_count = len(part)
+        row.face_count = len(part.faces)
+        row.files = list(part.files) if part.files else None
+        row.bins = chunks.to_bytes(chunks.summarise(part, c))
+        row.frames = chunks.to_bytes(part.frames)
+        row.faces = chunks.to_bytes(part.faces)
+    session.flush()
 
 
 def replace_scenes(session: Session, *, recording_id: int, rows: Sequence[dict[str, Any]]) -> None:
@@ -233,8 +267,8 @@ def replace_scenes(session: Session, *, recording_id: int, rows: Sequence[dict[s
     session.add_all(SceneRow(recording_id=recording_id, **r) for r in rows)
 
 
-def delete_frames(session: Session, *, recording_id: int, after: int = 0) -> None:
-    session.execute(delete(FrameRow).where(FrameRow.recording_id == recording_id, FrameRow.number > after))
+def delete_frames(session: Session, *, recording_id: int) -> None:
+    session.execute(delete(FrameChunk).where(FrameChunk.recording_id == recording_id))
 
 
 def claim_job(session: Session, *, job_id: int, worker: str, stale_before: datetime) -> Job | None:

@@ -16,7 +16,7 @@ from app.pipeline.render import render
 from app.pipeline.run import FrameAnalyzer, iter_results, summarise
 from app.pipeline.sources import SourceError, open_source
 from app.pipeline.store import FrameStore
-from app.pipeline.types import SourceInfo
+from app.pipeline.types import FrameResult, SourceInfo
 from app.worker import persist
 from app.worker.runtime import WorkerContext
 
@@ -78,7 +78,7 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
     expected = source.info.frames or 0
     results = FrameStore()
-    pending: list[dict[str, Any]] = []
+    pending: list[FrameResult] = []
     last_flush = time.monotonic()
 
     def flush() -> None:
@@ -97,7 +97,7 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
 
     for result in iter_results(source, analyzer, batch=config.batch_frames):
         results.append(result)
-        pending.append(persist.frame_row(result))
+        pending.append(result)
         if len(pending) >= ctx.settings.frame_batch or time.monotonic() - last_flush > 1.0:
             flush()
         if ctx.stop.is_set():

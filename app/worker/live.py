@@ -78,7 +78,7 @@ class LiveSession:
         self.keyframes = KeyFrames()
         self.frames: list[FrameResult] = []
         self.scenes: list[Scene] = []
-        self.pending: list[dict[str, Any]] = []
+        self.pending: list[FrameResult] = []
         self.last_flush = time.monotonic()
         self.size = (0, 0)
         self.started = time.monotonic()
@@ -104,7 +104,7 @@ class LiveSession:
         for span in self.segmenter.push(result.biggest_face_area):
             events += self._close(span)
             events.append({"type": "scene_started", "scene": span.number + 1, "start_frame": span.end_frame + 1})
-        self.pending.append(persist.frame_row(result))
+        self.pending.append(result)
         if len(self.pending) >= 15 or time.monotonic() - self.last_flush > 1.0:
             self._flush()
         current = self.frames[self.segmenter.current_scene_start - 1 :]

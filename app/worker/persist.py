@@ -9,20 +9,7 @@ from sqlalchemy.orm import Session
 
 from app.db import repository as repo
 from app.db.models import AnalysisRow, Job, JobStatus, Recording, RecordingStatus, utcnow
-from app.pipeline.export import face_document
 from app.pipeline.types import VALENCES, Analysis, FrameResult, Scene
-
-
-def frame_row(result: FrameResult, scene: int = 0) -> dict[str, Any]:
-    return {
-        "number": result.number,
-        "time_s": result.time_s,
-        "file": result.file,
-        "emotion": None if result.emotion is None else str(result.emotion),
-        "scene": scene,
-        "biggest_area": result.biggest_face_area,
-        "faces": [face_document(f) for f in result.faces],
-    }
 
 
 def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | None) -> dict[str, Any]:
@@ -54,7 +41,7 @@ def write_frames(
     session: Session,
     *,
     recording_id: int,
-    rows: list[dict[str, Any]],
+    rows: Sequence[FrameResult],
     job_id: int | None = None,
     worker: str | None = None,
     progress: float | None = None,
@@ -72,10 +59,8 @@ def write_frames(
 def write_analysis(
     session: Session, *, recording_id: int, analysis: Analysis, keyframes: dict[int, str], job_id: int | None
 ) -> None:
-    """Scenes, the frames' scene numbers, the video emotion and the job's end, in one transaction."""
-    repo.set_frame_scenes(
-        session, recording_id=recording_id, spans=[(s.number, s.start_frame, s.end_frame) for s in analysis.scenes]
-    )
+    """Scenes (frames take their scene numbers from them), the video emotion and the job's end, in one
+    transaction."""
     repo.replace_scenes(
         session,
         recording_id=recording_id,
@@ -141,5 +126,5 @@ def start(session: Session, *, job_id: int, worker: str, stale_before: Any) -> d
         job.status = JobStatus.CANCELLED
         return None
     rec.status, rec.error = RecordingStatus.RUNNING, None
-    repo.delete_frames(session, recording_id=rec.id)  # a fresh run; upserts keep it exact anyway
+    repo.delete_frames(session, recording_id=rec.id)  # a fresh run; chunk upserts keep it exact anyway
     return {"recording_id": rec.id, "path": rec.source_path, "settings": dict(job.settings), "attempt": job.attempt}

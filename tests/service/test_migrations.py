@@ -14,7 +14,7 @@ from app.db.session import make_engine
 def test_upgrade_head_on_an_empty_database_matches_the_models(tmp_path: Path) -> None:
     engine = make_engine(f"sqlite:///{tmp_path / 'empty.db'}")
     upgrade(engine)
-    assert {"site", "robot", "recording", "job", "frame", "scene"} <= set(inspect(engine).get_table_names())
+    assert {"site", "robot", "recording", "job", "frame_chunk", "scene"} <= set(inspect(engine).get_table_names())
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata)
     assert diff == []

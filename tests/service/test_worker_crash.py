@@ -9,6 +9,8 @@ from pathlib import Path
 
 from fastapi.testclient import TestClient
 
+from app.db import repository as repo
+from app.db.session import make_engine, make_sessionmaker
 from tests.conftest import VIDEOS
 from tests.service.conftest import WorkerProcess, upload, wait_for
 
@@ -16,8 +18,7 @@ from tests.service.conftest import WorkerProcess, upload, wait_for
 def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout: float = 60) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        with sqlite3.connect(data / "groupmood.db") as db:
-            (n,) = db.execute("select count(*) from frame where recording_id = ?", (rid,)).fetchone()
+        n = _frame_rows(data, rid)[0]
         if n >= 40 and client.get(f"/api/v1/recordings/{rid}").json()["status"] == "running":
             return int(n)
         time.sleep(0.05)
@@ -25,10 +26,14 @@ def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout:
 
 
 def _frame_rows(data: Path, rid: int) -> tuple[int, int]:
-    with sqlite3.connect(data / "groupmood.db") as db:
-        return db.execute(
-            "select count(*), count(distinct number) from frame where recording_id = ?", (rid,)
-        ).fetchone()
+    """(frames stored, distinct frame numbers), from the packed chunks."""
+    engine = make_engine(f"sqlite:///{data / 'groupmood.db'}")
+    try:
+        with make_sessionmaker(engine)() as session:
+            numbers = repo.frames(session, recording_id=rid).frames["number"].tolist()
+    finally:
+        engine.dispose()
+    return len(numbers), len(set(numbers))
 
 
 def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path, shared: Path) -> None:

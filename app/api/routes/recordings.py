@@ -1,30 +1,36 @@
-"""/api/v1/recordings: upload, list, read, export, delete, re-analyse."""
+"""/api/v1/recordings: upload, list, read, frames, timeline, export, delete, re-analyse."""
 
 from __future__ import annotations
 
 import shutil
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
 from app.api.deps import QueueDep, SessionDep, SettingsDep
+from app.api.frame_docs import api_frames, document_head, document_tail, frame_result, stream_csv, stream_document
 from app.api.frames import frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
     AnalysisSettings,
+    FramePublic,
     FramesPublic,
     RecordingPublic,
     RecordingsPublic,
     ScenesPublic,
+    TimelinePublic,
 )
+from app.api.timeline import timeline
 from app.api.upload import receive_upload, sniff_video, store_upload
-from app.api.views import analysis_document, frame_dict, frames_csv, recording_public, scene_public
+from app.api.views import recording_public, scene_public
 from app.db import repository as repo
+from app.db.chunks import Packed
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.models import ModelError, resolve_model
 
@@ -127,16 +133,62 @@ def get_recording(recording_id: int, session: SessionDep) -> Any:
     return _public(session, _get(session, recording_id))
 
 
-@router.get("/{recording_id}/frames", response_model=FramesPublic)
+def _stream_frames(request: Request, recording_id: int, start: int | None, end: int | None) -> Iterator[Packed]:
+    """The frames, a few chunks at a time, read in a session that lives as long as the response."""
+    with request.app.state.sessions() as session:
+        yield from repo.iter_frames(session, recording_id=recording_id, start=start, end=end)
+
+
+def _json_frames(parts: Iterator[Packed], spans: list[tuple[int, int, int]]) -> Iterator[bytes]:
+    yield b'{"data":['
+    count = 0
+    for packed in parts:
+        if len(packed):
+            yield (("," if count else "") + ",".join(api_frames(packed, spans))).encode()
+            count += len(packed)
+    yield f'],"count":{count}}}'.encode()
+
+
+@router.get(
+    "/{recording_id}/frames",
+    response_model=FramesPublic,
+    summary="The frames start..end with their faces (streamed; the timeline asks only for the window it shows)",
+)
 def get_frames(
     recording_id: int,
+    request: Request,
     session: SessionDep,
     start: Annotated[int | None, Query(ge=1)] = None,
     end: Annotated[int | None, Query(ge=1)] = None,
 ) -> Any:
     _get(session, recording_id)
-    rows = repo.frame_tuples(session, recording_id=recording_id, start=start, end=end)
-    return JSONResponse({"data": [frame_dict(r) for r in rows], "count": len(rows)})
+    spans = repo.scene_spans(session, recording_id=recording_id)
+    body = _json_frames(_stream_frames(request, recording_id, start, end), spans)
+    return StreamingResponse(body, media_type="application/json")
+
+
+@router.get(
+    "/{recording_id}/timeline",
+    response_model=TimelinePublic,
+    summary="Per-bin aggregates of frames start..end for a timeline of `bins` columns (the zoom level shown)",
+)
+def get_timeline(
+    recording_id: int,
+    session: SessionDep,
+    start: Annotated[int | None, Query(ge=1, description="first frame (1-based); default 1")] = None,
+    end: Annotated[int | None, Query(ge=1, description="last frame; default the last analysed")] = None,
+    bins: Annotated[int, Query(ge=1, le=5000, description="at most this many bins (about one per pixel)")] = 1000,
+    compare: Annotated[
+        int | None, Query(description="an earlier analysis id: its frame emotions, binned alike")
+    ] = None,
+) -> Any:
+    rec = _get(session, recording_id)
+    if start is not None and end is not None and end < start:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"end ({end}) is before start ({start})")
+    try:
+        return JSONResponse(timeline(session, rec, start=start, end=end, bins=bins, compare=compare))
+    except LookupError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
 
 
 @router.get(
@@ -162,25 +214,33 @@ def _finished(rec: Recording) -> None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}, not done yet")
 
 
-@router.get("/{recording_id}/export.json", summary="The analysis as the engine's groupmood.analysis/1 document")
-def export_json(recording_id: int, session: SessionDep) -> JSONResponse:
-    rec = _get(session, recording_id)
-    _finished(rec)
-    doc = analysis_document(
-        rec, repo.frame_tuples(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id)
-    )
-    return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.json"'})
+def _attachment(rec: Recording, ext: str) -> dict[str, str]:
+    return {"Content-Disposition": f'attachment; filename="recording-{rec.id}.{ext}"'}
 
 
-@router.get("/{recording_id}/export.csv", summary="One row per frame")
-def export_csv(recording_id: int, session: SessionDep) -> Response:
+@router.get(
+    "/{recording_id}/export.json",
+    summary="The analysis as the engine's groupmood.analysis/1 document (streamed)",
+    response_class=StreamingResponse,
+)
+def export_json(recording_id: int, request: Request, session: SessionDep) -> StreamingResponse:
     rec = _get(session, recording_id)
     _finished(rec)
-    return Response(
-        frames_csv(repo.frame_tuples(session, recording_id=rec.id)),
-        media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="recording-{rec.id}.csv"'},
+    scenes = repo.scenes(session, recording_id=rec.id)
+    spans = [(s.number, s.start_frame, s.end_frame) for s in scenes]
+    body = stream_document(
+        document_head(rec), document_tail(rec, scenes), _stream_frames(request, rec.id, None, None), spans
     )
+    return StreamingResponse(body, media_type="application/json", headers=_attachment(rec, "json"))
+
+
+@router.get("/{recording_id}/export.csv", summary="One row per frame (streamed)", response_class=StreamingResponse)
+def export_csv(recording_id: int, request: Request, session: SessionDep) -> StreamingResponse:
+    rec = _get(session, recording_id)
+    _finished(rec)
+    spans = repo.scene_spans(session, recording_id=rec.id)
+    body = stream_csv(_stream_frames(request, rec.id, None, None), spans)
+    return StreamingResponse(body, media_type="text/csv", headers=_attachment(rec, "csv"))
 
 
 @router.get("/{recording_id}/scenes/{number}/keyframe.jpg", response_class=FileResponse)
@@ -202,14 +262,38 @@ def frame_image(recording_id: int, number: int, session: SessionDep, boxes: bool
         raise HTTPException(
             status.HTTP_404_NOT_FOUND, f"recording {rec.id} keeps no video (live streams keep only their key frames)"
         )
-    rows = repo.frames(session, recording_id=rec.id, start=number, end=number)
-    if not rows:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no analysed frame {number}")
-    scene = repo.scene(session, recording_id=rec.id, number=rows[0].scene) if rows[0].scene else None
-    data = frame_jpeg(Path(rec.source_path), number, rows[0], scene, boxes=boxes)
+    packed = _one_frame(session, rec, number)
+    scene = _scene_of(session, rec, number)
+    data = frame_jpeg(Path(rec.source_path), number, frame_result(packed, 0), scene, boxes=boxes)
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+
+
+def _one_frame(session: Any, rec: Recording, number: int) -> Packed:
+    packed = repo.frames(session, recording_id=rec.id, start=number, end=number)
+    if not len(packed):
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no analysed frame {number} (it has {rec.frames})"
+        )
+    return packed
+
+
+def _scene_of(session: Any, rec: Recording, number: int) -> Any:
+    found = [n for n, s, e in repo.scene_spans(session, recording_id=rec.id) if s <= number <= e]
+    return repo.scene(session, recording_id=rec.id, number=found[0]) if found else None
+
+
+@router.get(
+    "/{recording_id}/frames/{number}",
+    response_model=FramePublic,
+    summary="One frame with its faces (the frame inspector)",
+)
+def get_frame(recording_id: int, number: int, session: SessionDep) -> Response:
+    rec = _get(session, recording_id)
+    packed = _one_frame(session, rec, number)
+    (body,) = api_frames(packed, repo.scene_spans(session, recording_id=rec.id))
+    return Response(body, media_type="application/json")
 
 
 @router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,206 @@
+"""Packed frames -> the API's JSON and the exports, written straight to text a chunk at a time.
+
+The frame JSON is formatted here rather than built as dicts and dumped: a day-long recording has over a
+million faces, and the exports must stream at a steady rate with flat memory. Floats are written with
+``repr``, as ``json.dumps`` writes them, so the text parses to the same document.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from app.api.views import SETTINGS_KEYS
+from app.db.chunks import BOX_SCALE, NO_TRACK, PROB_SCALE, SCORE_SCALE, Packed, scene_numbers
+from app.db.models import Recording, SceneRow
+from app.pipeline.export import CSV_COLUMNS, SCHEMA
+from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Face, FaceBox, FrameResult, Valence
+
+_EMOTION = (*(str(v) for v in VALENCES),)
+_LABEL_VALENCE = [str(VALENCE_OF[e]) for e in EMOTIONS]
+_PROBS = ",".join(f'"{e}":%r' for e in EMOTIONS)
+_FACE = '{"x":%r,"y":%r,"w":%r,"h":%r,"score":%r,"track":%s,"label":"%s","valence":"%s","probs":{' + _PROBS + "}"
+
+
+def _nullable(value: float) -> str:
+    return "null" if math.isnan(value) else repr(value)
+
+
+def _faces(packed: Packed, *, reliability: bool) -> list[str]:
+    """Each face as JSON text, in frame order."""
+    f = packed.faces
+    if not len(f):
+        return []
+    boxes = (f["box"] / BOX_SCALE).tolist()
+    scores = (f["score"] / SCORE_SCALE).tolist()
+    probs = (f["probs"] / PROB_SCALE).tolist()
+    tracks = ["null" if t == NO_TRACK else str(t) for t in f["track"].tolist()]
+    labels = f["label"].tolist()
+    out = [
+        _FACE % (*b, s, t, EMOTIONS[lab], _LABEL_VALENCE[lab], *p)
+        for b, s, t, lab, p in zip(boxes, scores, tracks, labels, probs, strict=True)
+    ]
+    if reliability:
+        rel = f["reliability"].tolist()
+        return [text + ',"reliability":' + _nullable(r) + "}" for text, r in zip(out, rel, strict=True)]
+    return [text + "}" for text in out]
+
+
+def _per_frame(packed: Packed, faces: list[str]) -> Iterator[tuple[int, str]]:
+    starts = packed.face_start.tolist()
+    for i in range(len(packed)):
+        yield i, ",".join(faces[starts[i] : starts[i + 1]])
+
+
+def _emotion(code: int) -> str:
+    return "null" if code < 0 else f'"{_EMOTION[code]}"'
+
+
+def _file(packed: Packed, i: int) -> str:
+    name = packed.files[i] if packed.files else None
+    return "null" if name is None else json.dumps(name)
+
+
+def api_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> Iterator[str]:
+    """Frames as the API's FramePublic JSON objects (with each face's reliability, the frame's confidence)."""
+    f = packed.frames
+    numbers, times, emotions = f["number"].tolist(), f["time_s"].tolist(), f["emotion"].tolist()
+    areas, confidence = f["biggest_area"].tolist(), f["confidence"].tolist()
+    scenes = scene_numbers(f["number"], spans).tolist()
+    for i, faces in _per_frame(packed, _faces(packed, reliability=True)):
+        yield (
+            f'{{"number":{numbers[i]},"time_s":{_nullable(times[i])},"file":{_file(packed, i)},'
+            f'"emotion":{_emotion(emotions[i])},"scene":{scenes[i]},"faces":[{faces}],'
+            f'"biggest_area":{areas[i]!r},"confidence":{_nullable(confidence[i])}}}'
+        )
+
+
+def document_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> Iterator[str]:
+    """Frames as the ``groupmood.analysis/1`` document writes them (``app.pipeline.export.frame_document``)."""
+    f = packed.frames
+    numbers, emotions = f["number"].tolist(), f["emotion"].tolist()
+    times = ["null" if math.isnan(t) else repr(round(t, 4)) for t in f["time_s"].tolist()]
+    scenes = scene_numbers(f["number"], spans).tolist()
+    for i, faces in _per_frame(packed, _faces(packed, reliability=False)):
+        yield (
+            f'{{"number":{numbers[i]},"time_s":{times[i]},"file":{_file(packed, i)},'
+            f'"emotion":{_emotion(emotions[i])},"scene":{scenes[i]},"faces":[{faces}]}}'
+        )
+
+
+def stream_document(
+    head: dict[str, Any], tail: dict[str, Any], parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]
+) -> Iterator[bytes]:
+    """The whole document, chunk by chunk: ``head`` (schema, source, settings), frames, ``tail``."""
+
+    def dumps(value: Any) -> str:
+        return json.dumps(value, separators=(",", ":"))
+
+    yield (dumps(head)[:-1] + ',"frames":[').encode()
+    first = True
+    for packed in parts:
+        text = ",".join(document_frames(packed, spans))
+        if text:
+            yield (("" if first else ",") + text).encode()
+            first = False
+    yield ("]," + dumps(tail)[1:]).encode()
+
+
+def csv_rows(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> list[list[Any]]:
+    """One CSV row per frame, as ``app.pipeline.export.csv_row`` writes it."""
+    f = packed.frames
+    counts = np.zeros((len(f), 3), dtype=np.int64)
+    if len(packed.faces):
+        owner = np.repeat(np.arange(len(f)), f["faces"].astype(np.int64))
+        valence = np.array([VALENCES.index(VALENCE_OF[e]) for e in EMOTIONS])[packed.faces["label"]]
+        np.add.at(counts, (owner, valence), 1)
+    times = ["" if math.isnan(t) else f"{t:.4f}" for t in f["time_s"].tolist()]
+    emotions = ["" if e < 0 else _EMOTION[e] for e in f["emotion"].tolist()]
+    scenes = scene_numbers(f["number"], spans).tolist()
+    return [
+        [n, t, s, e, k, *c]
+        for n, t, s, e, k, c in zip(
+            f["number"].tolist(), times, scenes, emotions, f["faces"].tolist(), counts.tolist(), strict=True
+        )
+    ]
+
+
+def stream_csv(parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]) -> Iterator[bytes]:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(CSV_COLUMNS)
+    for packed in parts:
+        writer.writerows(csv_rows(packed, spans))
+        yield out.getvalue().encode()
+        out.seek(0)
+        out.truncate()
+    if out.tell():
+        yield out.getvalue().encode()
+
+
+def frame_result(packed: Packed, i: int) -> FrameResult:
+    """Frame ``i`` of ``packed`` as the engine's FrameResult (to draw its faces)."""
+    row = packed.frames[i]
+    start = int(packed.face_start[i])
+    faces = []
+    for face in packed.faces[start : start + int(row["faces"])]:
+        x, y, w, h = (float(v) / BOX_SCALE for v in face["box"])
+        track = int(face["track"])
+        reliability = float(face["reliability"])
+        faces.append(
+            Face(
+                FaceBox(x, y, w, h, float(face["score"]) / SCORE_SCALE),
+                tuple(float(p) / PROB_SCALE for p in face["probs"]),
+                None if track == NO_TRACK else track,
+                None if math.isnan(reliability) else reliability,
+            )
+        )
+    t, code = float(row["time_s"]), int(row["emotion"])
+    confidence = float(row["confidence"])
+    return FrameResult(
+        int(row["number"]),
+        None if math.isnan(t) else t,
+        packed.files[i] if packed.files else None,
+        tuple(faces),
+        None if code < 0 else Valence(_EMOTION[code]),
+        detected_area=float(row["biggest_area"]),
+        confidence=None if math.isnan(confidence) else confidence,
+    )
+
+
+def document_head(rec: Recording) -> dict[str, Any]:
+    """The ``groupmood.analysis/1`` document's fields before the frames, for a stored recording."""
+    return {
+        "schema": SCHEMA,
+        "source": {
+            "path": rec.original_name or rec.title,
+            "frames": rec.frames,
+            "fps": rec.fps,
+            "width": rec.width,
+            "height": rec.height,
+        },
+        "settings": {k: rec.settings.get(k) for k in SETTINGS_KEYS},
+    }
+
+
+def document_tail(rec: Recording, scenes: Sequence[SceneRow]) -> dict[str, Any]:
+    """The document's fields after the frames."""
+    return {
+        "scenes": [
+            {
+                "number": s.number,
+                "start_frame": s.start_frame,
+                "end_frame": s.end_frame,
+                "emotion": s.emotion,
+                "key_frame": s.key_frame,
+            }
+            for s in scenes
+        ],
+        "video": {"emotion": rec.emotion},
+    }
