@@ -8,6 +8,7 @@ million faces, and the exports must stream at a steady rate with flat memory. Fl
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -24,8 +25,29 @@ from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Face, FaceBox, Fr
 
 _EMOTION = (*(str(v) for v in VALENCES),)
 _LABEL_VALENCE = [str(VALENCE_OF[e]) for e in EMOTIONS]
-_PROBS = ",".join(f'"{e}":%r' for e in EMOTIONS)
-_FACE = '{"x":%r,"y":%r,"w":%r,"h":%r,"score":%r,"track":%s,"label":"%s","valence":"%s","probs":{' + _PROBS + "}"
+_PROBS = ",".join(f'"{e}":%s' for e in EMOTIONS)
+_FACE = '{"x":%s,"y":%s,"w":%s,"h":%s,"score":%s,"track":%s,"label":"%s","valence":"%s","probs":{' + _PROBS + "}"
+
+
+@functools.cache
+def _texts(scale: int, low: int, high: int) -> Any:
+    """``repr(k / scale)`` for k in low..high: stored values are integers, so their JSON text is looked up
+    (built once, on first use: some 0.1 s)."""
+    return np.array([repr(k / scale) for k in range(low, high + 1)], dtype=object)
+
+
+_BOX_LOW, _BOX_HIGH = -20_000, 100_000  # -2,000 to 10,000 px in tenths; others are written one by one
+
+
+def _lookup(values: Any, scale: int, low: int, high: int) -> list[Any]:
+    table = _texts(scale, low, high)
+    index = values.astype(np.int64) - low
+    inside = (index >= 0) & (index < len(table))
+    if inside.all():
+        return table[index].tolist()  # type: ignore[no-any-return]
+    text = table[np.where(inside, index, 0)]
+    text[~inside] = [repr(v / scale) for v in values[~inside].tolist()]
+    return text.tolist()  # type: ignore[no-any-return]
 
 
 def _nullable(value: float) -> str:
@@ -37,9 +59,9 @@ def _faces(packed: Packed, *, reliability: bool) -> list[str]:
     f = packed.faces
     if not len(f):
         return []
-    boxes = (f["box"] / BOX_SCALE).tolist()
-    scores = (f["score"] / SCORE_SCALE).tolist()
-    probs = (f["probs"] / PROB_SCALE).tolist()
+    boxes = _lookup(f["box"], BOX_SCALE, _BOX_LOW, _BOX_HIGH)
+    scores = _lookup(f["score"], SCORE_SCALE, 0, SCORE_SCALE)
+    probs = _lookup(f["probs"], PROB_SCALE, 0, PROB_SCALE)
     tracks = ["null" if t == NO_TRACK else str(t) for t in f["track"].tolist()]
     labels = f["label"].tolist()
     out = [

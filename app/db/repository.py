@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import delete, func, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from app.db import chunks
 from app.db.chunks import Packed
@@ -218,8 +218,11 @@ def scene_history(
     return [(s, r) for s, r in rows.unique()], count
 
 
-def analyses(session: Session, *, recording_id: int) -> list[AnalysisRow]:
+def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True) -> list[AnalysisRow]:
+    """Newest first; without ``frame_emotions`` their per-frame lists are not loaded (not touched either)."""
     query = select(AnalysisRow).where(AnalysisRow.recording_id == recording_id).order_by(AnalysisRow.id.desc())
+    if not frame_emotions:
+        query = query.options(defer(AnalysisRow.frame_emotions, raiseload=True))
     return list(session.scalars(query))
 
 

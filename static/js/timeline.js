@@ -1,12 +1,18 @@
 // Recording timeline: valence strip, scene bands, face-size curve (Figure 2), emotion counts,
-// frame inspector and scene cards, all from the REST API.
+// frame inspector and scene cards. The page asks the server for what it draws: bins of the window
+// in view (/timeline), single frames for the inspector (/frames/{n}), and frame detail only for a
+// window narrow enough to step through.
 "use strict";
 (() => {
   const id = document.getElementById("page").dataset.recording;
   const $ = (x) => document.getElementById(x);
   const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
+  const VALENCE = ["positive", "neutral", "negative", "none"];
   const CODE = { negative: 0, neutral: 1, positive: 2 };
-  let frames = [], scenes = [], recording = null, current = 1, analyses = [];
+  const DEBOUNCE_MS = 120, MIN_SPAN = 20, DETAIL_SPAN = 600, FRAME_CACHE = 2000;
+  let scenes = [], recording = null, current = 1, analyses = [], total = 0;
+  let view = null, bins = null, compare = null, request = 0, timer = null, plotted = false;
+  const frameCache = new Map();
 
   function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
 
@@ -16,12 +22,15 @@
     $("title").textContent = recording.title || `Recording ${id}`;
     if (recording.status !== "done") { showState(); return; }
     $("state").hidden = true;
-    [frames, scenes, analyses] = await Promise.all([
-      GM.api(`/api/v1/recordings/${id}/frames`).then((p) => p.data),
+    frameCache.clear(); plotted = false; compare = null;
+    let first;
+    [first, scenes, analyses] = await Promise.all([
+      GM.api(`/api/v1/recordings/${id}/timeline?bins=${binCount()}`),
       GM.api(`/api/v1/recordings/${id}/scenes`).then((p) => p.data),
-      GM.api(`/api/v1/recordings/${id}/analyses`).then((p) => p.data),
+      GM.api(`/api/v1/recordings/${id}/analyses?frame_emotions=false`).then((p) => p.data),
     ]);
-    renderSummary(); setupCompare(); renderTimeline(null); renderScenes(); setupInspector(); setupReanalyse();
+    bins = first; total = first.frames; view = [1, Math.max(1, total)];
+    renderSummary(); setupCompare(); draw(); renderScenes(); setupInspector(); setupReanalyse(); setupZoom();
   }
 
   function showState() {
@@ -52,22 +61,11 @@
     $("facts").textContent = facts.join(" · ");
     $("export-csv").href = `/api/v1/recordings/${id}/export.csv`;
     $("export-json").href = `/api/v1/recordings/${id}/export.json`;
-    if (!frames.some((f) => f.faces.length)) {
+    const faces = EMOTIONS.reduce((n, e) => n + bins.faces[e].reduce((a, b) => a + b, 0), 0);
+    if (!faces) {
       const box = $("state"); box.hidden = false;
       box.replaceChildren(GM.el("p", { style: "margin:0", text: "No face was found in this recording: there is no emotion to show. Was the camera pointed at people, and are faces at least 20 pixels tall?" }));
     }
-  }
-
-  function biggest(f) { return f.biggest_area ?? f.faces.reduce((m, x) => Math.max(m, x.w * x.h), 0); }
-
-  function blockMaxima(beta) {
-    const out = [];
-    for (let s = 0; s < frames.length; s += beta) {
-      let best = 0, at = null;
-      for (let i = s; i < Math.min(s + beta, frames.length); i++) { const a = biggest(frames[i]); if (a > best) { best = a; at = frames[i].number; } }
-      if (at !== null) out.push({ frame: at, area: best });
-    }
-    return out;
   }
 
   function describe(a) {
@@ -80,51 +78,116 @@
     $("compare-box").hidden = earlier.length === 0;
     select.replaceChildren(GM.el("option", { value: "", text: "no comparison" }));
     for (const a of earlier) select.append(GM.el("option", { value: String(a.id), text: describe(a) }));
-    select.onchange = () => renderTimeline(earlier.find((a) => String(a.id) === select.value) || null);
+    select.onchange = () => { compare = earlier.find((a) => String(a.id) === select.value) || null; fetchView(view, true); };
   }
 
-  function renderTimeline(compare) {
+  // ---- the window in view, and the bins the server sums for it ----------------------------------
+
+  function binCount() {  // about one bin per pixel of the plot
+    const width = ($("timeline").clientWidth || 1200) - 90;
+    return Math.max(50, Math.min(2000, Math.round(width)));
+  }
+
+  function clampView(start, end) {
+    let span = Math.max(Math.min(MIN_SPAN, total), Math.round(end - start + 1));
+    span = Math.min(span, total);
+    start = Math.round(start);
+    start = Math.max(1, Math.min(start, total - span + 1));
+    return [start, start + span - 1];
+  }
+
+  function schedule(start, end) {
+    const next = clampView(start, end);
+    clearTimeout(timer);
+    timer = setTimeout(() => fetchView(next), DEBOUNCE_MS);
+  }
+
+  async function fetchView(next, force = false) {
+    if (!force && bins && next[0] === bins.start && next[1] === bins.end) { view = next; return; }
+    const mine = ++request;
+    let url = `/api/v1/recordings/${id}/timeline?start=${next[0]}&end=${next[1]}&bins=${binCount()}`;
+    if (compare) url += `&compare=${compare.id}`;
+    let got;
+    try { got = await GM.api(url); } catch (err) { showError(`Could not load the timeline: ${err.message}`); return; }
+    if (mine !== request) return;  // a newer view was asked for meanwhile
+    bins = got; view = next;
+    draw();
+    if (next[1] - next[0] + 1 <= DETAIL_SPAN) prefetchFrames(next);
+  }
+
+  async function prefetchFrames([start, end]) {  // frame detail only for a window narrow enough to step through
+    if (frameCache.has(start) && frameCache.has(end)) return;
+    try {
+      const page = await GM.api(`/api/v1/recordings/${id}/frames?start=${start}&end=${end}`);
+      for (const f of page.data) remember(f);
+    } catch (err) { /* the inspector asks frame by frame then */ }
+  }
+
+  function remember(f) {
+    frameCache.set(f.number, f);
+    if (frameCache.size > FRAME_CACHE) frameCache.delete(frameCache.keys().next().value);
+  }
+
+  function dominant(counts, i) {
+    let best = 3, most = -1;
+    VALENCE.forEach((v, k) => { if (counts[v][i] > most) { most = counts[v][i]; best = k; } });
+    return VALENCE[best] === "none" ? null : VALENCE[best];
+  }
+
+  function centres(b) { return b.bin_start.map((s, i) => (s + b.bin_end[i]) / 2); }
+
+  function draw() {
     $("timeline-section").hidden = false;
-    const x = frames.map((f) => f.number);
+    const b = bins, x = centres(b), n = b.bins, one = b.bin_frames === 1;
+    const emotion = x.map((_, i) => dominant(b.emotions, i));
+    const hover = x.map((_, i) => one ? (emotion[i] || "no face")
+      : `${emotion[i] || "no face"} (${b.emotions.positive[i]} positive, ${b.emotions.neutral[i]} neutral, ${b.emotions.negative[i]} negative, ${b.emotions.none[i]} without face)`);
+    const frameLabel = x.map((_, i) => one ? `frame ${b.bin_start[i]}` : `frames ${b.bin_start[i]}–${b.bin_end[i]}`);
     const strip = {
-      type: "heatmap", x, y: ["valence"], z: [frames.map((f) => (f.emotion ? CODE[f.emotion] : null))],
+      type: "heatmap", x, y: ["valence"], z: [emotion.map((e) => (e ? CODE[e] : null))],
       zmin: 0, zmax: 2, showscale: false, xaxis: "x", yaxis: "y3", hoverongaps: false,
       colorscale: [[0, GM.COLORS.negative], [0.33, GM.COLORS.negative], [0.34, GM.COLORS.neutral], [0.66, GM.COLORS.neutral], [0.67, GM.COLORS.positive], [1, GM.COLORS.positive]],
-      customdata: [frames.map((f) => f.emotion || "no face")], hovertemplate: "frame %{x}: %{customdata}<extra></extra>",
+      customdata: [hover], text: [frameLabel], hovertemplate: "%{text}: %{customdata}<extra></extra>",
     };
+    const bandScenes = b.scenes;
     const bands = {
-      type: "bar", orientation: "h", y: scenes.map(() => "scenes"), base: scenes.map((s) => s.start_frame - 0.5),
-      x: scenes.map((s) => s.end_frame - s.start_frame + 1), xaxis: "x", yaxis: "y4",
-      marker: { color: scenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
-      text: scenes.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
-      textfont: { color: "#fff" }, customdata: scenes.map((s) => s.number),
-      hovertemplate: "%{text}<br>frames %{base:.0f}–%{x:.0f}<extra></extra>", showlegend: false,
+      type: "bar", orientation: "h", y: bandScenes.map(() => "scenes"), base: bandScenes.map((s) => s.start_frame - 0.5),
+      x: bandScenes.map((s) => s.end_frame - s.start_frame + 1), xaxis: "x", yaxis: "y4",
+      marker: { color: bandScenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
+      text: bandScenes.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
+      textfont: { color: "#fff" }, customdata: bandScenes.map((s) => s.number),
+      hovertemplate: "%{text}<extra></extra>", showlegend: false,
     };
-    const beta = recording.settings.beta || 10;
-    const maxima = blockMaxima(beta);
-    const size = { type: "scattergl", mode: "lines", x, y: frames.map(biggest), name: "biggest face (px²)", xaxis: "x", yaxis: "y2",
+    const beta = b.beta;
+    const size = { type: "scattergl", mode: "lines", x: b.biggest_frame.map((f, i) => f ?? x[i]), y: b.biggest_area,
+                   name: one ? "biggest face (px²)" : `biggest face per ${b.bin_frames} frames (px²)`, xaxis: "x", yaxis: "y2",
                    line: { color: "#444", width: 1.2 }, hovertemplate: "frame %{x}: %{y:.0f} px²<extra></extra>" };
-    const blocks = { type: "scatter", mode: "markers", x: maxima.map((m) => m.frame), y: maxima.map((m) => m.area),
-                     name: `block maximum (β=${beta})`, xaxis: "x", yaxis: "y2", marker: { color: "#E69F00", size: 8, symbol: "diamond", line: { color: "#000", width: 1 } } };
+    const maxima = b.blocks || { frame: [], area: [] };
+    const blocks = { type: "scatter", mode: "markers", x: maxima.frame, y: maxima.area,
+                     name: b.blocks ? `block maximum (β=${beta})` : `block maxima (β=${beta}): zoom in to see them`, xaxis: "x", yaxis: "y2",
+                     marker: { color: "#E69F00", size: 8, symbol: "diamond", line: { color: "#000", width: 1 } } };
     const counts = EMOTIONS.map((e) => ({
       type: "scatter", mode: "lines", stackgroup: "faces", name: e, x, xaxis: "x", yaxis: "y",
-      y: frames.map((f) => f.faces.filter((face) => face.label === e).length),
+      y: b.faces[e].map((c, i) => (b.frame_count[i] ? c / b.frame_count[i] : 0)),
       line: { width: 0.5, color: GM.EMOTION_COLORS[e] }, fillcolor: GM.EMOTION_COLORS[e],
+      hovertemplate: one ? `${e}: %{y}<extra></extra>` : `${e}: %{y:.2f} a frame<extra></extra>`,
     }));
-    const cuts = scenes.slice(0, -1).map((s) => ({ type: "line", xref: "x", yref: "paper", x0: s.end_frame + 0.5, x1: s.end_frame + 0.5,
-                                                 y0: 0, y1: 1, line: { color: "#222", width: 1.2, dash: "dash" } }));
+    const last = scenes.length ? scenes[scenes.length - 1].number : 0;
+    const cuts = bandScenes.filter((s) => s.number !== last).map((s) => ({ type: "line", xref: "x", yref: "paper",
+      x0: s.end_frame + 0.5, x1: s.end_frame + 0.5, y0: 0, y1: 1, line: { color: "#222", width: 1.2, dash: "dash" } }));
     const layout = {
       margin: { l: 70, r: 20, t: 10, b: 70 }, hovermode: "x unified", showlegend: true, legend: { orientation: "h", y: -0.14 },
-      xaxis: { title: { text: "frame" }, range: [0.5, frames.length + 0.5], anchor: "y" },
-      yaxis: { domain: [0, 0.36], title: { text: "faces by emotion" }, rangemode: "tozero" },
-      yaxis2: { domain: [0.42, 0.78], title: { text: "biggest face (px²)" }, rangemode: "tozero" },
+      dragmode: "pan", uirevision: "timeline",
+      xaxis: { title: { text: "frame" }, range: [view[0] - 0.5, view[1] + 0.5], anchor: "y" },
+      yaxis: { domain: [0, 0.36], title: { text: one ? "faces by emotion" : "faces by emotion (a frame)" }, rangemode: "tozero", fixedrange: true },
+      yaxis2: { domain: [0.42, 0.78], title: { text: "biggest face (px²)" }, rangemode: "tozero", fixedrange: true },
       yaxis3: { domain: [0.82, 0.9], showticklabels: true, fixedrange: true },
       yaxis4: { domain: [0.91, 1.0], showticklabels: true, fixedrange: true },
-      shapes: [...cuts, { type: "line", xref: "x", yref: "paper", x0: 1, x1: 1, y0: 0, y1: 1, line: { color: "#ffbf47", width: 3 }, name: "cursor" }],
+      shapes: [...cuts, cursorShape(current)],
       bargap: 0,
     };
     const traces = [counts, size, blocks, strip, bands].flat();
-    if (compare) {  // an earlier analysis, one above the other: squeeze the plots, add two rows on top
+    if (compare && b.compare) {  // an earlier analysis, one above the other: squeeze the plots, add two rows on top
       Object.assign(layout.yaxis, { domain: [0, 0.28] }); Object.assign(layout.yaxis2, { domain: [0.33, 0.6] });
       Object.assign(layout.yaxis3, { domain: [0.64, 0.7] }); Object.assign(layout.yaxis4, { domain: [0.71, 0.78] });
       layout.margin.l = 110;
@@ -132,40 +195,101 @@
       layout.yaxis6 = { domain: [0.91, 1.0], fixedrange: true };
       layout.annotations = [{ xref: "paper", yref: "paper", x: 0, y: 0.805, xanchor: "left", showarrow: false,
                               text: `above: ${describe(compare)} · below: this analysis`, font: { size: 11 } }];
+      const earlier = x.map((_, i) => dominant(b.compare.emotions, i));
+      const cs = b.compare.scenes;
       traces.push(Object.assign({}, strip, { y: ["earlier valence"], yaxis: "y5",
-        z: [compare.frame_emotions.map((e) => (e ? CODE[e] : null))], customdata: [compare.frame_emotions.map((e) => e || "no face")] }));
-      traces.push(Object.assign({}, bands, { y: compare.scenes.map(() => "earlier scenes"), yaxis: "y6",
-        base: compare.scenes.map((s) => s.start_frame - 0.5), x: compare.scenes.map((s) => s.end_frame - s.start_frame + 1),
-        marker: { color: compare.scenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
-        text: compare.scenes.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), customdata: compare.scenes.map((s) => s.number) }));
+        z: [earlier.map((e) => (e ? CODE[e] : null))], customdata: [earlier.map((e) => e || "no face")] }));
+      traces.push(Object.assign({}, bands, { y: cs.map(() => "earlier scenes"), yaxis: "y6",
+        base: cs.map((s) => s.start_frame - 0.5), x: cs.map((s) => s.end_frame - s.start_frame + 1),
+        marker: { color: cs.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
+        text: cs.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), customdata: cs.map((s) => s.number) }));
     }
-    Plotly.newPlot("timeline", traces, layout, { responsive: true, displaylogo: false });
-    // hovermode "x unified": a click anywhere over the timeline reports the frame under the pointer
-    $("timeline").removeAllListeners?.("plotly_click");
-    $("timeline").on("plotly_click", (ev) => {
-      const n = Math.round(ev.points[0].x);
-      const scene = scenes.find((sc) => sc.start_frame <= n && n <= sc.end_frame);
-      select(n);
-      if (scene) highlightScene(scene.number);
-    });
+    const plot = $("timeline");
+    plot.dataset.binFrames = String(b.bin_frames);
+    plot.dataset.view = `${view[0]}-${view[1]}`;
+    Plotly.react(plot, traces, layout, { responsive: true, displaylogo: false, scrollZoom: true,
+                                         modeBarButtonsToRemove: ["autoScale2d", "lasso2d", "select2d"] });
+    $("view").textContent = `frames ${view[0]}–${view[1]} of ${total}` + (n ? ` · ${b.bin_frames === 1 ? "one frame" : `${b.bin_frames} frames`} a column` : "");
+    if (!plotted) {
+      plotted = true;
+      // hovermode "x unified": a click anywhere over the timeline reports the frame under the pointer
+      plot.on("plotly_click", (ev) => {
+        const k = Math.max(1, Math.min(total, Math.round(ev.points[0].x)));
+        const scene = scenes.find((sc) => sc.start_frame <= k && k <= sc.end_frame);
+        select(k);
+        if (scene) highlightScene(scene.number);
+      });
+      plot.on("plotly_relayout", (ev) => {  // wheel, drag, brush, double click
+        if (ev["xaxis.autorange"]) { schedule(1, total); return; }
+        const lo = ev["xaxis.range[0]"] ?? (ev["xaxis.range"] || [])[0];
+        const hi = ev["xaxis.range[1]"] ?? (ev["xaxis.range"] || [])[1];
+        if (lo === undefined || hi === undefined) return;  // e.g. the cursor moved
+        schedule(lo + 0.5, hi - 0.5);
+      });
+    }
   }
+
+  function cursorShape(n) {
+    return { type: "line", xref: "x", yref: "paper", x0: n, x1: n, y0: 0, y1: 1, line: { color: "#ffbf47", width: 3 }, name: "cursor" };
+  }
+
+  function zoom(factor, around) {
+    const span = view[1] - view[0] + 1, mid = around ?? (view[0] + view[1]) / 2;
+    const next = span * factor;
+    schedule(mid - next / 2, mid + next / 2);
+  }
+
+  function pan(fraction) {
+    const span = view[1] - view[0] + 1, shift = Math.round(span * fraction) || Math.sign(fraction);
+    schedule(view[0] + shift, view[1] + shift);
+  }
+
+  function setupZoom() {
+    if (setupZoom.done) return;
+    setupZoom.done = true;
+    $("zoom-in").addEventListener("click", () => zoom(0.5));
+    $("zoom-out").addEventListener("click", () => zoom(2));
+    $("zoom-all").addEventListener("click", () => schedule(1, total));
+    $("pan-left").addEventListener("click", () => pan(-0.5));
+    $("pan-right").addEventListener("click", () => pan(0.5));
+  }
+
+  // ---- the frame inspector ---------------------------------------------------------------------
 
   function setupInspector() {
-    if (!frames.length) return;
+    if (!total) return;
     $("inspector-section").hidden = false;
-    const slider = $("frame-slider"); slider.max = String(frames.length);
-    slider.addEventListener("input", () => select(Number(slider.value)));
-    $("prev").addEventListener("click", () => select(current - 1));
-    $("next").addEventListener("click", () => select(current + 1));
-    const first = frames.find((f) => f.faces.length);
-    select(first ? first.number : 1);
+    const slider = $("frame-slider"); slider.max = String(total);
+    if (!setupInspector.done) {
+      setupInspector.done = true;
+      slider.addEventListener("input", () => select(Number(slider.value)));
+      $("prev").addEventListener("click", () => select(current - 1));
+      $("next").addEventListener("click", () => select(current + 1));
+    }
+    const first = bins.biggest_frame.find((f) => f);
+    select(first || 1);
   }
 
-  function select(n) {
-    n = Math.max(1, Math.min(frames.length, n)); current = n;
-    const f = frames[n - 1];
+  async function frame(n) {
+    if (frameCache.has(n)) return frameCache.get(n);
+    const f = await GM.api(`/api/v1/recordings/${id}/frames/${n}`);
+    remember(f);
+    return f;
+  }
+
+  async function select(n) {
+    n = Math.max(1, Math.min(total, n)); current = n;
     $("frame-slider").value = String(n);
-    $("frame-number").textContent = `${n} of ${frames.length}`;
+    $("frame-number").textContent = `${n} of ${total}`;
+    const plot = $("timeline");
+    if (plot && plot.layout) {
+      const shapes = plot.layout.shapes.map((s) => (s.name === "cursor" ? cursorShape(n) : s));
+      Plotly.relayout(plot, { shapes });
+      if (n < view[0] || n > view[1]) { const half = (view[1] - view[0]) / 2; schedule(n - half, n + half); }
+    }
+    let f;
+    try { f = await frame(n); } catch (err) { showError(`Could not load frame ${n}: ${err.message}`); return; }
+    if (n !== current) return;  // stepped on meanwhile
     const img = $("frame-image");
     img.src = `/api/v1/recordings/${id}/frames/${n}.jpg`;
     img.alt = `Frame ${n}: ${f.faces.length} face(s), ${f.emotion || "no face"}`;
@@ -177,11 +301,6 @@
       const top = Object.entries(face.probs).sort((a, b) => b[1] - a[1]).slice(0, 3).map(([k, v]) => `${k} ${(100 * v).toFixed(0)}%`).join(", ");
       list.append(GM.el("li", {}, GM.badge(face.valence), GM.el("span", { text: ` face ${i + 1}${face.track != null ? ` (track ${face.track})` : ""}: ${top}` })));
     });
-    const plot = $("timeline");
-    if (plot && plot.layout) {
-      const shapes = plot.layout.shapes.map((s) => (s.name === "cursor" ? Object.assign({}, s, { x0: n, x1: n }) : s));
-      Plotly.relayout(plot, { shapes });
-    }
   }
 
   function highlightScene(number) {
@@ -232,9 +351,14 @@
   }
 
   document.addEventListener("keydown", (e) => {
-    if (e.target.tagName === "INPUT" || e.target.tagName === "SELECT" || !frames.length) return;
+    if (e.target.tagName === "INPUT" || e.target.tagName === "SELECT" || !total) return;
+    if (e.shiftKey && e.key === "ArrowLeft") { e.preventDefault(); pan(-0.25); return; }
+    if (e.shiftKey && e.key === "ArrowRight") { e.preventDefault(); pan(0.25); return; }
     if (e.key === "ArrowLeft") select(current - 1);
     if (e.key === "ArrowRight") select(current + 1);
+    if (e.key === "+" || e.key === "=") zoom(0.5, current >= view[0] && current <= view[1] ? current : undefined);
+    if (e.key === "-" || e.key === "_") zoom(2);
+    if (e.key === "0") schedule(1, total);
   });
   load();
 })();

@@ -196,10 +196,19 @@ def get_timeline(
     response_model=AnalysesPublic,
     summary="Every finished analysis of the recording, newest first (to compare settings or models)",
 )
-def get_analyses(recording_id: int, session: SessionDep) -> Any:
+def get_analyses(
+    recording_id: int,
+    session: SessionDep,
+    frame_emotions: Annotated[bool, Query(description="false: leave out the per-frame lists (long recordings)")] = True,
+) -> Any:
     _get(session, recording_id)
-    rows = repo.analyses(session, recording_id=recording_id)
-    return AnalysesPublic(data=[AnalysisPublic.model_validate(r) for r in rows], count=len(rows))
+    rows = repo.analyses(session, recording_id=recording_id, frame_emotions=frame_emotions)
+    if frame_emotions:
+        data = [AnalysisPublic.model_validate(r) for r in rows]
+    else:
+        fields = ("id", "created_at", "settings", "emotion", "scenes")
+        data = [AnalysisPublic(frame_emotions=[], **{k: getattr(r, k) for k in fields}) for r in rows]
+    return AnalysesPublic(data=data, count=len(rows))
 
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic)
