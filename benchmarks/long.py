@@ -74,11 +74,17 @@ def seed_recording(data: Path, frames: int, fps: float = 15.0, batch: int = 2000
     def create(session: Any) -> int:
         rec = repo.create_recording(
             session,
-            title=f"{frames / fps / 3600:g} h",
+            title=f"synthetic, {frames:,} frames",
             kind="upload",
             status=RecordingStatus.RUNNING,
             site="bench",
-            settings={"beta": 10, "method": "default", "detector": "yunet", "fusion": "predominant"},
+            settings={
+                "beta": 10,
+                "method": "default",
+                "detector": "yunet",
+                "fusion": "predominant",
+                "model": "synthetic",
+            },
         )
         rec.fps, rec.width, rec.height = fps, 640, 480
         return rec.id

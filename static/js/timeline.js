@@ -9,9 +9,9 @@
   const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
   const VALENCE = ["positive", "neutral", "negative", "none"];
   const CODE = { negative: 0, neutral: 1, positive: 2 };
-  const DEBOUNCE_MS = 120, MIN_SPAN = 20, DETAIL_SPAN = 600, FRAME_CACHE = 2000;
+  const DEBOUNCE_MS = 150, MIN_SPAN = 20, DETAIL_SPAN = 600, FRAME_CACHE = 2000;
   let scenes = [], recording = null, current = 1, analyses = [], total = 0;
-  let view = null, bins = null, compare = null, request = 0, timer = null, plotted = false;
+  let view = null, target = null, bins = null, compare = null, request = 0, timer = null, plotted = false;
   const frameCache = new Map();
 
   function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
@@ -98,19 +98,20 @@
 
   function schedule(start, end) {
     const next = clampView(start, end);
+    target = next;  // zoom and pan steps compose before the answer comes
     clearTimeout(timer);
     timer = setTimeout(() => fetchView(next), DEBOUNCE_MS);
   }
 
   async function fetchView(next, force = false) {
-    if (!force && bins && next[0] === bins.start && next[1] === bins.end) { view = next; return; }
+    if (!force && bins && next[0] === bins.start && next[1] === bins.end) { view = next; target = null; return; }
     const mine = ++request;
     let url = `/api/v1/recordings/${id}/timeline?start=${next[0]}&end=${next[1]}&bins=${binCount()}`;
     if (compare) url += `&compare=${compare.id}`;
     let got;
     try { got = await GM.api(url); } catch (err) { showError(`Could not load the timeline: ${err.message}`); return; }
     if (mine !== request) return;  // a newer view was asked for meanwhile
-    bins = got; view = next;
+    bins = got; view = next; target = null;
     draw();
     if (next[1] - next[0] + 1 <= DETAIL_SPAN) prefetchFrames(next);
   }
@@ -177,7 +178,7 @@
       x0: s.end_frame + 0.5, x1: s.end_frame + 0.5, y0: 0, y1: 1, line: { color: "#222", width: 1.2, dash: "dash" } }));
     const layout = {
       margin: { l: 70, r: 20, t: 10, b: 70 }, hovermode: "x unified", showlegend: true, legend: { orientation: "h", y: -0.14 },
-      dragmode: "pan", uirevision: "timeline",
+      dragmode: "pan",
       xaxis: { title: { text: "frame" }, range: [view[0] - 0.5, view[1] + 0.5], anchor: "y" },
       yaxis: { domain: [0, 0.36], title: { text: one ? "faces by emotion" : "faces by emotion (a frame)" }, rangemode: "tozero", fixedrange: true },
       yaxis2: { domain: [0.42, 0.78], title: { text: "biggest face (px²)" }, rangemode: "tozero", fixedrange: true },
@@ -234,14 +235,16 @@
   }
 
   function zoom(factor, around) {
-    const span = view[1] - view[0] + 1, mid = around ?? (view[0] + view[1]) / 2;
-    const next = span * factor;
-    schedule(mid - next / 2, mid + next / 2);
+    const [lo, hi] = target || view;
+    const span = hi - lo + 1, mid = around ?? (lo + hi) / 2, next = Math.round(span * factor);
+    const start = Math.round(mid - (next - 1) / 2);
+    schedule(start, start + next - 1);
   }
 
   function pan(fraction) {
-    const span = view[1] - view[0] + 1, shift = Math.round(span * fraction) || Math.sign(fraction);
-    schedule(view[0] + shift, view[1] + shift);
+    const [lo, hi] = target || view;
+    const span = hi - lo + 1, shift = Math.round(span * fraction) || Math.sign(fraction);
+    schedule(lo + shift, hi + shift);
   }
 
   function setupZoom() {
