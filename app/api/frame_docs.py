@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from app.api.views import SETTINGS_KEYS
-from app.db.chunks import BOX_SCALE, NO_TRACK, PROB_SCALE, SCORE_SCALE, Packed, scene_numbers
+from app.db.chunks import BOX_SCALE, LABEL_VALENCE, NO_TRACK, PROB_SCALE, SCORE_SCALE, Packed, scene_numbers
 from app.db.models import Recording, SceneRow
 from app.pipeline.export import CSV_COLUMNS, SCHEMA
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Face, FaceBox, FrameResult, Valence
@@ -134,36 +134,31 @@ def stream_document(
     yield ("]," + dumps(tail)[1:]).encode()
 
 
-def csv_rows(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> list[list[Any]]:
-    """One CSV row per frame, as ``app.pipeline.export.csv_row`` writes it."""
+def csv_lines(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> str:
+    """One CSV line per frame, as ``app.pipeline.export.csv_row`` and ``csv.writer`` write it (no field
+    needs quoting: numbers and emotion names)."""
     f = packed.frames
     counts = np.zeros((len(f), 3), dtype=np.int64)
     if len(packed.faces):
         owner = np.repeat(np.arange(len(f)), f["faces"].astype(np.int64))
-        valence = np.array([VALENCES.index(VALENCE_OF[e]) for e in EMOTIONS])[packed.faces["label"]]
-        np.add.at(counts, (owner, valence), 1)
+        np.add.at(counts, (owner, LABEL_VALENCE[packed.faces["label"]]), 1)
     times = ["" if math.isnan(t) else f"{t:.4f}" for t in f["time_s"].tolist()]
-    emotions = ["" if e < 0 else _EMOTION[e] for e in f["emotion"].tolist()]
+    emotions = [_CSV_EMOTION[e] for e in f["emotion"].tolist()]
     scenes = scene_numbers(f["number"], spans).tolist()
-    return [
-        [n, t, s, e, k, *c]
-        for n, t, s, e, k, c in zip(
-            f["number"].tolist(), times, scenes, emotions, f["faces"].tolist(), counts.tolist(), strict=True
-        )
-    ]
+    rows = zip(f["number"].tolist(), times, scenes, emotions, f["faces"].tolist(), *counts.T.tolist(), strict=True)
+    return "".join([_CSV_LINE % row for row in rows])
+
+
+_CSV_EMOTION = {-1: "", **dict(enumerate(_EMOTION))}
+_CSV_LINE = "%d,%s,%d,%s,%d,%d,%d,%d\r\n"  # number, time_s, scene, emotion, faces, positive, neutral, negative
 
 
 def stream_csv(parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]) -> Iterator[bytes]:
     out = io.StringIO()
-    writer = csv.writer(out)
-    writer.writerow(CSV_COLUMNS)
+    csv.writer(out).writerow(CSV_COLUMNS)
+    yield out.getvalue().encode()
     for packed in parts:
-        writer.writerows(csv_rows(packed, spans))
-        yield out.getvalue().encode()
-        out.seek(0)
-        out.truncate()
-    if out.tell():
-        yield out.getvalue().encode()
+        yield csv_lines(packed, spans).encode()
 
 
 def frame_result(packed: Packed, i: int) -> FrameResult:
