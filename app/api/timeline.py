@@ -102,21 +102,24 @@ def timeline(
     first = ((start - 1) // width) * width + 1  # whole bins on a grid of their width: a pan keeps their edges
     count = math.ceil((end - first + 1) / width)
     last = min(total, first + count * width - 1)
+    want_blocks = math.ceil(span / beta) <= bins and span <= MAX_BLOCK_FRAMES
+    b0 = ((start - 1) // beta) * beta + 1  # whole blocks, as Algorithm 1 sees them
+    b1 = min(total, ((end - 1) // beta + 1) * beta)
     packed = None
     if width >= chunks.BIN_FRAMES:
         grouped = _from_summaries(session, rec.id, first, last, width)
     else:
-        packed = repo.frames(session, recording_id=rec.id, start=first, end=last)
-        where = ((packed.frames["number"] - first) // width).astype(np.int64)
-        grouped = chunks.group(chunks.frame_bins(packed), where, count)
+        lo, hi = (min(first, b0), max(last, b1)) if want_blocks else (first, last)
+        packed = repo.frames(session, recording_id=rec.id, start=lo, end=hi)
+        inside = chunks.select(packed, first, last)
+        where = ((inside.frames["number"] - first) // width).astype(np.int64)
+        grouped = chunks.group(chunks.frame_bins(inside), where, count)
     columns = _columns(grouped, first, width, last)
     blocks = None
-    if math.ceil(span / beta) <= bins and span <= MAX_BLOCK_FRAMES:
-        b0 = ((start - 1) // beta) * beta + 1  # whole blocks, as Algorithm 1 sees them
-        b1 = min(total, ((end - 1) // beta + 1) * beta)
-        if packed is None or b0 < first or b1 > last:
+    if want_blocks:
+        if packed is None:
             packed = repo.frames(session, recording_id=rec.id, start=b0, end=b1)
-        blocks = _block_maxima(packed, beta)
+        blocks = _block_maxima(chunks.select(packed, b0, b1), beta)
     scenes = [
         {"number": s.number, "start_frame": s.start_frame, "end_frame": s.end_frame, "emotion": s.emotion}
         for s in repo.scenes(session, recording_id=rec.id)

@@ -173,25 +173,34 @@ def frame_bins(packed: Packed) -> Array:
     out["emotions"][np.arange(len(f)), code] = 1
     if len(packed.faces):
         owner = np.repeat(np.arange(len(f)), f["faces"].astype(np.int64))
-        np.add.at(out["labels"], (owner, packed.faces["label"].astype(np.int64)), 1)
+        cell = owner * len(EMOTIONS) + packed.faces["label"].astype(np.int64)
+        out["labels"] = np.bincount(cell, minlength=len(f) * len(EMOTIONS)).reshape(len(f), len(EMOTIONS))
     out["biggest_area"] = f["biggest_area"]
     out["biggest_frame"] = np.where(f["biggest_area"] > 0, f["number"], 0)
     return out
 
 
+def _bincount(where: Array, weights: Array, size: int) -> Array:
+    return np.bincount(where, weights=weights, minlength=size)[:size].round().astype(np.int64)
+
+
 def group(records: Array, where: Array, size: int) -> Array:
-    """Sum ``records`` into ``size`` bins by index ``where``; a bin's biggest face is the earliest
-    frame holding its maximum (as Algorithm 1 takes a block's maximum)."""
+    """Sum ``records`` into ``size`` bins by ``where`` (non-decreasing bin indices); a bin's biggest face
+    is the earliest frame holding its maximum (as Algorithm 1 takes a block's maximum)."""
     out = np.zeros(size, BIN_DTYPE)
-    np.add.at(out["frames"], where, records["frames"])
-    np.add.at(out["emotions"], where, records["emotions"])
-    np.add.at(out["labels"], where, records["labels"])
+    if not len(records):
+        return out
+    out["frames"] = _bincount(where, records["frames"], size)
+    for k in range(4):
+        out["emotions"][:, k] = _bincount(where, records["emotions"][:, k], size)
+    for k in range(len(EMOTIONS)):
+        out["labels"][:, k] = _bincount(where, records["labels"][:, k], size)
+    bins, first = np.unique(where, return_index=True)
     area = records["biggest_area"]
-    np.maximum.at(out["biggest_area"], where, area)
-    hit = (area > 0) & (area == out["biggest_area"][where])
-    first = np.full(size, np.iinfo(np.int32).max, dtype=np.int64)
-    np.minimum.at(first, where[hit], records["biggest_frame"][hit])
-    out["biggest_frame"] = np.where(out["biggest_area"] > 0, first, 0)
+    out["biggest_area"][bins] = np.maximum.reduceat(area, first)
+    hit = np.flatnonzero((area > 0) & (area == out["biggest_area"][where]))
+    hit_bins, hit_first = np.unique(where[hit], return_index=True)
+    out["biggest_frame"][hit_bins] = records["biggest_frame"][hit[hit_first]]
     return out
 
 
