@@ -105,7 +105,7 @@ def _rint(values: Array, scale: int) -> Array:
 def _box_tenths(raw: Array) -> Array:
     """FrameStore rounds boxes twice (to 4, then to 1 decimal); ties of the second need the exact float."""
     k4 = _rint(raw, 10_000)
-    out = np.floor_divide(k4 + 500, 1000)
+    out: Array = np.floor_divide(k4 + 500, 1000)
     for i in np.flatnonzero(k4 % 1000 == 500):  # about one value in a thousand
         v = float(np.float32(raw.flat[i]))
         out.flat[i] = round(round(round(v, 4), 1) * BOX_SCALE)
@@ -150,8 +150,9 @@ def merge(old: Packed, new: Packed) -> Packed:
     if np.any(order != np.arange(len(order))):
         counts = frames["faces"].astype(np.int64)
         starts = np.concatenate(([0], np.cumsum(counts)))
-        face_order = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in order]) if len(faces) else []
-        frames, faces = frames[order], faces[np.asarray(face_order, dtype=np.int64)]
+        spans = [np.arange(starts[i], starts[i + 1]) for i in order]
+        face_order: Array = np.concatenate(spans) if len(faces) else np.zeros(0, dtype=np.int64)
+        frames, faces = frames[order], faces[face_order]
         files = [files[i] for i in order]
     return Packed(frames, faces, tuple(files) if any(f is not None for f in files) else None)
 
