@@ -114,6 +114,13 @@ def test_a_rerun_or_resent_frame_replaces_never_duplicates(sessions: sessionmake
     assert docs == engine_documents(first[:449] + second + first[699:])
 
 
+def test_frames_sent_out_of_order_are_stored_in_order() -> None:
+    results = random_results(300, seed=7)
+    merged = chunks.merge(chunks.pack(results[120:]), chunks.pack(results[:150]))
+    whole = chunks.pack(results)
+    assert merged.frames.tobytes() == whole.frames.tobytes() and merged.faces.tobytes() == whole.faces.tobytes()
+
+
 def test_frames_written_as_a_stream_goes_give_the_same_chunks(sessions: sessionmaker[Session]) -> None:
     """The live path writes a few frames at a time; chunks fill up incrementally to the same bytes."""
     results = random_results(1100, seed=3)
