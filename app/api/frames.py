@@ -10,15 +10,7 @@ import numpy as np
 
 from app.pipeline.privacy import blur_faces
 from app.pipeline.render import annotate
-from app.pipeline.types import EMOTIONS, Face, FaceBox, FrameResult, Scene, Valence
-
-
-def _result(number: int, row: Any) -> FrameResult:
-    faces = tuple(
-        Face(FaceBox(f["x"], f["y"], f["w"], f["h"], f["score"]), tuple(f["probs"][e] for e in EMOTIONS), f["track"])
-        for f in row.faces
-    )
-    return FrameResult(number, row.time_s, row.file, faces, Valence(row.emotion) if row.emotion else None)
+from app.pipeline.types import FaceBox, FrameResult, Scene, Valence
 
 
 def read_frame(path: Path, number: int) -> Any:
@@ -35,20 +27,20 @@ def read_frame(path: Path, number: int) -> Any:
 
 
 def frame_jpeg(
-    path: Path, number: int, row: Any, scene: Any | None, *, boxes: bool = True, blur: bool = False
+    path: Path, number: int, result: FrameResult | None, scene: Any | None, *, boxes: bool = True, blur: bool = False
 ) -> bytes | None:
     """The frame as a JPEG, its faces drawn (``boxes``) and/or blurred (``blur``: the privacy setting)."""
     image = read_frame(path, number)
     if image is None:
         return None
-    if blur and row is not None:
-        image = blur_faces(image, (f.box for f in _result(number, row).faces))
-    if boxes and row is not None:
+    if blur and result is not None:
+        image = blur_faces(image, (f.box for f in result.faces))
+    if boxes and result is not None:
         sc = None
         if scene is not None:
             emotion = Valence(scene.emotion) if scene.emotion else None
             sc = Scene(scene.number, scene.start_frame, scene.end_frame, emotion, scene.key_frame)
-        image = annotate(image, _result(number, row), sc)
+        image = annotate(image, result, sc)
     ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
     return data.tobytes() if ok else None
 

@@ -16,7 +16,7 @@ import numpy as np
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select, update
 
-from app.db.models import FrameRow, Recording, utcnow
+from app.db.models import FrameChunk, Recording, utcnow
 from app.pipeline.assets import DEMO_VIDEO
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
@@ -119,7 +119,9 @@ def test_delete_uploads_then_retention(data_dir: Path) -> None:
                 assert time.monotonic() < deadline, "the expired recording was not deleted"
                 time.sleep(0.2)
             with sessions() as session:
-                count = session.scalar(select(func.count()).select_from(FrameRow).where(FrameRow.recording_id == old))
+                count = session.scalar(
+                    select(func.count()).select_from(FrameChunk).where(FrameChunk.recording_id == old)
+                )
                 assert count == 0
             assert not (data_dir / "keyframes" / str(old)).exists()
             assert client.get(f"/api/v1/recordings/{new}").json()["status"] == "done"  # within retention: kept
