@@ -21,6 +21,8 @@ from app.worker.queue import make_queue
 def _worker_env(settings: Settings) -> dict[str, str]:
     env = dict(os.environ)
     env["GROUPMOOD_DATA_DIR"] = str(settings.data_dir.resolve())
+    if settings.media_dir is not None:
+        env["GROUPMOOD_MEDIA_DIR"] = str(settings.media_dir.resolve())
     for name in ("database_url", "queue_url"):
         value = getattr(settings, name)
         if value:

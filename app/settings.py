@@ -39,21 +39,39 @@ class Settings(BaseSettings):
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 
+    # ---- several machines (README "Deploy on several machines") ----
+    #: uploads and key frames; a folder every web and worker process mounts at the same path
+    #: (NFS, a shared volume). Empty = DATA_DIR
+    media_dir: Path | None = None
+    #: Huey's queue name (Redis key prefix): one Redis can serve several groupmood installations
+    queue_name: str = "groupmood"
+    #: the worker's live-stream listener: address to bind, and port (0 = any free port)
+    live_host: str = "127.0.0.1"
+    live_port: int = 0
+    #: the host name web processes use to reach this worker's listener; empty = LIVE_HOST
+    #: (or this machine's name when LIVE_HOST is 0.0.0.0)
+    live_advertise: str = ""
+    #: shared secret between web and worker processes for the live stream; empty = a key file
+    #: DATA_DIR/live.key made by the first worker (works only when they share DATA_DIR)
+    live_secret: str = ""
+    #: a worker whose registration heartbeat is older than this gets no new live streams
+    worker_stale_s: float = 15.0
+
     @property
     def db_url(self) -> str:
         return self.database_url or f"sqlite:///{(self.data_dir / 'groupmood.db').resolve()}"
 
     @property
+    def media(self) -> Path:
+        return self.media_dir or self.data_dir
+
+    @property
     def uploads_dir(self) -> Path:
-        return self.data_dir / "uploads"
+        return self.media / "uploads"
 
     @property
     def keyframes_dir(self) -> Path:
-        return self.data_dir / "keyframes"
-
-    @property
-    def live_socket(self) -> Path:
-        return self.data_dir / "live.sock"
+        return self.media / "keyframes"
 
     @property
     def requires_token(self) -> bool:

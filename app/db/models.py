@@ -147,3 +147,16 @@ class AnalysisRow(Base):
 
 
 Index("ix_scene_emotion_recording", SceneRow.emotion, SceneRow.recording_id)
+
+
+class WorkerRow(Base):
+    """A running `groupmood worker`: where its live-stream listener is, and when it last beat."""
+
+    __tablename__ = "worker"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)  # "host:pid", as in Job.worker
+    address: Mapped[str] = mapped_column(String(300))  # host:port of its live listener
+    streams: Mapped[int] = mapped_column(Integer, default=0)  # live streams it serves now
+    job_id: Mapped[int | None] = mapped_column(Integer)  # the job it runs now
+    started_at: Mapped[datetime] = mapped_column(default=utcnow)
+    heartbeat_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)

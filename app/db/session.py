@@ -1,4 +1,5 @@
-"""The database engine: SQLite in WAL mode with a busy timeout, any SQLAlchemy URL otherwise."""
+"""The database engine: SQLite in WAL mode with a busy timeout, PostgreSQL through psycopg 3, or
+any other SQLAlchemy URL."""
 
 from __future__ import annotations
 
@@ -10,9 +11,18 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 
+def normalise_url(url: str) -> str:
+    """``postgres://`` and ``postgresql://`` mean psycopg 3 (the driver groupmood ships with)."""
+    for prefix in ("postgres://", "postgresql://"):
+        if url.startswith(prefix):
+            return "postgresql+psycopg://" + url[len(prefix) :]
+    return url
+
+
 def make_engine(url: str) -> Engine:
+    url = normalise_url(url)
     if not url.startswith("sqlite"):
-        return create_engine(url, pool_pre_ping=True)
+        return create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=10)
     engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
 
     @event.listens_for(engine, "connect")

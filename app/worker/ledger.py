@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.db import repository as repo
 from app.db.models import utcnow
-from app.worker import persist
+from app.worker import persist, registry
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.reaper")
@@ -51,6 +51,7 @@ def _requeue_dead(session: Session, *, stale_after_s: float, me: str) -> list[in
     dead |= {j.id for j in repo.running_jobs(session) if worker_is_gone(j.worker)}
     for job_id in sorted(dead):
         persist.requeue(session, job_id=job_id)
+    registry.forget_stale(session, older_than_s=stale_after_s)
     return sorted(dead)
 
 

@@ -1,7 +1,8 @@
 """The live engine: analyses robot camera streams frame by frame, inside the worker process.
 
-The web process forwards each websocket's frames over a local socket (``DATA_DIR/live.sock``,
-authenticated with a key file only this user can read); this module answers each frame with its
+The web process forwards each websocket's frames over TCP to the worker it picked from the
+registry (``LIVE_HOST:LIVE_PORT``, authenticated with the shared secret ``LIVE_SECRET`` before any
+message is read); this module answers each frame with its
 faces, the frame emotion and the scene events of the online Algorithm 1, and stores the stream
 as a recording through the worker's single writer.
 """
@@ -10,11 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import secrets
+import socket
 import threading
 import time
 from dataclasses import dataclass
-from multiprocessing.connection import Connection, Listener
+from multiprocessing import AuthenticationError
+from multiprocessing.connection import Connection, Listener, answer_challenge, deliver_challenge
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +33,7 @@ from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summari
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo
 from app.worker import persist
-from app.worker.live_client import key_path
+from app.worker.live_client import ensure_key
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.live")
@@ -238,15 +240,20 @@ def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
 
 
 class LiveServer:
+    """The worker's TCP listener for live streams; ``address`` is what it registers."""
+
     def __init__(self, ctx: WorkerContext) -> None:
         self.ctx = ctx
         settings = ctx.settings
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-        key = key_path(settings)
-        key.write_bytes(secrets.token_bytes(32))
-        key.chmod(0o600)
-        settings.live_socket.unlink(missing_ok=True)
-        self.listener = Listener(str(settings.live_socket), family="AF_UNIX", authkey=key.read_bytes())
+        self._key = ensure_key(settings)
+        self.listener = Listener((settings.live_host, settings.live_port), family="AF_INET", backlog=32)
+        port = self.listener.address[1]
+        host = settings.live_advertise or settings.live_host
+        if host in ("0.0.0.0", "::", ""):
+            host = socket.getfqdn()
+        self.address = f"{host}:{port}"
+        self.streams = 0
+        self._count = threading.Lock()
         self.thread = threading.Thread(target=self._accept, name="live", daemon=True)
 
     def start(self) -> None:
@@ -261,11 +268,24 @@ class LiveServer:
                     return
                 log.exception("live connection refused")
                 continue
-            except Exception:  # e.g. a client with the wrong key
-                log.warning("live connection failed authentication")
-                continue
-            threading.Thread(target=_serve_connection, args=(self.ctx, conn), daemon=True, name="live-stream").start()
+            threading.Thread(target=self._serve, args=(conn,), daemon=True, name="live-stream").start()
+
+    def _serve(self, conn: Connection) -> None:
+        # the handshake runs here, not in the accept loop: a silent client blocks only its thread
+        try:
+            deliver_challenge(conn, self._key)
+            answer_challenge(conn, self._key)
+        except (AuthenticationError, OSError, EOFError):
+            log.warning("live connection failed authentication (GROUPMOOD_LIVE_SECRET differs?)")
+            conn.close()
+            return
+        with self._count:
+            self.streams += 1
+        try:
+            _serve_connection(self.ctx, conn)
+        finally:
+            with self._count:
+                self.streams -= 1
 
     def close(self) -> None:
         self.listener.close()
-        self.ctx.settings.live_socket.unlink(missing_ok=True)

@@ -11,6 +11,7 @@ from huey.consumer import Consumer
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
 from app.settings import Settings
+from app.worker import registry
 from app.worker.ledger import reap, start_reaper
 from app.worker.live import LiveServer
 from app.worker.queue import make_queue
@@ -35,6 +36,20 @@ def start_live(ctx: WorkerContext) -> LiveServer:
     return server
 
 
+def start_registration(ctx: WorkerContext, live: LiveServer) -> None:
+    """Record this worker's live address in the registry and keep it fresh (web processes pick
+    a worker for each new stream from it)."""
+    ctx.writer.call(registry.register, name=ctx.worker_id, address=live.address)
+    registry.start_beating(
+        ctx.writer.call,
+        name=ctx.worker_id,
+        address=live.address,
+        every_s=ctx.settings.heartbeat_s,
+        state=lambda: (live.streams, ctx.current_job),
+        stop=ctx.stop,
+    )
+
+
 def start_consumer(ctx: WorkerContext) -> Consumer:
     consumer = ctx.queue.huey.create_consumer(
         workers=1,
@@ -54,6 +69,7 @@ def run_worker(settings: Settings) -> None:
     logging.getLogger("huey").setLevel(logging.WARNING)
     ctx = start_context(settings)
     live = start_live(ctx)
+    start_registration(ctx, live)
     reap(ctx, at_start=True)
     start_reaper(ctx)
     consumer = start_consumer(ctx)
@@ -81,12 +97,16 @@ def run_worker(settings: Settings) -> None:
     )
     consumer._set_signal_handlers()
     threading.Thread(target=watch_stop, name="stop-watch", daemon=True).start()
-    log.info("worker %s ready: data %s", ctx.worker_id, settings.data_dir)
+    log.info("worker %s ready: live streams on %s, media %s", ctx.worker_id, live.address, settings.media)
     try:
         consumer.run()
     finally:
         ctx.stop.set()
         live.close()
+        try:
+            ctx.writer.call(registry.unregister, name=ctx.worker_id)
+        except Exception:
+            log.exception("could not unregister worker %s", ctx.worker_id)
         ctx.writer.close()
         log.info("worker %s stopped", ctx.worker_id)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a late repeat must not kill the exiting process

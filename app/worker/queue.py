@@ -22,10 +22,10 @@ class Queue:
 
 def make_queue(settings: Settings) -> Queue:
     if settings.queue_url.startswith(("redis://", "rediss://")):
-        huey: Huey = RedisHuey("groupmood", url=settings.queue_url)
+        huey: Huey = RedisHuey(settings.queue_name, url=settings.queue_url)
     else:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-        huey = SqliteHuey("groupmood", filename=str(settings.data_dir / "queue.db"), results=False)
+        huey = SqliteHuey(settings.queue_name, filename=str(settings.data_dir / "queue.db"), results=False)
 
     @huey.task(name="analyze_job")
     def analyze_job(job_id: int) -> None:

@@ -1,4 +1,5 @@
-"""A real worker process (Huey consumer over SQLite) and the web app on a temporary data dir."""
+"""A real worker process (a Huey consumer) and the web app on a temporary data dir; on SQLite, or
+on PostgreSQL + Redis when GROUPMOOD_TEST_DATABASE_URL / _QUEUE_URL are set (see backends.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +13,12 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import text
 
+from app.db.session import make_engine
 from app.main import create_app
 from app.settings import Settings
+from tests.service.backends import backend  # noqa: F401  (autouse: each test's own database and queue)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -35,8 +39,6 @@ class WorkerProcess:
 
     def start(self) -> WorkerProcess:
         self.data.mkdir(parents=True, exist_ok=True)
-        sock = self.data / "live.sock"
-        sock.unlink(missing_ok=True)
         with self.log.open("wb") as out:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "app.cli", "worker"],
@@ -46,7 +48,7 @@ class WorkerProcess:
                 stderr=subprocess.STDOUT,
             )
         deadline = time.monotonic() + 60
-        while not sock.exists():
+        while b" ready: " not in self.log.read_bytes():  # registered, listening, consuming
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"worker did not start:\n{self.log.read_text()}")
             time.sleep(0.05)
@@ -65,6 +67,16 @@ class WorkerProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)
+
+
+def query(data_dir: Path, sql: str, **params: object) -> list[tuple]:  # type: ignore[type-arg]
+    """Rows of ``sql`` on the test's database, whichever it is."""
+    engine = make_engine(Settings(data_dir=data_dir).db_url)
+    try:
+        with engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(sql), params)]
+    finally:
+        engine.dispose()
 
 
 @pytest.fixture

@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import signal
-import sqlite3
 import time
 from pathlib import Path
 
 from fastapi.testclient import TestClient
 
 from tests.conftest import VIDEOS
-from tests.service.conftest import WorkerProcess, upload, wait_for
+from tests.service.conftest import WorkerProcess, query, upload, wait_for
 
 
 def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout: float = 60) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        with sqlite3.connect(data / "groupmood.db") as db:
-            (n,) = db.execute("select count(*) from frame where recording_id = ?", (rid,)).fetchone()
+        ((n,),) = query(data, "select count(*) from frame where recording_id = :rid", rid=rid)
         if n >= 40 and client.get(f"/api/v1/recordings/{rid}").json()["status"] == "running":
             return int(n)
         time.sleep(0.05)
@@ -25,10 +23,10 @@ def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout:
 
 
 def _frame_rows(data: Path, rid: int) -> tuple[int, int]:
-    with sqlite3.connect(data / "groupmood.db") as db:
-        return db.execute(
-            "select count(*), count(distinct number) from frame where recording_id = ?", (rid,)
-        ).fetchone()
+    ((count, distinct),) = query(
+        data, "select count(*), count(distinct number) from frame where recording_id = :rid", rid=rid
+    )
+    return count, distinct
 
 
 def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path, shared: Path) -> None:
@@ -45,8 +43,7 @@ def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Pa
     assert done["status"] == "done", done
     assert done["job"]["status"] == "done" and done["job"]["attempt"] == 2
     assert _frame_rows(data_dir, rid) == (472, 472)  # no duplicate frame rows
-    with sqlite3.connect(data_dir / "groupmood.db") as db:
-        jobs = db.execute("select status, count(*) from job where recording_id = ? group by status", (rid,)).fetchall()
+    jobs = query(data_dir, "select status, count(*) from job where recording_id = :rid group by status", rid=rid)
     assert jobs == [("done", 1)]
     assert "re-queued" in second.log.read_text()
 

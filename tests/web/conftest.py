@@ -1,4 +1,5 @@
-"""A real `groupmood serve` (web + worker) on a free loopback port, and Debian's chromium via Playwright."""
+"""A real `groupmood serve` (web + worker) on a free loopback port, and Debian's chromium via Playwright.
+On SQLite, or on PostgreSQL + Redis when GROUPMOOD_TEST_DATABASE_URL / _QUEUE_URL are set."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from tests.service.backends import backend  # noqa: F401  (autouse: each test's own database and queue)
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "artifacts" / "screenshots"

@@ -27,10 +27,10 @@ def health(session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
         queue_ok = True
     except Exception as exc:
         queue_ok, detail["queue"] = False, str(exc)
-    answer = ping(settings)
+    answer = ping(settings, session)
     worker = answer is not None
     if answer is not None:
-        detail["worker"] = f"{answer['worker']} (job {answer['job'] or 'none'})"
+        detail["worker"] = f"{answer['worker']} (job {answer['job'] or 'none'}); {answer['workers']} live"
     else:
         detail["worker"] = "no worker is listening (start `groupmood worker`, or use `groupmood serve`)"
     return Health(

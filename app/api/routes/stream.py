@@ -23,7 +23,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from app.api.deps import token_ok
 from app.api.live_hub import LiveHub
 from app.settings import Settings
-from app.worker.live_client import connect
+from app.worker.live_client import NoWorker, open_stream
 
 router = APIRouter(tags=["live"])
 log = logging.getLogger("groupmood.stream")
@@ -99,9 +99,9 @@ async def stream(ws: WebSocket) -> None:
     except WebSocketDisconnect:
         return
     try:
-        conn = await asyncio.to_thread(connect, settings)
-    except (OSError, EOFError):
-        await ws.send_json({"type": "error", "message": "the analysis worker is not running"})
+        conn = await asyncio.to_thread(open_stream, settings, ws.app.state.sessions)
+    except NoWorker as exc:
+        await ws.send_json({"type": "error", "message": str(exc)})
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
     inbox = _Inbox(settings.ws_queue_frames)
