@@ -91,9 +91,19 @@ def worker(data_dir: Path) -> Iterator[WorkerProcess]:
     w.stop()
 
 
+class _Client(TestClient):
+    """Closes the app's database connections on exit (PostgreSQL warns about ones left open)."""
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            super().__exit__(*exc)  # type: ignore[arg-type]
+        finally:
+            self.app.state.sessions.kw["bind"].dispose()  # type: ignore[attr-defined]
+
+
 def make_client(data_dir: Path, **settings: object) -> TestClient:
     app = create_app(Settings(data_dir=data_dir, **settings))  # type: ignore[arg-type]
-    return TestClient(app)
+    return _Client(app)
 
 
 @pytest.fixture
