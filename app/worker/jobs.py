@@ -5,11 +5,15 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
-from app.db.models import utcnow
+from sqlalchemy import update
+from sqlalchemy.orm import Session
+
+from app.db.models import Job, JobStatus, utcnow
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
@@ -28,6 +32,27 @@ JOB_SETTINGS = ("beta", "detector", "fusion", "method", "model")
 
 class Interrupted(Exception):
     """The worker is stopping: the job goes back to the queue."""
+
+
+class Lost(Exception):
+    """Another worker holds the job now (this one looked dead to a reaper): stop, write nothing."""
+
+
+def as_owner(session: Session, *, fn: Callable[..., Any], owner: str, job_id: int, **kwargs: Any) -> Any:
+    """Run ``fn`` in this transaction only while ``owner`` still holds the running job.
+
+    The check is a write (the heartbeat) on the job row: PostgreSQL keeps that row locked and
+    SQLite the database until commit, so a reaper's conditional re-queue waits for this
+    transaction and then finds the job no longer running, or runs first and this finds it lost.
+    """
+    held = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.RUNNING, Job.worker == owner)
+        .values(heartbeat_at=utcnow())
+    )
+    if held.rowcount != 1:  # type: ignore[attr-defined]
+        raise Lost(job_id)
+    return fn(session, job_id=job_id, **kwargs)
 
 
 def pipeline_config(settings: dict[str, Any]) -> PipelineConfig:
@@ -57,17 +82,24 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     beat = threading.Thread(target=_heartbeat, args=(ctx, job_id, done), daemon=True, name=f"heartbeat-{job_id}")
     beat.start()
     ctx.current_job = job_id
+    owned = {"owner": ctx.worker_id, "job_id": job_id}
     try:
-        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]))
-    except Interrupted:
-        log.info("job %s: worker stopping, job re-queued", job_id)
-        ctx.writer.call(persist.requeue, job_id=job_id)
-        ctx.queue.enqueue(job_id)
-    except SourceError as exc:
-        ctx.writer.call(persist.fail, recording_id=recording_id, job_id=job_id, error=exc.reason)
-    except Exception as exc:
-        log.exception("job %s failed", job_id)
-        ctx.writer.call(persist.fail, recording_id=recording_id, job_id=job_id, error=f"internal error: {exc}")
+        try:
+            _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]))
+        except Interrupted:
+            log.info("job %s: worker stopping, job re-queued", job_id)
+            ctx.writer.call(as_owner, fn=persist.requeue, **owned)
+            ctx.queue.enqueue(job_id)
+        except SourceError as exc:
+            ctx.writer.call(as_owner, fn=persist.fail, recording_id=recording_id, error=exc.reason, **owned)
+        except Lost:
+            raise
+        except Exception as exc:
+            log.exception("job %s failed", job_id)
+            error = f"internal error: {exc}"
+            ctx.writer.call(as_owner, fn=persist.fail, recording_id=recording_id, error=error, **owned)
+    except Lost:
+        log.warning("job %s: another worker took it over (this one looked dead); stopped without writing", job_id)
     finally:
         done.set()
         ctx.current_job = None
@@ -85,7 +117,9 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
         nonlocal pending, last_flush
         progress = min(0.99, len(results) / expected) if expected else None
         ctx.writer.call(
-            persist.write_frames,
+            as_owner,
+            fn=persist.write_frames,
+            owner=ctx.worker_id,
             recording_id=recording_id,
             rows=pending,
             job_id=job_id,
@@ -109,7 +143,13 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     analysis = summarise(info, config, results)
     keyframes = write_keyframes(ctx, recording_id, path, analysis)
     ctx.writer.call(
-        persist.write_analysis, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=job_id
+        as_owner,
+        fn=persist.write_analysis,
+        owner=ctx.worker_id,
+        recording_id=recording_id,
+        analysis=analysis,
+        keyframes=keyframes,
+        job_id=job_id,
     )
     log.info("job %s: done, %s frames, %s scenes", job_id, len(results), len(analysis.scenes))
 

@@ -8,33 +8,47 @@ import socket
 import threading
 from datetime import timedelta
 
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from app.db import repository as repo
-from app.db.models import utcnow
-from app.worker import persist, registry
+from app.db.models import Job, JobStatus, Recording, RecordingStatus, utcnow
+from app.worker import registry
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.reaper")
 
 
-def worker_is_gone(worker: str | None) -> bool:
-    """True when ``worker`` ("host:pid") ran on this host and that process no longer exists."""
+def _local_pid(worker: str | None) -> int | None:
+    """The pid of ``worker`` ("host:pid") when it runs on this host, else None."""
     if not worker or ":" not in worker:
-        return False
+        return None
     host, _, pid_text = worker.rpartition(":")
     if host != socket.gethostname() or not pid_text.isdigit():
-        return False
-    pid = int(pid_text)
-    if pid == os.getpid():
-        return False
+        return None
+    return int(pid_text)
+
+
+def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
-        return True
-    except PermissionError:
         return False
-    return _is_zombie(pid)
+    except PermissionError:
+        return True
+    return not _is_zombie(pid)
+
+
+def worker_is_gone(worker: str | None) -> bool:
+    """True when ``worker`` ("host:pid") ran on this host and that process no longer exists."""
+    pid = _local_pid(worker)
+    return pid is not None and pid != os.getpid() and not _alive(pid)
+
+
+def worker_is_alive_here(worker: str | None) -> bool:
+    """True when ``worker`` runs on this host and its process exists: slow, not dead."""
+    pid = _local_pid(worker)
+    return pid is not None and _alive(pid)
 
 
 def _is_zombie(pid: int) -> bool:
@@ -45,14 +59,33 @@ def _is_zombie(pid: int) -> bool:
         return False
 
 
+def _requeue_from(session: Session, *, job_id: int, worker: str | None) -> bool:
+    """Back to the queue only if ``worker`` still holds the running job (one conditional UPDATE:
+    a job that finished or was taken over meanwhile is left alone)."""
+    held = session.execute(
+        update(Job)
+        .where(
+            Job.id == job_id,
+            Job.status == JobStatus.RUNNING,
+            Job.worker.is_(None) if worker is None else Job.worker == worker,
+        )
+        .values(status=JobStatus.QUEUED, worker=None, heartbeat_at=None)
+    )
+    if held.rowcount != 1:  # type: ignore[attr-defined]
+        return False
+    recording_id = select(Job.recording_id).where(Job.id == job_id).scalar_subquery()
+    session.execute(update(Recording).where(Recording.id == recording_id).values(status=RecordingStatus.QUEUED))
+    return True
+
+
 def _requeue_dead(session: Session, *, stale_after_s: float, me: str) -> list[int]:
     stale_before = utcnow() - timedelta(seconds=stale_after_s)
-    dead = {j.id for j in repo.jobs_to_reap(session, stale_before=stale_before) if j.worker != me}
-    dead |= {j.id for j in repo.running_jobs(session) if worker_is_gone(j.worker)}
-    for job_id in sorted(dead):
-        persist.requeue(session, job_id=job_id)
+    stale = repo.jobs_to_reap(session, stale_before=stale_before)
+    dead = {(j.id, j.worker) for j in stale if j.worker != me and not worker_is_alive_here(j.worker)}
+    dead |= {(j.id, j.worker) for j in repo.running_jobs(session) if worker_is_gone(j.worker)}
+    requeued = [job_id for job_id, worker in sorted(dead) if _requeue_from(session, job_id=job_id, worker=worker)]
     registry.forget_stale(session, older_than_s=stale_after_s)
-    return sorted(dead)
+    return requeued
 
 
 def _queued(session: Session) -> list[int]:
