@@ -55,6 +55,11 @@ def as_owner(session: Session, *, fn: Callable[..., Any], owner: str, job_id: in
     return fn(session, job_id=job_id, **kwargs)
 
 
+def write_as_owner(ctx: WorkerContext, fn: Callable[..., Any], job_id: int, **kwargs: Any) -> Any:
+    """``fn(session, job_id=..., **kwargs)`` on the writer, if this worker still holds the job."""
+    return ctx.writer.call(as_owner, fn=fn, owner=ctx.worker_id, job_id=job_id, **kwargs)
+
+
 def pipeline_config(settings: dict[str, Any]) -> PipelineConfig:
     chosen = {k: settings.get(k) for k in JOB_SETTINGS if k != "method"}
     return PipelineConfig.for_method(settings.get("method") or "default", **chosen)
@@ -82,22 +87,21 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     beat = threading.Thread(target=_heartbeat, args=(ctx, job_id, done), daemon=True, name=f"heartbeat-{job_id}")
     beat.start()
     ctx.current_job = job_id
-    owned = {"owner": ctx.worker_id, "job_id": job_id}
     try:
         try:
             _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]))
         except Interrupted:
             log.info("job %s: worker stopping, job re-queued", job_id)
-            ctx.writer.call(as_owner, fn=persist.requeue, **owned)
+            write_as_owner(ctx, persist.requeue, job_id)
             ctx.queue.enqueue(job_id)
         except SourceError as exc:
-            ctx.writer.call(as_owner, fn=persist.fail, recording_id=recording_id, error=exc.reason, **owned)
+            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=exc.reason)
         except Lost:
             raise
         except Exception as exc:
             log.exception("job %s failed", job_id)
             error = f"internal error: {exc}"
-            ctx.writer.call(as_owner, fn=persist.fail, recording_id=recording_id, error=error, **owned)
+            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=error)
     except Lost:
         log.warning("job %s: another worker took it over (this one looked dead); stopped without writing", job_id)
     finally:
@@ -116,13 +120,12 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     def flush() -> None:
         nonlocal pending, last_flush
         progress = min(0.99, len(results) / expected) if expected else None
-        ctx.writer.call(
-            as_owner,
-            fn=persist.write_frames,
-            owner=ctx.worker_id,
+        write_as_owner(
+            ctx,
+            persist.write_frames,
+            job_id,
             recording_id=recording_id,
             rows=pending,
-            job_id=job_id,
             worker=ctx.worker_id,
             progress=progress,
             frames=len(results),
@@ -142,14 +145,8 @@ def _analyse(ctx: WorkerContext, job_id: int, recording_id: int, path: Path, con
     )
     analysis = summarise(info, config, results)
     keyframes = write_keyframes(ctx, recording_id, path, analysis)
-    ctx.writer.call(
-        as_owner,
-        fn=persist.write_analysis,
-        owner=ctx.worker_id,
-        recording_id=recording_id,
-        analysis=analysis,
-        keyframes=keyframes,
-        job_id=job_id,
+    write_as_owner(
+        ctx, persist.write_analysis, job_id, recording_id=recording_id, analysis=analysis, keyframes=keyframes
     )
     log.info("job %s: done, %s frames, %s scenes", job_id, len(results), len(analysis.scenes))
 

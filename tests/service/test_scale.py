@@ -197,3 +197,34 @@ def test_streams_go_to_the_least_busy_worker(client: TestClient, data_dir: Path)
     finally:
         for w in workers:
             w.stop()
+
+
+def test_a_taken_over_job_refuses_its_old_owner(tmp_path: Path) -> None:
+    """The worker that looked dead cannot write once another holds the job, nor be re-queued from."""
+    from app.db import repository as repo
+    from app.db.models import utcnow
+    from app.db.session import make_sessionmaker, session_scope
+    from app.worker import persist
+    from app.worker.jobs import Lost, as_owner
+    from app.worker.ledger import _requeue_from
+
+    engine = make_engine(Settings(data_dir=tmp_path).db_url)
+    upgrade(engine)
+    sessions = make_sessionmaker(engine)
+    with session_scope(sessions) as s:
+        rec = repo.create_recording(s, title="t", kind="upload", status="queued", site=None, settings={})
+        job_id = repo.create_job(s, recording=rec, settings={}).id
+    with session_scope(sessions) as s:
+        assert repo.claim_job(s, job_id=job_id, worker="host-a:1", stale_before=utcnow()) is not None
+    with session_scope(sessions) as s:
+        assert _requeue_from(s, job_id=job_id, worker="host-a:1")  # a looked dead
+    with session_scope(sessions) as s:
+        assert repo.claim_job(s, job_id=job_id, worker="host-b:2", stale_before=utcnow()) is not None
+    with session_scope(sessions) as s:
+        assert not _requeue_from(s, job_id=job_id, worker="host-a:1")  # b holds it now
+    with pytest.raises(Lost), session_scope(sessions) as s:
+        as_owner(s, fn=persist.fail, owner="host-a:1", job_id=job_id, recording_id=rec.id, error="late")
+    with session_scope(sessions) as s:
+        as_owner(s, fn=persist.fail, owner="host-b:2", job_id=job_id, recording_id=rec.id, error="b's")
+    assert query(tmp_path, "select status, worker, error, attempt from job") == [("failed", "host-b:2", "b's", 2)]
+    engine.dispose()
