@@ -14,6 +14,7 @@ import logging
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing import AuthenticationError
 from multiprocessing.connection import Connection, Listener, answer_challenge, deliver_challenge
@@ -32,6 +33,7 @@ from app.pipeline.render import annotate
 from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo
+from app.settings import LOOPBACK
 from app.worker import persist
 from app.worker.live_client import ensure_key
 from app.worker.runtime import WorkerContext
@@ -245,6 +247,11 @@ class LiveServer:
     def __init__(self, ctx: WorkerContext) -> None:
         self.ctx = ctx
         settings = ctx.settings
+        if settings.live_host not in LOOPBACK and not settings.live_secret:
+            raise SystemExit(
+                f"groupmood worker: GROUPMOOD_LIVE_HOST={settings.live_host} lets other machines stream to this "
+                "worker: set GROUPMOOD_LIVE_SECRET to a long random string, the same on every web and worker process"
+            )
         self._key = ensure_key(settings)
         self.listener = Listener((settings.live_host, settings.live_port), family="AF_INET", backlog=32)
         port = self.listener.address[1]
@@ -253,6 +260,8 @@ class LiveServer:
             host = socket.getfqdn()
         self.address = f"{host}:{port}"
         self.streams = 0
+        #: called when ``streams`` changes (the registry hears of it at once, not at the next beat)
+        self.on_change: Callable[[], object] = lambda: None
         self._count = threading.Lock()
         self.thread = threading.Thread(target=self._accept, name="live", daemon=True)
 
@@ -279,13 +288,16 @@ class LiveServer:
             log.warning("live connection failed authentication (GROUPMOOD_LIVE_SECRET differs?)")
             conn.close()
             return
-        with self._count:
-            self.streams += 1
+        self._add(1)
         try:
             _serve_connection(self.ctx, conn)
         finally:
-            with self._count:
-                self.streams -= 1
+            self._add(-1)
+
+    def _add(self, n: int) -> None:
+        with self._count:
+            self.streams += n
+        self.on_change()
 
     def close(self) -> None:
         self.listener.close()

@@ -22,6 +22,7 @@ log = logging.getLogger("groupmood.worker")
 
 
 def start_context(settings: Settings) -> WorkerContext:
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
     engine = make_engine(settings.db_url)
     upgrade(engine)
     sessions = make_sessionmaker(engine)
@@ -40,6 +41,9 @@ def start_registration(ctx: WorkerContext, live: LiveServer) -> None:
     """Record this worker's live address in the registry and keep it fresh (web processes pick
     a worker for each new stream from it)."""
     ctx.writer.call(registry.register, name=ctx.worker_id, address=live.address)
+    live.on_change = lambda: ctx.writer.submit(
+        registry.beat, name=ctx.worker_id, address=live.address, streams=live.streams, job_id=ctx.current_job
+    )
     registry.start_beating(
         ctx.writer.call,
         name=ctx.worker_id,
