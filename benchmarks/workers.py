@@ -111,7 +111,7 @@ class Deployment:
         self._spawn(root / "web", "serve", "--no-worker", "--port", str(port))
         for i in range(workers):
             self._spawn(root / f"worker-{i + 1}", "worker")
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # a loaded 2-core machine starts 3 workers slowly
         while time.monotonic() < deadline:
             try:
                 detail = get(self.url + "/api/v1/health")["detail"].get("worker", "")
@@ -121,7 +121,8 @@ class Deployment:
                 pass
             time.sleep(0.3)
         self.stop()
-        raise SystemExit(f"the deployment did not start; logs in {root}")
+        tails = "\n".join(f"--- {log}\n{log.read_text()[-1500:]}" for log in sorted(root.glob("*/log.txt")))
+        raise SystemExit(f"the deployment did not start:\n{tails}")
 
     def _spawn(self, data: Path, *args: str) -> None:
         data.mkdir(parents=True)

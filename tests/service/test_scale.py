@@ -228,3 +228,22 @@ def test_a_taken_over_job_refuses_its_old_owner(tmp_path: Path) -> None:
         as_owner(s, fn=persist.fail, owner="host-b:2", job_id=job_id, recording_id=rec.id, error="b's")
     assert query(tmp_path, "select status, worker, error, attempt from job") == [("failed", "host-b:2", "b's", 2)]
     engine.dispose()
+
+
+def test_processes_starting_together_migrate_one_at_a_time(tmp_path: Path) -> None:
+    """A web process and workers on several machines start at once on a fresh database."""
+    import subprocess
+    import sys
+
+    from tests.service.conftest import ROOT
+
+    url = Settings(data_dir=tmp_path).db_url
+    code = "import sys; from app.db.migrate import upgrade; from app.db.session import make_engine; "
+    code += "upgrade(make_engine(sys.argv[1])); print('migrated')"
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, url], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        for _ in range(4)
+    ]
+    outputs = [p.communicate(timeout=120)[0].decode() for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, outputs
+    assert query(tmp_path, "select version_num from alembic_version") == [("0005",)]
