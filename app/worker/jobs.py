@@ -5,12 +5,16 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
-from app.db.models import utcnow
+from sqlalchemy import update
+from sqlalchemy.orm import Session
+
+from app.db.models import Job, JobStatus, utcnow
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
@@ -29,6 +33,32 @@ JOB_SETTINGS = ("beta", "detector", "fusion", "method", "model")
 
 class Interrupted(Exception):
     """The worker is stopping: the job goes back to the queue."""
+
+
+class Lost(Exception):
+    """Another worker holds the job now (this one looked dead to a reaper): stop, write nothing."""
+
+
+def as_owner(session: Session, *, fn: Callable[..., Any], owner: str, job_id: int, **kwargs: Any) -> Any:
+    """Run ``fn`` in this transaction only while ``owner`` still holds the running job.
+
+    The check is a write (the heartbeat) on the job row: PostgreSQL keeps that row locked and
+    SQLite the database until commit, so a reaper's conditional re-queue waits for this
+    transaction and then finds the job no longer running, or runs first and this finds it lost.
+    """
+    held = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.RUNNING, Job.worker == owner)
+        .values(heartbeat_at=utcnow())
+    )
+    if held.rowcount != 1:  # type: ignore[attr-defined]
+        raise Lost(job_id)
+    return fn(session, job_id=job_id, **kwargs)
+
+
+def write_as_owner(ctx: WorkerContext, fn: Callable[..., Any], job_id: int, **kwargs: Any) -> Any:
+    """``fn(session, job_id=..., **kwargs)`` on the writer, if this worker still holds the job."""
+    return ctx.writer.call(as_owner, fn=fn, owner=ctx.worker_id, job_id=job_id, **kwargs)
 
 
 def pipeline_config(settings: dict[str, Any]) -> PipelineConfig:
@@ -59,17 +89,23 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     beat.start()
     ctx.current_job = job_id
     try:
-        topic = claim["settings"].get("topic")
-        _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]), topic)
-    except Interrupted:
-        log.info("job %s: worker stopping, job re-queued", job_id)
-        ctx.writer.call(persist.requeue, job_id=job_id)
-        ctx.queue.enqueue(job_id)
-    except SourceError as exc:
-        ctx.writer.call(persist.fail, recording_id=recording_id, job_id=job_id, error=exc.reason)
-    except Exception as exc:
-        log.exception("job %s failed", job_id)
-        ctx.writer.call(persist.fail, recording_id=recording_id, job_id=job_id, error=f"internal error: {exc}")
+        try:
+            topic = claim["settings"].get("topic")
+            _analyse(ctx, job_id, recording_id, Path(claim["path"]), pipeline_config(claim["settings"]), topic)
+        except Interrupted:
+            log.info("job %s: worker stopping, job re-queued", job_id)
+            write_as_owner(ctx, persist.requeue, job_id)
+            ctx.queue.enqueue(job_id)
+        except SourceError as exc:
+            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=exc.reason)
+        except Lost:
+            raise
+        except Exception as exc:
+            log.exception("job %s failed", job_id)
+            error = f"internal error: {exc}"
+            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=error)
+    except Lost:
+        log.warning("job %s: another worker took it over (this one looked dead); stopped without writing", job_id)
     finally:
         done.set()
         ctx.current_job = None
@@ -88,11 +124,12 @@ def _analyse(
     def flush() -> None:
         nonlocal pending, last_flush
         progress = min(0.99, len(results) / expected) if expected else None
-        ctx.writer.call(
+        write_as_owner(
+            ctx,
             persist.write_frames,
+            job_id,
             recording_id=recording_id,
             rows=pending,
-            job_id=job_id,
             worker=ctx.worker_id,
             progress=progress,
             frames=len(results),
@@ -110,8 +147,8 @@ def _analyse(
     info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)
     analysis = summarise(info, config, results)
     keyframes = write_keyframes(ctx, recording_id, path, analysis, topic)
-    ctx.writer.call(
-        persist.write_analysis, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=job_id
+    write_as_owner(
+        ctx, persist.write_analysis, job_id, recording_id=recording_id, analysis=analysis, keyframes=keyframes
     )
     log.info("job %s: done, %s frames, %s scenes", job_id, len(results), len(analysis.scenes))
     if ctx.settings.delete_uploads:

@@ -1,4 +1,5 @@
-"""A real worker process (Huey consumer over SQLite) and the web app on a temporary data dir."""
+"""A real worker process (a Huey consumer) and the web app on a temporary data dir; on SQLite, or
+on PostgreSQL + Redis when GROUPMOOD_TEST_DATABASE_URL / _QUEUE_URL are set (see backends.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +13,12 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import text
 
+from app.db.session import make_engine
 from app.main import create_app
 from app.settings import Settings
+from tests.service.backends import backend  # noqa: F401  (autouse: each test's own database and queue)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -35,8 +39,6 @@ class WorkerProcess:
 
     def start(self) -> WorkerProcess:
         self.data.mkdir(parents=True, exist_ok=True)
-        sock = self.data / "live.sock"
-        sock.unlink(missing_ok=True)
         with self.log.open("wb") as out:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "app.cli", "worker"],
@@ -46,7 +48,7 @@ class WorkerProcess:
                 stderr=subprocess.STDOUT,
             )
         deadline = time.monotonic() + 60
-        while not sock.exists():
+        while b" ready: " not in self.log.read_bytes():  # registered, listening, consuming
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"worker did not start:\n{self.log.read_text()}")
             time.sleep(0.05)
@@ -67,6 +69,30 @@ class WorkerProcess:
                 self.proc.wait(5)
 
 
+def query(data_dir: Path, sql: str, **params: object) -> list[tuple]:  # type: ignore[type-arg]
+    """Rows of ``sql`` on the test's database, whichever it is."""
+    engine = make_engine(Settings(data_dir=data_dir).db_url)
+    try:
+        with engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(sql), params)]
+    finally:
+        engine.dispose()
+
+
+def frame_counts(data_dir: Path, rid: int) -> tuple[int, int]:
+    """(frames stored, distinct frame numbers) of a recording, read from the packed chunks."""
+    from app.db import repository as repo
+    from app.db.session import make_sessionmaker
+
+    engine = make_engine(Settings(data_dir=data_dir).db_url)
+    try:
+        with make_sessionmaker(engine)() as session:
+            numbers = repo.frames(session, recording_id=rid).frames["number"].tolist()
+    finally:
+        engine.dispose()
+    return len(numbers), len(set(numbers))
+
+
 @pytest.fixture
 def data_dir(tmp_path: Path) -> Path:
     return tmp_path / "data"
@@ -79,9 +105,19 @@ def worker(data_dir: Path) -> Iterator[WorkerProcess]:
     w.stop()
 
 
+class _Client(TestClient):
+    """Closes the app's database connections on exit (PostgreSQL warns about ones left open)."""
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            super().__exit__(*exc)  # type: ignore[arg-type]
+        finally:
+            self.app.state.sessions.kw["bind"].dispose()  # type: ignore[attr-defined]
+
+
 def make_client(data_dir: Path, **settings: object) -> TestClient:
     app = create_app(Settings(data_dir=data_dir, **settings))  # type: ignore[arg-type]
-    return TestClient(app)
+    return _Client(app)
 
 
 @pytest.fixture

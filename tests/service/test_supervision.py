@@ -4,30 +4,31 @@ SIGINT stop it cleanly (exit 0, no process left) and the job finishes after a re
 from __future__ import annotations
 
 import signal
-import sqlite3
 import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
+from sqlalchemy.exc import SQLAlchemyError
 
 from tests.conftest import VIDEOS
+from tests.service.conftest import frame_counts, query
 from tests.service.serve_process import ServeProcess, pid_alive
 
 VIDEO = "WolfgangLanger_Pexels.mp4"  # 472 frames
 
 
 def _frames(data: Path, rid: int) -> tuple[int, int]:
-    with sqlite3.connect(data / "groupmood.db") as db:
-        return db.execute(
-            "select count(*), count(distinct number) from frame where recording_id = ?", (rid,)
-        ).fetchone()
+    try:
+        return frame_counts(data, rid)
+    except SQLAlchemyError:  # serve has not made the database yet
+        return 0, 0
 
 
 def _wait_mid_job(serve: ServeProcess, rid: int, timeout: float = 90) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        n = _frames(serve.data, rid)[0] if (serve.data / "groupmood.db").exists() else 0
+        n = _frames(serve.data, rid)[0]
         if n >= 40:
             _, body = serve.get(f"/api/v1/recordings/{rid}")
             if body["status"] == "running":
@@ -100,8 +101,7 @@ def test_a_stop_signal_mid_job_exits_0_leaves_no_process_and_the_job_finishes_af
     assert not pid_alive(worker)
     log = serve.log.read_text()
     assert "worker stopped (status 0)" in log
-    with sqlite3.connect(serve.data / "groupmood.db") as db:
-        (status,) = db.execute("select status from job where recording_id = ?", (rid,)).fetchone()
+    ((status,),) = query(serve.data, "select status from job where recording_id = :rid", rid=rid)
     assert status == "queued"  # handed back by the worker within its grace period
 
     again = ServeProcess(serve.data).start()

@@ -3,22 +3,19 @@
 from __future__ import annotations
 
 import signal
-import sqlite3
 import time
 from pathlib import Path
 
 from fastapi.testclient import TestClient
 
-from app.db import repository as repo
-from app.db.session import make_engine, make_sessionmaker
 from tests.conftest import VIDEOS
-from tests.service.conftest import WorkerProcess, upload, wait_for
+from tests.service.conftest import WorkerProcess, frame_counts, query, upload, wait_for
 
 
 def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout: float = 60) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        n = _frame_rows(data, rid)[0]
+        n = frame_counts(data, rid)[0]
         if n >= 40 and client.get(f"/api/v1/recordings/{rid}").json()["status"] == "running":
             return int(n)
         time.sleep(0.05)
@@ -27,13 +24,7 @@ def _wait_running_with_frames(client: TestClient, rid: int, data: Path, timeout:
 
 def _frame_rows(data: Path, rid: int) -> tuple[int, int]:
     """(frames stored, distinct frame numbers), from the packed chunks."""
-    engine = make_engine(f"sqlite:///{data / 'groupmood.db'}")
-    try:
-        with make_sessionmaker(engine)() as session:
-            numbers = repo.frames(session, recording_id=rid).frames["number"].tolist()
-    finally:
-        engine.dispose()
-    return len(numbers), len(set(numbers))
+    return frame_counts(data, rid)
 
 
 def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Path) -> None:
@@ -50,8 +41,7 @@ def test_sigkill_mid_job_ends_done_exactly_once(client: TestClient, data_dir: Pa
     assert done["status"] == "done", done
     assert done["job"]["status"] == "done" and done["job"]["attempt"] == 2
     assert _frame_rows(data_dir, rid) == (472, 472)  # no duplicate frame rows
-    with sqlite3.connect(data_dir / "groupmood.db") as db:
-        jobs = db.execute("select status, count(*) from job where recording_id = ? group by status", (rid,)).fetchall()
+    jobs = query(data_dir, "select status, count(*) from job where recording_id = :rid group by status", rid=rid)
     assert jobs == [("done", 1)]
     assert "re-queued" in second.log.read_text()
 

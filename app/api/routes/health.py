@@ -28,10 +28,10 @@ def health(request: Request, session: SessionDep, settings: SettingsDep, queue: 
         queue_ok = True
     except Exception as exc:
         queue_ok, detail["queue"] = False, str(exc)
-    answer = ping(settings)
+    answer = ping(settings, session)
     worker = answer is not None
     if answer is not None:
-        detail["worker"] = f"{answer['worker']} (job {answer['job'] or 'none'})"
+        detail["worker"] = f"{answer['worker']} (job {answer['job'] or 'none'}); {answer['workers']} live"
     else:
         detail["worker"] = "no worker is listening (start `groupmood worker`, or use `groupmood serve`)"
     return Health(

@@ -28,7 +28,7 @@ from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
 from app.settings import Settings
 from app.worker.hello import HelloError, finite_number, parse_hello
-from app.worker.live_client import connect
+from app.worker.live_client import NoWorker, open_stream
 
 router = APIRouter(tags=["live"])
 log = logging.getLogger("groupmood.stream")
@@ -98,10 +98,10 @@ async def stream(ws: WebSocket) -> None:
     except WebSocketDisconnect:
         return
     try:
-        conn = await asyncio.to_thread(connect, settings)
-    except (OSError, EOFError):
-        # a worker restarting (serve supervises it) is a passing state: clients retry after a while
-        await ws.send_json({"type": "error", "message": "the analysis worker is not running", "retry_after_s": 2})
+        conn = await asyncio.to_thread(open_stream, settings, ws.app.state.sessions)
+    except NoWorker as exc:
+        # no live worker (yet): serve restarts a dead one, so clients retry after a while
+        await ws.send_json({"type": "error", "message": str(exc), "retry_after_s": 2})
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
     inbox = _Inbox(settings.ws_queue_frames)
