@@ -330,8 +330,10 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
     if settings.blur_faces:  # also key frames stored before blurring was turned on
-        faces = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
-        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces[0].faces if faces else [])
+        packed = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
+        boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
+        faces = [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes]
+        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces)
         return Response(data, media_type="image/jpeg")
     return FileResponse(row.keyframe_path, media_type="image/jpeg")
 
