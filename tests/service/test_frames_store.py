@@ -280,7 +280,7 @@ def test_migration_packs_the_old_frame_rows(tmp_path: Path) -> None:
     assert stored_documents(sessions, 1) == engine_documents(results)
     with engine.begin() as conn:
         cfg.attributes["connection"] = conn
-        command.downgrade(cfg, "0002")
+        command.downgrade(cfg, "0003")  # the revision before the chunks
     with engine.connect() as conn:
         assert conn.exec_driver_sql("select count(distinct number) from frame").scalar() == 700
     engine.dispose()
