@@ -63,7 +63,7 @@ class AnalysisSettings(BaseModel):
     detector: Literal["yunet", "haar"] | None = None
     fusion: Literal["predominant", "area", "mean"] | None = None
     method: Literal["default", "paper"] = "default"
-    model: str | None = Field(None, max_length=200, description="minixception, minixception-ft or a registered name")
+    model: str | None = Field(None, max_length=200, description="minixception, minixception-ft, faceapi or a registered name")
 
 
 class JobPublic(BaseModel):

@@ -14,7 +14,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "writes MODEL.pt and a MODEL.report/ folder (curves, confusion, metrics).",
     )
     t.add_argument("dir", type=Path)
-    t.add_argument("--backbone", choices=["minixception", "vggface"], default="minixception")
+    t.add_argument("--backbone", choices=["minixception", "vggface", "faceapi"], default="minixception")
     t.add_argument(
         "--freeze-backbone",
         action=argparse.BooleanOptionalAction,
