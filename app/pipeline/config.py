@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 
+from app.pipeline.track import TrackerSettings
+
 
 class Method(StrEnum):
     DEFAULT = "default"  # YuNet, tracking, temporal smoothing, quality filter
@@ -45,12 +47,25 @@ class PipelineConfig:
     detect_max_side: int = 512
     #: Relative margin added around a face box before it is cropped for the classifier.
     crop_margin: float = 0.2
-    #: Tracking: IoU to continue a track, frames a lost track is kept.
+    #: Tracking (the Kalman tracker of track.py): detections at or above ``track_high_score`` are
+    #: matched first and may start tracks; a track unseen for ``track_max_age_s`` seconds ends; a match
+    #: needs the centre within ``track_max_centre_dist`` face heights of the prediction (plus
+    #: ``track_centre_dist_per_s`` per second unseen) and heights within ``track_max_scale_change``x.
     tracking: bool = True
-    track_iou: float = 0.3
-    track_max_age: int = 5
-    #: Exponential smoothing of each track's probabilities (weight of the newest frame; 1 = off).
-    smoothing_alpha: float = 0.35
+    track_high_score: float = 0.75
+    track_max_age_s: float = 1.5
+    track_max_centre_dist: float = 0.9
+    track_centre_dist_per_s: float = 1.5
+    track_max_scale_change: float = 1.6
+    #: Smoothing of each track's readings: time constant in seconds (0 = off), two-sided over a
+    #: recording (live streams: the forward half), each reading weighted by reliability ** power.
+    smooth_tau_s: float = 1.0
+    smooth_two_sided: bool = True
+    reliability_power: float = 2.0
+    #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
+    reliability: bool = True
+    #: Frame rate assumed for sources without times (image folders), for tracking and smoothing.
+    default_fps: float = 15.0
     #: Faces smaller than this (pixels) or whose normalised Laplacian variance is below
     #: ``min_sharpness`` are too small or blurred to judge: they keep their track's last reading.
     min_judge_px: int = 24
@@ -68,7 +83,8 @@ class PipelineConfig:
                 model="minixception",
                 fusion=Fusion.PREDOMINANT,
                 tracking=False,
-                smoothing_alpha=1.0,
+                smooth_tau_s=0.0,
+                reliability=False,
                 min_sharpness=0.0,
                 min_judge_px=0,
                 scene_min_drop=0.0,
@@ -81,8 +97,12 @@ class PipelineConfig:
     def __post_init__(self) -> None:
         if self.beta < 1:
             raise ValueError(f"beta must be at least 1, got {self.beta}")
-        if not 0.0 < self.smoothing_alpha <= 1.0:
-            raise ValueError(f"smoothing_alpha must be in (0, 1], got {self.smoothing_alpha}")
+        if self.smooth_tau_s < 0:
+            raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
+        if self.track_max_age_s < 0:
+            raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
+        if self.default_fps <= 0:
+            raise ValueError(f"default_fps must be positive, got {self.default_fps}")
         if not 0.0 <= self.scene_min_drop < 1.0:
             raise ValueError(f"scene_min_drop must be in [0, 1), got {self.scene_min_drop}")
         if self.min_face_px < 0:
@@ -94,6 +114,23 @@ class PipelineConfig:
         object.__setattr__(self, "method", Method(self.method))
         object.__setattr__(self, "detector", DetectorName(self.detector))
         object.__setattr__(self, "fusion", Fusion(self.fusion))
+
+    @property
+    def smoothing(self) -> bool:
+        return self.tracking and self.smooth_tau_s > 0
+
+    def tracker_settings(self) -> TrackerSettings:
+        return TrackerSettings(
+            high_score=self.track_high_score,
+            max_age_s=self.track_max_age_s,
+            max_centre_dist=self.track_max_centre_dist,
+            centre_dist_per_s=self.track_centre_dist_per_s,
+            max_scale_change=self.track_max_scale_change,
+        )
+
+    def for_photos(self) -> PipelineConfig:
+        """Unrelated photos: each one on its own (no tracks, so no smoothing across photos)."""
+        return replace(self, tracking=False, smooth_tau_s=0.0)
 
     def summary(self) -> dict[str, str | int]:
         """The settings block of the JSON contract."""

@@ -25,6 +25,7 @@ def face_document(face: Face) -> dict[str, Any]:
         "label": face.label,
         "valence": str(face.valence),
         "probs": dict(zip(EMOTIONS, face.probs, strict=True)),
+        "reliability": face.reliability,
     }
 
 
@@ -35,6 +36,7 @@ def frame_document(frame: FrameResult, scene: int) -> dict[str, Any]:
         "file": frame.file,
         "emotion": None if frame.emotion is None else str(frame.emotion),
         "scene": scene,
+        "confidence": frame.confidence,
         "faces": [face_document(f) for f in frame.faces],
     }
 
@@ -43,7 +45,14 @@ def _head(analysis: Analysis) -> dict[str, Any]:
     s = analysis.source
     return {
         "schema": SCHEMA,
-        "source": {"path": s.path, "frames": s.frames, "fps": s.fps, "width": s.width, "height": s.height},
+        "source": {
+            "path": s.path,
+            "kind": s.kind,
+            "frames": s.frames,
+            "fps": s.fps,
+            "width": s.width,
+            "height": s.height,
+        },
         "settings": dict(analysis.settings),
     }
 
@@ -57,6 +66,7 @@ def _tail(analysis: Analysis) -> dict[str, Any]:
                 "end_frame": sc.end_frame,
                 "emotion": None if sc.emotion is None else str(sc.emotion),
                 "key_frame": sc.key_frame,
+                "people": sc.people,
             }
             for sc in analysis.scenes
         ],

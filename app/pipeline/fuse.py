@@ -17,8 +17,10 @@ def predominant(
     *,
     polar_weight: float,
     tiebreak: Sequence[ValenceMass] | None = None,
+    weights: Sequence[float] | None = None,
 ) -> Valence | None:
-    """The predominant valence, where positive and negative count ``polar_weight`` times a neutral.
+    """The predominant valence, where positive and negative count ``polar_weight`` times a neutral
+    (and each item ``weights[i]`` times, 1 by default).
 
     Ties are broken by the summed valence mass in ``tiebreak`` (one entry per item), then in the
     order positive, negative, neutral: a polar reading is the more informative one.
@@ -27,8 +29,8 @@ def predominant(
         return None
     weight = {Valence.POSITIVE: polar_weight, Valence.NEUTRAL: 1.0, Valence.NEGATIVE: polar_weight}
     score = dict.fromkeys(VALENCES, 0.0)
-    for v in valences:
-        score[v] += weight[v]
+    for i, v in enumerate(valences):
+        score[v] += weight[v] * (1.0 if weights is None else weights[i])
     best = max(score.values())
     tied = [v for v in (Valence.POSITIVE, Valence.NEGATIVE, Valence.NEUTRAL) if score[v] == best]
     if len(tied) == 1 or not tiebreak:
@@ -37,22 +39,48 @@ def predominant(
     return max(tied, key=lambda v: mass[VALENCES.index(v)])
 
 
+def face_weights(faces: Sequence[Face]) -> np.ndarray:
+    """Each face's weight in fusion: its reliability (a floor keeps a frame of unreliable faces
+    decidable); 1 for every face when the method computes none."""
+    if any(f.reliability is None for f in faces):
+        return np.ones(len(faces))
+    return np.asarray([max(float(f.reliability or 0.0), 1e-3) for f in faces], dtype=np.float64)
+
+
 def fuse_faces(faces: Sequence[Face], *, fusion: Fusion, polar_weight: float) -> tuple[Valence | None, ValenceMass]:
-    """The frame's valence and its fused (positive, neutral, negative) mass. No face: (None, zeros)."""
+    """The frame's valence and its fused (positive, neutral, negative) mass. No face: (None, zeros).
+
+    Faces are weighted by their reliability where they have one (see :func:`face_weights`).
+    """
     if not faces:
         return None, (0.0, 0.0, 0.0)
     masses = np.asarray([f.valence_probs for f in faces], dtype=np.float64)
+    weights = face_weights(faces)
     if fusion is Fusion.PREDOMINANT:
-        mean = masses.mean(axis=0)
-        emotion = predominant([f.valence for f in faces], polar_weight=polar_weight, tiebreak=masses.tolist())
+        mean = (masses * weights[:, None]).sum(axis=0) / weights.sum()
+        emotion = predominant(
+            [f.valence for f in faces],
+            polar_weight=polar_weight,
+            tiebreak=(masses * weights[:, None]).tolist(),
+            weights=weights.tolist(),
+        )
         return emotion, _as_mass(mean)
     if fusion is Fusion.AREA:
-        areas = np.asarray([max(f.box.area, 1e-9) for f in faces], dtype=np.float64)
+        areas = np.asarray([max(f.box.area, 1e-9) for f in faces], dtype=np.float64) * weights
         fused = (masses * areas[:, None]).sum(axis=0) / areas.sum()
     else:  # Fusion.MEAN: average the 7-label vectors first, then read their valence
-        probs = np.asarray([f.probs for f in faces], dtype=np.float64).mean(axis=0)
-        fused = np.asarray(valence_mass(probs))
+        probs = np.asarray([f.probs for f in faces], dtype=np.float64)
+        fused = np.asarray(valence_mass((probs * weights[:, None]).sum(axis=0) / weights.sum()))
     return VALENCES[int(np.argmax(fused))], _as_mass(fused)
+
+
+def frame_confidence(faces: Sequence[Face], emotion: Valence | None) -> float | None:
+    """How sure the frame's emotion is: the mean over its faces of reliability times the mass the
+    face gives that emotion (0-1). None without faces or without reliabilities."""
+    if emotion is None or not faces or any(f.reliability is None for f in faces):
+        return None
+    k = VALENCES.index(emotion)
+    return float(sum(float(f.reliability or 0.0) * f.valence_probs[k] for f in faces) / len(faces))
 
 
 def _as_mass(v: np.ndarray) -> ValenceMass:

@@ -13,13 +13,15 @@ import numpy as np
 
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
-from app.pipeline.fuse import fuse_faces, predominant
+from app.pipeline.fuse import frame_confidence, fuse_faces, predominant
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
-from app.pipeline.scenes import SceneSpan, segment_scenes
+from app.pipeline.reliability import load_reliability, reading_features
+from app.pipeline.scenes import SceneSpan, count_people, segment_scenes
+from app.pipeline.smooth import ForwardSmoother, reading_weight, two_sided
 from app.pipeline.sources import FrameSource
 from app.pipeline.store import FrameStore
-from app.pipeline.track import IoUTracker
+from app.pipeline.track import KalmanTracker
 from app.pipeline.types import EMOTIONS, Analysis, Face, FaceBox, Frame, FrameResult, Image, Scene, SourceInfo, Valence
 
 Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
@@ -43,20 +45,49 @@ class FrameStamp:
 
 
 @dataclass(slots=True)
+class DetectedFrame:
+    boxes: list[FaceBox]
+    judged: list[bool]  # whether each box goes to the classifier
+    sharpness: list[float]  # of each box's crop (quality.sharpness)
+
+
+@dataclass(slots=True)
 class DetectedBatch:
     frames: tuple[FrameStamp, ...]
-    per_frame: list[tuple[list[FaceBox], list[bool]]]  # boxes and whether each is judged
+    per_frame: list[DetectedFrame]
     crops: list[Image]  # the judged faces' crops, in order
 
 
 class FrameAnalyzer:
-    """Per-frame analysis with the state a stream needs (tracks, smoothing). One per recording."""
+    """Per-frame analysis with the state a stream needs (tracks, smoothing). One per recording.
 
-    def __init__(self, config: PipelineConfig, detector: FaceDetector, classifier: EmotionClassifier) -> None:
+    Live streams and the worker get each frame's final answer at once: readings are smoothed
+    forward (causally) per track. With ``two_sided`` (a whole recording, see :func:`analyze`) the
+    frames carry each face's raw reading and reliability instead (0 for a face not read), for
+    :func:`smooth_recording` to smooth both ways once the recording is read.
+    """
+
+    def __init__(
+        self,
+        config: PipelineConfig,
+        detector: FaceDetector,
+        classifier: EmotionClassifier,
+        *,
+        fps: float | None = None,
+        two_sided: bool = False,
+    ) -> None:
         self.config = config
         self.detector = detector
         self.classifier = classifier
-        self.tracker = IoUTracker(min_iou=config.track_iou, max_age=config.track_max_age) if config.tracking else None
+        self.fps = fps or config.default_fps
+        self.tracker = KalmanTracker(config.tracker_settings(), fps=self.fps) if config.tracking else None
+        self.reliability = load_reliability(config.model) if config.reliability else None
+        self.raw = two_sided and config.smoothing
+        self.smoother = (
+            ForwardSmoother(config.smooth_tau_s, config.reliability_power)
+            if config.smoothing and not self.raw
+            else None
+        )
         self.times = StageTimes()
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
@@ -66,20 +97,22 @@ class FrameAnalyzer:
     def detect(self, frames: Sequence[Frame]) -> DetectedBatch:
         """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces and crops."""
         t0 = time.perf_counter()
-        per_frame: list[tuple[list[FaceBox], list[bool]]] = []
+        per_frame: list[DetectedFrame] = []
         crops = []
         for frame in frames:
-            boxes, judged = [], []
+            found = DetectedFrame([], [], [])
             for box in self.detector.detect(frame.image):
                 crop = crop_face(frame.image, box, self.config.crop_margin)
                 if crop.size == 0:
                     continue
-                ok = self._judgeable(box, crop)
-                boxes.append(box)
-                judged.append(ok)
+                sharp = sharpness(crop)
+                ok = self._judgeable(box, sharp)
+                found.boxes.append(box)
+                found.judged.append(ok)
+                found.sharpness.append(sharp)
                 if ok:
                     crops.append(crop)
-            per_frame.append((boxes, judged))
+            per_frame.append(found)
         self.times.detect += time.perf_counter() - t0
         stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
         return DetectedBatch(stamps, per_frame, crops)
@@ -90,9 +123,9 @@ class FrameAnalyzer:
         t = time.perf_counter()
         results = []
         row = 0
-        for stamp, (boxes, judged) in zip(batch.frames, batch.per_frame, strict=True):
-            n = sum(judged)
-            results.append(self._fuse_frame(stamp, boxes, judged, probs[row : row + n]))
+        for stamp, found in zip(batch.frames, batch.per_frame, strict=True):
+            n = sum(found.judged)
+            results.append(self._fuse_frame(stamp, found, probs[row : row + n]))
             row += n
         self.times.fuse += time.perf_counter() - t
         return results
@@ -102,21 +135,21 @@ class FrameAnalyzer:
         ``classifier.batch_size``, carried across frames (one shape, so memory stays flat and no
         work is spent on padding); each frame is fused, in order, once all its crops are read."""
         size = max(1, self.classifier.batch_size)
-        waiting: deque[tuple[FrameStamp, list[FaceBox], list[bool]]] = deque()
+        waiting: deque[tuple[FrameStamp, DetectedFrame]] = deque()
         crops: list[Image] = []  # not yet classified, in order
         read: deque[np.ndarray] = deque()  # probability rows of classified crops not yet fused
 
         def ready() -> Iterator[FrameResult]:
-            while waiting and (n := sum(waiting[0][2])) <= len(read):
-                stamp, boxes, judged = waiting.popleft()
+            while waiting and (n := sum(waiting[0][1].judged)) <= len(read):
+                stamp, found = waiting.popleft()
                 t = time.perf_counter()
                 probs = np.stack([read.popleft() for _ in range(n)]) if n else np.empty((0, len(EMOTIONS)))
-                result = self._fuse_frame(stamp, boxes, judged, probs)
+                result = self._fuse_frame(stamp, found, probs)
                 self.times.fuse += time.perf_counter() - t
                 yield result
 
         for batch in batches:
-            waiting.extend((stamp, *faces) for stamp, faces in zip(batch.frames, batch.per_frame, strict=True))
+            waiting.extend(zip(batch.frames, batch.per_frame, strict=True))
             crops.extend(batch.crops)
             while len(crops) >= size:
                 read.extend(self._classify(crops[:size]))
@@ -133,40 +166,107 @@ class FrameAnalyzer:
         self.times.classify += time.perf_counter() - t
         return probs
 
-    def _judgeable(self, box: FaceBox, crop: Image) -> bool:
+    def _judgeable(self, box: FaceBox, sharp: float) -> bool:
         """Big and sharp enough for its expression to be read (always, with the paper's method)."""
         cfg = self.config
         if min(box.w, box.h) < cfg.min_judge_px:
             return False
-        return not (cfg.min_sharpness > 0 and sharpness(crop) < cfg.min_sharpness)
+        return not (cfg.min_sharpness > 0 and sharp < cfg.min_sharpness)
 
-    def _fuse_frame(
-        self, frame: FrameStamp, boxes: list[FaceBox], judged: list[bool], probs: np.ndarray
-    ) -> FrameResult:
-        """Track, smooth and fuse. A face too small or blurred to judge keeps its track's last
-        reading; one with no history is left out of the frame's faces (but not of its face size)."""
-        cfg = self.config
-        ids: list[int | None] = (
-            list(self.tracker.update(frame.number, boxes)) if self.tracker is not None else [None] * len(boxes)
+    def _reliabilities(self, found: DetectedFrame, probs: np.ndarray) -> list[float | None]:
+        """Reliability of each judged face's reading (None: the method computes none)."""
+        if self.reliability is None or not len(probs):
+            return [None] * len(probs)
+        judged = [i for i, ok in enumerate(found.judged) if ok]
+        features = reading_features(
+            np.asarray([found.boxes[i].h for i in judged]),
+            np.asarray([found.sharpness[i] for i in judged]),
+            np.asarray([found.boxes[i].score for i in judged]),
+            probs,
         )
-        faces = []
+        return [float(r) for r in self.reliability.predict(features)]
+
+    def _fuse_frame(self, frame: FrameStamp, found: DetectedFrame, probs: np.ndarray) -> FrameResult:
+        """Track, smooth and fuse. A face too small or blurred to judge takes its track's smoothed
+        reading; one with no reading near it is left out of the frame's faces (not of its face size)."""
+        cfg = self.config
+        boxes = found.boxes
+        now = frame.time_s if frame.time_s is not None else (frame.number - 1) / self.fps
+        ids: list[int | None] = (
+            self.tracker.update(frame.number, boxes, now) if self.tracker is not None else [None] * len(boxes)
+        )
         readings = iter(probs)
-        for box, ok, track in zip(boxes, judged, ids, strict=True):
+        reliabilities = iter(self._reliabilities(found, probs))
+        faces = []
+        for box, ok, track in zip(boxes, found.judged, ids, strict=True):
             p: np.ndarray | None = next(readings) if ok else None
-            if self.tracker is not None and track is not None:
-                if p is not None and cfg.smoothing_alpha < 1.0:
-                    p = self.tracker.smooth(track, p, cfg.smoothing_alpha)
-                elif p is not None:
-                    self.tracker.remember(track, p)
-                else:
-                    p = self.tracker.last(track)
+            r: float | None = next(reliabilities) if ok else None
+            if self.raw:  # kept for smooth_recording: unread faces of a track as weight 0
+                if p is None and track is None:
+                    continue
+                p, r = (np.zeros(len(EMOTIONS)), 0.0) if p is None else (p, 1.0 if r is None else r)
+            elif self.smoother is not None and track is not None:
+                weight = 0.0 if p is None else reading_weight(1.0 if r is None else r, cfg.reliability_power)
+                vector = None if p is None else np.append(p, 1.0 if r is None else r)
+                smoothed = self.smoother.update(track, now, vector, weight)
+                if smoothed is None:
+                    continue
+                p = smoothed[: len(EMOTIONS)]
+                r = None if self.reliability is None else float(smoothed[-1])
             if p is None:
                 continue
-            faces.append(Face(box, tuple(round(float(v), 5) for v in p), track))
-        emotion, mass = fuse_faces(faces, fusion=cfg.fusion, polar_weight=cfg.polar_weight)
-        # faces too small to judge still tell how near the group is: Algorithm 1 sees every detection
-        area = max((b.area for b in boxes), default=0.0)
-        return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area)
+            faces.append(make_face(box, p, track, r))
+        return fused_result(frame, faces, max((b.area for b in boxes), default=0.0), cfg, read_only=self.raw)
+
+
+def make_face(box: FaceBox, probs: np.ndarray, track: int | None, reliability: float | None) -> Face:
+    return Face(
+        box, tuple(round(float(v), 5) for v in probs), track, None if reliability is None else round(reliability, 4)
+    )
+
+
+def fused_result(
+    frame: FrameStamp | FrameResult, faces: list[Face], area: float, config: PipelineConfig, *, read_only: bool = False
+) -> FrameResult:
+    """The frame's emotion and confidence from its faces. ``area``: the biggest detected face,
+    judged or not (faces too small to judge still tell how near the group is: Algorithm 1 sees
+    every detection). ``read_only``: fuse only the faces actually read (raw frames)."""
+    voters = [f for f in faces if f.reliability != 0.0] if read_only else faces
+    emotion, mass = fuse_faces(voters, fusion=config.fusion, polar_weight=config.polar_weight)
+    confidence = frame_confidence(voters, emotion)
+    return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area, confidence)
+
+
+def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> FrameStore:
+    """The two-sided pass over a recording analysed with ``FrameAnalyzer(two_sided=True)``: each
+    track's readings smoothed both ways (app/pipeline/smooth.py), faces with no reading near them
+    dropped, each frame fused again. One pass per track over packed columns: memory stays flat."""
+    cols = frames.face_columns()
+    times = np.where(np.isnan(cols.time), (cols.number - 1) / fps, cols.time)
+    reliability = np.nan_to_num(cols.reliability, nan=1.0)
+    weights = np.maximum(reliability, 0.0) ** config.reliability_power
+    probs, smoothed_r = cols.probs.copy(), reliability.copy()
+    keep = weights > 0
+    order = np.argsort(cols.track, kind="stable")
+    starts = np.flatnonzero(np.diff(cols.track[order], prepend=-2))
+    for idx in np.split(order, starts[1:]):
+        if not len(idx) or cols.track[idx[0]] < 0:
+            continue
+        values, mass = two_sided(
+            times[idx], np.column_stack([cols.probs[idx], reliability[idx]]), weights[idx], config.smooth_tau_s
+        )
+        probs[idx], smoothed_r[idx], keep[idx] = values[:, :-1], values[:, -1], mass > 0
+    has_reliability = config.reliability
+    out = FrameStore()
+    k = 0
+    for frame in frames:
+        faces = []
+        for face in frame.faces:
+            if keep[k]:
+                faces.append(make_face(face.box, probs[k], face.track, smoothed_r[k] if has_reliability else None))
+            k += 1
+        out.append(fused_result(frame, faces, frame.biggest_face_area, config))
+    return out
 
 
 def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
@@ -259,7 +359,8 @@ def build_scenes(frames: Sequence[FrameResult], spans: Sequence[SceneSpan], pola
     for span in spans:
         emotion = scene_emotion(span_frames(frames, span.start_frame, span.end_frame), polar_weight)
         key = key_frame(span_frames(frames, span.start_frame, span.end_frame))
-        scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key))
+        people = count_people(span_frames(frames, span.start_frame, span.end_frame))
+        scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key, people))
     return scenes
 
 
@@ -281,8 +382,13 @@ def analyze(
     *,
     progress: Progress | None = None,
 ) -> Analysis:
-    """Run the whole engine over a source."""
-    analyzer = FrameAnalyzer(config, detector, classifier)
+    """Run the whole engine over a source. Unrelated photos are read one by one (no tracks);
+    a recording's tracks are smoothed both ways once it is read."""
+    if source.info.kind in ("photos", "image"):
+        config = config.for_photos()
+    fps = source.info.fps or config.default_fps
+    two_way = config.smoothing and config.smooth_two_sided
+    analyzer = FrameAnalyzer(config, detector, classifier, fps=fps, two_sided=two_way)
     started = time.perf_counter()
     results = FrameStore()
     expected = source.info.frames or None
@@ -290,10 +396,13 @@ def analyze(
         results.append(result)
         if progress is not None:
             progress(len(results), expected)
+    smooth_s = time.perf_counter()
+    if two_way:
+        results = smooth_recording(results, config, fps)
+    smooth_s = time.perf_counter() - smooth_s
     wall = time.perf_counter() - started
-    info = SourceInfo(
-        source.info.path, len(results), source.info.fps, source.info.width, source.info.height, source.decode_errors
-    )
+    s = source.info
+    info = SourceInfo(s.path, len(results), s.fps, s.width, s.height, source.decode_errors, s.kind)
     t = analyzer.times
     timings = {
         "wall_s": wall,
@@ -301,5 +410,6 @@ def analyze(
         "detect_s": t.detect,
         "classify_s": t.classify,
         "fuse_s": t.fuse,
+        "smooth_s": smooth_s,
     }
     return summarise(info, config, results, timings)

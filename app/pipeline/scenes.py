@@ -26,6 +26,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
+from app.pipeline.types import FrameResult
+
 
 @dataclass(frozen=True, slots=True)
 class Block:
@@ -147,3 +149,24 @@ class OnlineSegmenter:
                 self._scene_number += 1
             self._previous = block
         return closed
+
+
+#: A face track must appear in this many frames of a scene to count as a person there.
+PEOPLE_MIN_FRAMES = 3
+
+
+def count_people(frames: Iterable[FrameResult], min_frames: int = PEOPLE_MIN_FRAMES) -> int:
+    """People in a scene: its distinct face tracks seen in at least ``min_frames`` frames (a
+    one-off false detection is nobody). Without tracks (the paper's method), the most faces seen
+    in one frame. The scene cards, the JSON and the database all count with this."""
+    seen: dict[int, int] = {}
+    most_faces = 0
+    for f in frames:
+        most_faces = max(most_faces, len(f.faces))
+        for face in f.faces:
+            if face.track is not None:
+                seen[face.track] = seen.get(face.track, 0) + 1
+    if not seen:
+        return most_faces
+    lasting = sum(1 for n in seen.values() if n >= min_frames)
+    return lasting or min(most_faces, len(seen))

@@ -8,7 +8,11 @@ from __future__ import annotations
 
 from array import array
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import overload
+
+import numpy as np
+import numpy.typing as npt
 
 from app.pipeline.types import VALENCES, Face, FaceBox, FrameResult
 
@@ -24,11 +28,13 @@ class FrameStore(Sequence[FrameResult]):
         self._emotion = array("b")
         self._mass = array("d")  # 3 per frame
         self._area = array("d")
+        self._confidence = array("f")  # NaN: none
         self._first_face = array("i")
         self._files: dict[int, str] = {}
         self._boxes = array("f")  # x, y, w, h, score per face
         self._tracks = array("i")
         self._probs = array("f")  # 7 per face
+        self._reliability = array("f")  # NaN: none
 
     def append(self, r: FrameResult) -> None:
         i = len(self._number)
@@ -37,6 +43,7 @@ class FrameStore(Sequence[FrameResult]):
         self._emotion.append(_NO_EMOTION if r.emotion is None else VALENCES.index(r.emotion))
         self._mass.extend(r.valence_probs)
         self._area.append(r.biggest_face_area)
+        self._confidence.append(_NAN if r.confidence is None else r.confidence)
         self._first_face.append(len(self._tracks))
         if r.file is not None:
             self._files[i] = r.file
@@ -45,6 +52,7 @@ class FrameStore(Sequence[FrameResult]):
             self._boxes.extend((b.x, b.y, b.w, b.h, b.score))
             self._tracks.append(_NO_TRACK if f.track is None else f.track)
             self._probs.extend(f.probs)
+            self._reliability.append(_NAN if f.reliability is None else f.reliability)
 
     def __len__(self) -> int:
         return len(self._number)
@@ -75,16 +83,19 @@ class FrameStore(Sequence[FrameResult]):
             x, y, w, h, score = (round(v, 4) for v in self._boxes[5 * k : 5 * k + 5])
             track = self._tracks[k]
             probs = tuple(round(p, 5) for p in self._probs[7 * k : 7 * k + 7])
+            r = self._reliability[k]
             faces.append(
                 Face(
                     FaceBox(round(x, 1), round(y, 1), round(w, 1), round(h, 1), score),
                     probs,
                     None if track == _NO_TRACK else track,
+                    None if r != r else round(r, 4),
                 )
             )
         t = self._time[i]
         e = self._emotion[i]
         m = self._mass[3 * i : 3 * i + 3]
+        c = self._confidence[i]
         return FrameResult(
             self._number[i],
             None if t != t else t,
@@ -93,4 +104,33 @@ class FrameStore(Sequence[FrameResult]):
             None if e == _NO_EMOTION else VALENCES[e],
             (m[0], m[1], m[2]),
             self._area[i],
+            None if c != c else round(c, 4),
         )
+
+    def face_columns(self) -> FaceColumns:
+        """Every face as parallel arrays (for a second pass over a recording, e.g. smoothing)."""
+        n_faces = len(self._tracks)
+        counts = np.diff(np.append(np.frombuffer(self._first_face, dtype=np.int32), n_faces))
+        return FaceColumns(
+            frame=np.repeat(np.arange(len(self), dtype=np.int64), counts),
+            track=np.frombuffer(self._tracks, dtype=np.int32).astype(np.int64),
+            time=np.repeat(np.frombuffer(self._time, dtype=np.float64), counts),
+            number=np.repeat(np.frombuffer(self._number, dtype=np.int32).astype(np.float64), counts),
+            probs=np.frombuffer(self._probs, dtype=np.float32).astype(np.float64).reshape(n_faces, 7),
+            reliability=np.frombuffer(self._reliability, dtype=np.float32).astype(np.float64),
+            height=np.frombuffer(self._boxes, dtype=np.float32).astype(np.float64).reshape(n_faces, 5)[:, 3],
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class FaceColumns:
+    """Per face: its frame index (0-based), track (-1: none), frame time (NaN: none), frame number,
+    probabilities (n, 7), reliability (NaN: none) and height."""
+
+    frame: npt.NDArray[np.int64]
+    track: npt.NDArray[np.int64]
+    time: npt.NDArray[np.float64]
+    number: npt.NDArray[np.float64]
+    probs: npt.NDArray[np.float64]
+    reliability: npt.NDArray[np.float64]
+    height: npt.NDArray[np.float64]

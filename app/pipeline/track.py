@@ -1,4 +1,4 @@
-"""A small IoU tracker that gives faces stable ids, and per-track smoothing of probabilities."""
+"""Face tracks: a Kalman, ByteTrack-style tracker (the default method's) and a small IoU tracker."""
 
 from __future__ import annotations
 
@@ -79,3 +79,139 @@ class IoUTracker:
         track = self._track(track_id)
         track.probs = probs if track.probs is None else alpha * probs + (1.0 - alpha) * track.probs
         return track.probs
+
+
+@dataclass(frozen=True, slots=True)
+class TrackerSettings:
+    """How the Kalman tracker associates faces; sizes are relative to the face height."""
+
+    #: detections at or above this score are matched first and may start tracks (ByteTrack's high set)
+    high_score: float = 0.75
+    #: a track not matched for longer than this (seconds) ends
+    max_age_s: float = 1.5
+    #: centre distance a match may have, in face heights, plus this much more per second unseen
+    max_centre_dist: float = 0.9
+    centre_dist_per_s: float = 1.5
+    #: the two heights may differ by at most this factor
+    max_scale_change: float = 1.6
+
+
+class _KalmanTrack:
+    """Constant velocity and constant growth of (centre x, centre y, height); width from the aspect."""
+
+    __slots__ = ("aspect", "cov", "id", "last_time", "mean", "time")
+
+    def __init__(self, track_id: int, box: FaceBox, time_s: float) -> None:
+        self.id = track_id
+        h = max(box.h, 1.0)
+        self.mean = np.array([box.x + box.w / 2, box.y + box.h / 2, h, 0.0, 0.0, 0.0])
+        self.cov = np.diag(np.square([0.1 * h, 0.1 * h, 0.1 * h, 2.0 * h, 2.0 * h, 0.5 * h]))
+        self.aspect = box.w / h
+        self.time = self.last_time = time_s
+
+    def predict(self, time_s: float) -> None:
+        dt = max(0.0, time_s - self.time)
+        if dt == 0.0:
+            return
+        f = np.eye(6)
+        f[0, 3] = f[1, 4] = f[2, 5] = dt
+        h = self.mean[2]
+        # white-acceleration noise, proportional to the face size (a near face moves more pixels)
+        q = np.diag(np.square([0.05 * h, 0.05 * h, 0.05 * h, 1.0 * h, 1.0 * h, 0.3 * h]) * dt)
+        self.mean = f @ self.mean
+        self.mean[2] = max(self.mean[2], 1.0)
+        self.cov = f @ self.cov @ f.T + q
+        self.time = time_s
+
+    def update(self, box: FaceBox) -> None:
+        z = np.array([box.x + box.w / 2, box.y + box.h / 2, max(box.h, 1.0)])
+        r = np.diag(np.square([0.08 * z[2], 0.08 * z[2], 0.08 * z[2]]))
+        s = self.cov[:3, :3] + r
+        gain = self.cov[:, :3] @ np.linalg.inv(s)
+        self.mean = self.mean + gain @ (z - self.mean[:3])
+        self.cov = self.cov - gain @ self.cov[:3, :]
+        self.aspect = 0.7 * self.aspect + 0.3 * box.w / max(box.h, 1.0)
+        self.last_time = self.time
+
+    def box(self) -> FaceBox:
+        cx, cy, h = self.mean[:3]
+        w = h * self.aspect
+        return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), 1.0)
+
+
+class KalmanTracker:
+    """A ByteTrack-style face tracker: a Kalman filter per track, two-stage association by score.
+
+    Each track predicts where its face is now (constant velocity of centre and height, so faces
+    growing as the robot approaches and sliding as it sweeps are followed); detections at or above
+    ``high_score`` are matched first, the weaker ones then only to tracks still unmatched (and start
+    none). A match needs the centre within ``max_centre_dist`` face heights of the prediction (more
+    the longer the track was unseen) and a plausible size change; pairs are taken best first by
+    IoU and normalised centre distance. A track unseen for ``max_age_s`` seconds ends, so a person
+    hidden for a moment keeps their id.
+    """
+
+    def __init__(self, settings: TrackerSettings | None = None, *, fps: float = 15.0) -> None:
+        self.settings = settings or TrackerSettings()
+        self.fps = fps
+        self._tracks: list[_KalmanTrack] = []
+        self._next_id = 1
+
+    def update(self, frame_number: int, boxes: Sequence[FaceBox], time_s: float | None = None) -> list[int | None]:
+        """Track id of each box, in the order given (None: a weak detection that matched no track)."""
+        now = (frame_number - 1) / self.fps if time_s is None else time_s
+        cfg = self.settings
+        self._tracks = [t for t in self._tracks if now - t.last_time <= cfg.max_age_s]
+        for t in self._tracks:
+            t.predict(now)
+        ids: list[int | None] = [None] * len(boxes)
+        free = set(range(len(self._tracks)))
+        strong = [i for i, b in enumerate(boxes) if b.score >= cfg.high_score]
+        weak = [i for i, b in enumerate(boxes) if b.score < cfg.high_score]
+        for stage in (strong, weak):
+            for ti, bi in self._associate(stage, boxes, free, now):
+                track = self._tracks[ti]
+                track.update(boxes[bi])
+                ids[bi] = track.id
+                free.discard(ti)
+        for bi in strong:
+            if ids[bi] is None:
+                track = _KalmanTrack(self._next_id, boxes[bi], now)
+                self._next_id += 1
+                self._tracks.append(track)
+                ids[bi] = track.id
+        return ids
+
+    def _associate(
+        self, candidates: list[int], boxes: Sequence[FaceBox], free: set[int], now: float
+    ) -> list[tuple[int, int]]:
+        cfg = self.settings
+        pairs = []
+        for ti in free:
+            track = self._tracks[ti]
+            predicted = track.box()
+            unseen = now - track.last_time
+            for bi in candidates:
+                b = boxes[bi]
+                scale = max(b.h, predicted.h) / max(min(b.h, predicted.h), 1e-6)
+                if scale > cfg.max_scale_change:
+                    continue
+                dist = _centre_distance(predicted, b) / max(predicted.h, b.h, 1e-6)
+                if dist > cfg.max_centre_dist + cfg.centre_dist_per_s * unseen:
+                    continue
+                pairs.append((dist - iou(predicted, b), ti, bi))
+        pairs.sort()
+        matched: list[tuple[int, int]] = []
+        used_t: set[int] = set()
+        used_b: set[int] = set()
+        for _, ti, bi in pairs:
+            if ti in used_t or bi in used_b:
+                continue
+            used_t.add(ti)
+            used_b.add(bi)
+            matched.append((ti, bi))
+        return matched
+
+
+def _centre_distance(a: FaceBox, b: FaceBox) -> float:
+    return float(np.hypot(a.x + a.w / 2 - b.x - b.w / 2, a.y + a.h / 2 - b.y - b.h / 2))

@@ -123,6 +123,8 @@ class Scene:
     end_frame: int
     emotion: Valence | None
     key_frame: int
+    #: People seen in the scene: its distinct face tracks that last (see scenes.count_people).
+    people: int = 0
 
     @property
     def frame_count(self) -> int:
@@ -137,6 +139,8 @@ class SourceInfo:
     width: int
     height: int
     decode_errors: int = 0
+    #: "video", "frames" (a folder of a video's frames), "photos" (unrelated photos) or "image"
+    kind: str = "video"
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from app.db import repository as repo
 from app.db.models import AnalysisRow, Job, JobStatus, Recording, RecordingStatus, utcnow
 from app.pipeline.export import face_document
+from app.pipeline.scenes import count_people
 from app.pipeline.types import VALENCES, Analysis, FrameResult, Scene
 
 
@@ -27,14 +28,10 @@ def frame_row(result: FrameResult, scene: int = 0) -> dict[str, Any]:
 
 def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | None) -> dict[str, Any]:
     mix = dict.fromkeys([*(str(v) for v in VALENCES), "none"], 0)
-    tracks: set[int] = set()
-    most_faces = 0
     for i in range(scene.start_frame - 1, scene.end_frame):
         f = frames[i]
         mix["none" if f.emotion is None else str(f.emotion)] += 1
-        tracks |= {face.track for face in f.faces if face.track is not None}
-        most_faces = max(most_faces, len(f.faces))
-    people = len(tracks) if tracks else most_faces
+    people = count_people(frames[i] for i in range(scene.start_frame - 1, scene.end_frame))
     first, last = frames[scene.start_frame - 1], frames[scene.end_frame - 1]
     return {
         "number": scene.number,

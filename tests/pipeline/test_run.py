@@ -78,7 +78,7 @@ def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
     frames[5] = painted([(b, SAD)], 6)
     smooth = analyze(
         ListSource(frames),
-        PipelineConfig(smoothing_alpha=0.35, **UNGATED),
+        PipelineConfig(smooth_tau_s=1.0, **UNGATED),
         ScriptedDetector(boxes),
         BrightnessClassifier(),
     )
@@ -102,15 +102,21 @@ def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None
     assert analysis.emotion is Valence.POSITIVE
 
 
-def test_faces_too_small_to_judge_keep_their_track_reading_and_still_cut_scenes() -> None:
+def test_faces_too_small_to_judge_borrow_their_track_reading_and_still_cut_scenes() -> None:
     frames, boxes = walk([(HAPPY,), (SAD,)], 30)  # sides grow 20 -> 107 px in each group
     config = PipelineConfig(beta=10, crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]  # small faces still count
-    assert analysis.frames[0].faces == () and analysis.frames[0].biggest_face_area == 400  # 20 px: not judged
+    assert analysis.frames[0].biggest_face_area == 400  # 20 px: not judged, but it borrows the later close-up
+    assert analysis.frames[0].emotion is Valence.POSITIVE
     assert analysis.frames[5].faces and analysis.frames[5].emotion is Valence.POSITIVE  # 35 px: judged
-    # the next group starts small again: frames before it reaches 30 px carry no reading of their own
-    assert analysis.frames[30].faces == ()
+    # the next group starts small again: its own track's later reading, not the last group's
+    assert analysis.frames[30].emotion is Valence.NEGATIVE
+    # live (forward only): a small face before its track's first reading has none
+    live = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier())
+    forward = [live.process([f])[0] for f in frames]
+    assert forward[0].faces == () and forward[30].faces == ()
+    assert forward[5].emotion is Valence.POSITIVE
 
 
 def test_a_blurred_face_keeps_its_track_reading() -> None:
@@ -126,7 +132,7 @@ def test_a_blurred_face_keeps_its_track_reading() -> None:
     sad_blur = textured[4].image.copy()
     sad_blur[y : y + side, x : x + side] = SAD  # flat, so no sharpness at all: too blurred to judge
     textured[4] = Frame(5, sad_blur, textured[4].time_s)
-    config = PipelineConfig(crop_margin=0.0, min_sharpness=50.0, min_judge_px=0, smoothing_alpha=1.0)
+    config = PipelineConfig(crop_margin=0.0, min_sharpness=50.0, min_judge_px=0)
     analysis = analyze(ListSource(textured), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert analysis.frames[4].emotion is Valence.POSITIVE  # not the sad flash: the track's last reading
     assert analysis.frames[4].faces[0].track == analysis.frames[3].faces[0].track
