@@ -51,11 +51,11 @@ def load_demo(settings: Settings) -> None:
         if repo.list_recordings(session, limit=1)[1]:
             return
         settings.uploads_dir.mkdir(parents=True, exist_ok=True)
-        target = settings.uploads_dir / "demo-single_face.mp4"
+        target = settings.uploads_dir / f"demo-{DEMO_VIDEO.name}"
         shutil.copyfile(DEMO_VIDEO, target)
         rec = repo.create_recording(
             session,
-            title="Demo: one visitor",
+            title="Demo: a robot meets three groups",
             kind="upload",
             status=RecordingStatus.QUEUED,
             site="Demo site",

@@ -1,175 +1,320 @@
-"""Accuracy of the engine: per face on faces-dev, per frame and per scene on robot-walk videos.
+"""Accuracy of the engine on robot walkthroughs and on still photos of people held out of training.
 
-    python -m benchmarks.accuracy                # both parts, default vs paper
-    python -m benchmarks.accuracy --videos 2     # fewer synthetic videos (faster)
+    python -m benchmarks.accuracy                       # 8 walkthroughs (24 scenes), default vs paper
+    python -m benchmarks.accuracy --videos 2 --model minixception
+    python -m benchmarks.accuracy --ablation            # also each default re-derived on its own
 
-Part 1 classifies every faces-dev photo (the biggest detected face, or the whole photo when the
-detector finds none) and writes a confusion-matrix PNG. Part 2 makes "robot walks up to a group"
-videos from the same photos (benchmarks/synth.py) and scores per-frame valence like the paper's
-Tables 5/6, and the scene cuts against the true group changes. Figures go to benchmarks/out/.
+Walkthroughs (benchmarks/synth.py): the robot walks up to 3 groups of 2-4 held-out people per
+video (640x480, 15 fps, faces 22 -> 140 px), sweeping its camera across each group; one person
+per group is hidden for 0.3-0.8 s and one changes expression mid-scene; MPEG-4, noise, blur,
+light changes. Ground truth per face (box, label, person) and per frame is written beside each
+video (walk_N.json). Scored: per-frame valence (a frame with a face in sight but no emotion is
+wrong), per-face valence by true face height in 20-px bins (a missed face is wrong), scene and
+video emotion, tracks per true person, how long an expression change takes to show, frames with
+a face but no emotion.
+
+Photos: ~1,000 held-out photos (faces-dev, plus faces-extra when present) analysed as a folder
+(`analyze DIR`, which takes them as photos) and one by one; both 7-class and valence.
+
+Everything goes to --out (default benchmarks/out/): accuracy.json, the videos and their truth.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
+import shutil
+from collections import Counter, defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from app.pipeline.classify import make_classifier
-from app.pipeline.config import Fusion, PipelineConfig
+from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
-from app.pipeline.evaluate import evaluate
+from app.pipeline.fuse import predominant
+from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.run import analyze
-from app.pipeline.sources import open_source
-from app.pipeline.types import EMOTIONS, VALENCES, Analysis
+from app.pipeline.sources import ImageSource, open_source
+from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Valence
 from app.training.data import Sample, split
-from app.training.faces import FaceCropper
-from app.training.metrics import confusion_png, score
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
-from benchmarks.synth import Person, TruthFrame, load_people, make_groups, walk_frames, write_video
+from benchmarks.synth import FaceTruth, Person, Walkthrough, load_people, make_walkthrough
 
 OUT = Path(__file__).resolve().parent / "out"
 DEFAULT_FACES = Path(__file__).resolve().parents[2] / "shared" / "data" / "faces-dev"
+HEIGHT_BINS = (20, 40, 60, 80, 100, 120, 140)
 
 
-def held_out(people: list[Person]) -> list[Person]:
-    """The people the default model's fine-tuning never saw (the split of benchmarks/finetune.py)."""
+def held_out(people: list[Person], *, keep: bool = True) -> list[Person]:
+    """The people the fine-tuning never saw (the split of benchmarks/finetune.py); ``keep=False``:
+    the others (the training side, e.g. to fit reliability)."""
     samples = [Sample(Path(p.file), p.label) for p in people]
     _, test = split(samples, HELD_OUT, SPLIT_SEED)
-    keep = {s.path.name for s in test}
-    return [p for p in people if p.file in keep]
+    names = {s.path.name for s in test}
+    return [p for p in people if (p.file in names) is keep]
 
 
-def faces_dev(faces: Path, method: str, out: Path = OUT) -> dict[str, float]:
-    """Per face, as `groupmood evaluate-faces` does it, with the method's detector and model."""
-    config = PipelineConfig.for_method(method)
-    people = held_out(load_people(faces))
-    paths = [faces / "images" / p.file for p in people]
-    cropper = FaceCropper(config)
-    crops, _ = cropper.crops(paths)
-    found = cropper.found
-    classifier = make_classifier(config.model)
-    size = classifier.batch_size
-    probs = np.concatenate([classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)])
-    scores = score([p.label for p in people], [EMOTIONS[i] for i in probs.argmax(1)], EMOTIONS)
-    acc7, accv = scores.accuracy, scores.valence_accuracy
-    confusion_png(
-        scores,
-        f"faces-dev held out, {method} ({config.detector} + {config.model}): {acc7:.1%} 7-class, {accv:.1%} valence",
-        out / f"confusion_faces_dev_{method}.png",
-    )
-    return {"faces": len(people), "face_found": found, "acc7": acc7, "acc_valence": accv}
-
-
-def scene_boundary_f1(analysis: Analysis, truth: list[TruthFrame], tolerance: int) -> tuple[float, float, float]:
-    """Precision, recall, F1 of predicted scene starts against true group changes (within tolerance)."""
-    true_cuts = [t.number for a, t in zip(truth, truth[1:], strict=False) if a.group != t.group]
-    pred_cuts = [s.start_frame for s in analysis.scenes[1:]]
-    matched, used = 0, set()
-    for p in pred_cuts:
-        best = min((abs(p - c), c) for c in true_cuts if c not in used) if len(used) < len(true_cuts) else None
-        if best is not None and best[0] <= tolerance:
-            used.add(best[1])
-            matched += 1
-    precision = matched / len(pred_cuts) if pred_cuts else 1.0
-    recall = matched / len(true_cuts) if true_cuts else 1.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    return precision, recall, f1
-
-
-def walks(
-    faces: Path,
-    n_videos: int,
-    configs: dict[str, PipelineConfig],
-    out: Path = OUT,
-    frames_per_group: int = 75,
-) -> dict[str, dict[str, float]]:
-    people = held_out(load_people(faces))
-    results: dict[str, dict[str, float]] = {}
-    videos = []
-    for v in range(n_videos):
-        path = out / f"walk_heldout_{v + 1}.mp4"
-        groups = make_groups(people, 6, np.random.default_rng(100 + v))
-        truth = write_video(walk_frames(groups, frames_per_group=frames_per_group, seed=200 + v), path, 15.0)
-        videos.append((path, truth))
-    for name, config in configs.items():
-        detector, classifier = make_detector(config), make_classifier(config.model)
-        correct = labelled = scenes = groups = 0
-        scene_right = scene_total = 0
-        f1s = []
-        confusion = np.zeros((3, 4), dtype=int)
-        for path, truth in videos:
-            analysis = analyze(open_source(path), config, detector, classifier)
-            ev = evaluate(analysis, {t.number: t.valence for t in truth}, polar_weight=config.polar_weight)
-            correct += ev.frames_correct
-            labelled += ev.frames_labelled
-            scenes += len(analysis.scenes)
-            groups += truth[-1].group
-            f1s.append(scene_boundary_f1(analysis, truth, tolerance=config.beta)[2])
-            # scene emotion judged per true group: the predicted scene holding most of the group's frames
-            for g in range(1, truth[-1].group + 1):
-                members = [t.number for t in truth if t.group == g]
-                scene_of = analysis.scene_of()
-                majority = max({scene_of[n - 1] for n in members}, key=[scene_of[n - 1] for n in members].count)
-                scene_total += 1
-                scene_right += analysis.scenes[majority - 1].emotion is truth[members[0] - 1].valence
-            for t, row in ev.confusion.items():
-                confusion[[str(v) for v in VALENCES].index(t)] += [
-                    row[c] for c in ("positive", "neutral", "negative", "none")
-                ]
-        results[name] = {
-            "frames": labelled,
-            "frame_acc": correct / labelled,
-            "scenes_found": scenes,
-            "true_groups": groups,
-            "boundary_f1": float(np.mean(f1s)),
-            "group_emotion_acc": scene_right / scene_total,
-            "confusion": confusion.tolist(),  # type: ignore[dict-item]
-        }
-        print(
-            f"  {name:<22} per-frame {correct / labelled:6.1%}  scenes {scenes:>3} (true {groups})  "
-            f"cut F1 {np.mean(f1s):.2f}  group emotion {scene_right}/{scene_total}",
-            flush=True,
+def walkthroughs(
+    people: list[Person], n_videos: int, out: Path, *, prefix: str = "walk", seconds_per_group: float = 6.0
+) -> list[Walkthrough]:
+    """n videos of 3 groups each, made once and reused (delete them to remake them)."""
+    walks = []
+    for v in range(1, n_videos + 1):
+        path = out / f"{prefix}_{v}_{seconds_per_group:g}s.mp4"
+        walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
+        walks.append(
+            walk or make_walkthrough(people, path, groups=3, seed=1000 * v, seconds_per_group=seconds_per_group)
         )
-    return results
+    return walks
+
+
+def match(truth: Iterable[FaceTruth], boxes: list[FaceBox]) -> dict[str, int]:
+    """Person -> index of the box that shows them: the nearest box centre inside their face."""
+    pairs = []
+    for t in truth:
+        if not t.visible:
+            continue
+        cx, cy = t.x + t.w / 2, t.y + t.h / 2
+        for i, b in enumerate(boxes):
+            bx, by = b.x + b.w / 2, b.y + b.h / 2
+            d = float(np.hypot(bx - cx, by - cy)) / t.h
+            if d < 0.5:
+                pairs.append((d, t.person, i))
+    out: dict[str, int] = {}
+    for _, person, i in sorted(pairs):
+        if person not in out and i not in out.values():
+            out[person] = i
+    return out
+
+
+@dataclass
+class WalkScore:
+    frames: int = 0  # frames with a face in sight
+    frames_right: int = 0
+    frames_no_emotion: int = 0
+    faces_by_bin: Counter[int] = field(default_factory=Counter)
+    faces_right_by_bin: Counter[int] = field(default_factory=Counter)
+    scenes: int = 0
+    scenes_right: int = 0
+    scenes_found: int = 0
+    videos: int = 0
+    videos_right: int = 0
+    tracks_per_person: list[int] = field(default_factory=list)
+    change_frames: list[float] = field(default_factory=list)  # frames until a change shows, per change
+    changes: int = 0
+    people_counted: list[tuple[int, int]] = field(default_factory=list)  # (true, counted) per true scene
+
+    def add(self, analysis: Analysis, walk: Walkthrough) -> None:
+        faces_of: dict[str, dict[int, Face]] = defaultdict(dict)  # person -> frame number -> reading
+        for f, truth in zip(analysis.frames, walk.frames, strict=True):
+            expected = truth.valence
+            matched = match(truth.faces, [x.box for x in f.faces])
+            for t in truth.faces:
+                if not t.visible:
+                    continue
+                b = min(int(t.h) // 20 * 20, HEIGHT_BINS[-1])
+                self.faces_by_bin[b] += 1
+                i = matched.get(t.person)
+                if i is not None:
+                    faces_of[t.person][f.number] = f.faces[i]
+                    self.faces_right_by_bin[b] += f.faces[i].valence is t.valence
+            if expected is None:
+                continue
+            self.frames += 1
+            self.frames_right += f.emotion is expected
+            self.frames_no_emotion += f.emotion is None
+        for readings in faces_of.values():
+            self.tracks_per_person.append(len({r.track for r in readings.values()}))
+        self._changes(walk, faces_of)
+        self._scenes(analysis, walk)
+
+    def _changes(self, walk: Walkthrough, faces_of: dict[str, dict[int, Face]]) -> None:
+        """Frames from a change until the person's reading has the new valence for 3 frames in a row
+        (negative: it showed early, the two-sided smoother looking ahead); not counted if never."""
+        for c in walk.changes:
+            self.changes += 1
+            after = VALENCE_OF[c.after]
+            readings = faces_of.get(c.person, {})
+            group = walk.frames[c.frame - 1].group
+            last = max(f.number for f in walk.frames if f.group == group)
+            start = max(1, c.frame - int(2 * walk.fps))
+            run = 0
+            for n in range(start, last + 1):
+                face = readings.get(n)
+                run = run + 1 if face is not None and face.valence is after else 0
+                if run == 3 and n - 2 >= start:
+                    self.change_frames.append(n - 2 - c.frame)
+                    break
+
+    def _scenes(self, analysis: Analysis, walk: Walkthrough) -> None:
+        scene_of = analysis.scene_of()
+        self.scenes_found += len(analysis.scenes)
+        groups = sorted({f.group for f in walk.frames})
+        for g in groups:
+            members = [f for f in walk.frames if f.group == g]
+            truth = _predominant(f.valence for f in members)
+            scenes = [scene_of[f.number - 1] for f in members]
+            majority = Counter(scenes).most_common(1)[0][0]
+            scene = analysis.scenes[majority - 1]
+            self.scenes += 1
+            self.scenes_right += scene.emotion is truth
+            self.people_counted.append((len(members[0].faces), scene.people))
+        self.videos += 1
+        self.videos_right += analysis.emotion is _predominant(f.valence for f in walk.frames)
+
+    def summary(self, fps: float) -> dict[str, object]:
+        by_bin = {
+            f"{b}-{b + 19}" if b < HEIGHT_BINS[-1] else f"{b}+": round(self.faces_right_by_bin[b] / n, 3)
+            for b in sorted(self.faces_by_bin)
+            if (n := self.faces_by_bin[b])
+        }
+        shown = np.asarray(self.change_frames, dtype=float)
+        return {
+            "frame_valence_acc": round(self.frames_right / max(1, self.frames), 4),
+            "frames_with_face": self.frames,
+            "frames_no_emotion": self.frames_no_emotion,
+            "face_valence_acc_by_height": by_bin,
+            "face_counts_by_height": {str(b): self.faces_by_bin[b] for b in sorted(self.faces_by_bin)},
+            "scenes_right": f"{self.scenes_right}/{self.scenes}",
+            "scenes_found": self.scenes_found,
+            "videos_right": f"{self.videos_right}/{self.videos}",
+            "tracks_per_person": round(float(np.mean(self.tracks_per_person)), 3) if self.tracks_per_person else None,
+            "changes_shown": f"{len(shown)}/{self.changes}",
+            "change_median_s": round(float(np.median(shown)) / fps, 2) if len(shown) else None,
+            "change_p90_s": round(float(np.percentile(shown, 90)) / fps, 2) if len(shown) else None,
+            "people_right": sum(t == c for t, c in self.people_counted),
+        }
+
+
+def _predominant(valences: Iterable[Valence | None]) -> Valence | None:
+    return predominant([v for v in valences if v is not None], polar_weight=1.5)
+
+
+def score_walks(
+    walks: list[Walkthrough], config: PipelineConfig, detector: FaceDetector, classifier: EmotionClassifier
+) -> dict[str, object]:
+    score = WalkScore()
+    for walk in walks:
+        score.add(analyze(open_source(walk.path), config, detector, classifier), walk)
+    return score.summary(walks[0].fps)
+
+
+# --- still photos ------------------------------------------------------------------------------
+
+
+def held_out_photos(faces_dirs: list[Path], limit: int) -> list[Person]:
+    people: list[Person] = []
+    for d in faces_dirs:
+        if (d / "labels.csv").is_file():
+            people += [replace(p, file=str(d / "images" / p.file)) for p in held_out(load_people(d))]
+    rng = np.random.default_rng(7)
+    order = rng.permutation(len(people))[:limit]
+    return [people[i] for i in sorted(order)]
+
+
+def photo_answer(faces: tuple[Face, ...]) -> Face | None:
+    return max(faces, key=lambda f: f.box.area) if faces else None
+
+
+def score_photos(
+    photos: list[Person], config: PipelineConfig, detector: FaceDetector, classifier: EmotionClassifier, work: Path
+) -> dict[str, object]:
+    """The biggest face of each photo, read through `analyze DIR` and through each photo alone."""
+    folder = work / "heldout-photos"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    for p in photos:
+        (folder / Path(p.file).name).symlink_to(Path(p.file).resolve())
+    source = open_source(folder)
+    by_name = {p.file.rsplit("/", 1)[-1]: p for p in photos}
+    as_folder = analyze(source, config, detector, classifier)
+    folder_faces = {f.file: photo_answer(f.faces) for f in as_folder.frames}
+    one_by_one = {
+        Path(p.file).name: photo_answer(analyze(ImageSource(p.file), config, detector, classifier).frames[0].faces)
+        for p in photos
+    }
+    out: dict[str, object] = {"photos": len(photos), "folder_kind": source.info.kind}
+    for name, answers in (("folder", folder_faces), ("one_by_one", one_by_one)):
+        right7 = sum(1 for f, face in answers.items() if face is not None and face.label == by_name[f].label)
+        rightv = sum(1 for f, face in answers.items() if face is not None and face.valence is by_name[f].valence)
+        out[name] = {
+            "acc7": round(right7 / len(photos), 4),
+            "acc_valence": round(rightv / len(photos), 4),
+            "no_face": sum(1 for face in answers.values() if face is None),
+        }
+    return out
+
+
+# --- the runs ------------------------------------------------------------------------------------
+
+
+def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
+    """Each default, changed on its own (the README's ablation table)."""
+    return {
+        "detection at full resolution (detect_max_side=0)": replace(default, detect_max_side=0),
+        "detection at 640 px": replace(default, detect_max_side=640),
+        "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
+        "crop margin 0": replace(default, crop_margin=0.0),
+        "crop margin 0.1": replace(default, crop_margin=0.1),
+        "crop margin 0.2": replace(default, crop_margin=0.2),
+        "no smoothing": replace(default, smooth_tau_s=0.0),
+        "smoothing 0.5 s": replace(default, smooth_tau_s=0.5),
+        "smoothing 2 s": replace(default, smooth_tau_s=2.0),
+        "forward smoothing only (live)": replace(default, smooth_two_sided=False),
+        "no reliability (equal weights)": replace(default, reliability=False),
+        "reliability power 1": replace(default, reliability_power=1.0),
+        "reliability power 4": replace(default, reliability_power=4.0),
+        "track age 0.5 s": replace(default, track_max_age_s=0.5),
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
-    parser.add_argument("--videos", type=int, default=4)
-    parser.add_argument("--ablation", action="store_true", help="also score each improvement on its own")
-    parser.add_argument("--frames-per-group", type=int, default=75, help="frames of each group's walk-up")
-    parser.add_argument("--out", type=Path, default=OUT, help="where videos, figures and accuracy.json go")
+    parser.add_argument("--faces", type=Path, default=DEFAULT_FACES, help="faces-dev folder (labels.csv, images/)")
+    parser.add_argument("--videos", type=int, default=8, help="walkthroughs of 3 groups each (default 8: 24 scenes)")
+    parser.add_argument("--model", default=None, help="emotion model of the default method (default: its default)")
+    parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
+    parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
+    parser.add_argument("--ablation", action="store_true", help="also score each default changed on its own")
+    parser.add_argument("--no-paper", action="store_true", help="skip the paper's method")
+    parser.add_argument("--out", type=Path, default=OUT, help="where videos, truth and accuracy.json go")
     args = parser.parse_args()
+    if not (args.faces / "labels.csv").is_file():
+        parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
-    report: dict[str, object] = {}
-    print("faces-dev, people held out of fine-tuning, per face:")
-    for method in ("default", "paper"):
-        r = faces_dev(args.faces, method, args.out)
-        report[f"faces_dev_{method}"] = r
-        print(
-            f"  {method:<8} {r['faces']} faces ({r['face_found']} detected): 7-class {r['acc7']:.1%}, "
-            f"valence {r['acc_valence']:.1%}"
-        )
-    default, paper = PipelineConfig.for_method("default"), PipelineConfig.for_method("paper")
-    configs = {"default": default, "paper": paper}
+    default = PipelineConfig.for_method("default", model=args.model)
+    configs = {"default": default}
+    if not args.no_paper:
+        configs["paper"] = PipelineConfig.for_method("paper")
     if args.ablation:
-        configs |= {
-            "default, FER2013 model": replace(default, model="minixception"),
-            "paper, fine-tuned model": replace(paper, model=default.model),
-            "default, no smoothing": replace(default, smoothing_alpha=1.0),
-            "default, mean fusion": replace(default, fusion=Fusion.MEAN),
-            "default, paper scenes": replace(default, scene_min_drop=0.0),
-        }
-    size = f"{args.videos} x 6 groups x {args.frames_per_group} frames"
-    print(f"robot-walk videos of held-out people ({size}), per frame and per scene:")
-    report["walks"] = walks(args.faces, args.videos, configs, args.out, args.frames_per_group)
+        configs |= ablation(default)
+    report: dict[str, object] = {"model": default.model, "videos": args.videos}
+    people = held_out(load_people(args.faces))
+    walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group)
+    print(
+        f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {sum(len(w.frames) for w in walks)} frames"
+    )
+    runs: dict[str, object] = {}
+    for name, config in configs.items():
+        r = score_walks(walks, config, make_detector(config), make_classifier(config.model))
+        runs[name] = r
+        print(
+            f"  {name:<48} per-frame {r['frame_valence_acc']:.1%}  no emotion {r['frames_no_emotion']:>4}  "
+            f"scenes {r['scenes_right']}  videos {r['videos_right']}  tracks/person {r['tracks_per_person']}  "
+            f"change {r['change_median_s']} s ({r['changes_shown']})  by height {r['face_valence_acc_by_height']}",
+            flush=True,
+        )
+    report["walkthroughs"] = runs
+    if args.photos:
+        photos = held_out_photos([args.faces, args.faces.parent / "faces-extra"], args.photos)
+        r = score_photos(photos, default, make_detector(default), make_classifier(default.model), args.out)
+        report["photos"] = r
+        print(f"held-out photos ({r['photos']}; the folder read as {r['folder_kind']}): {r}")
     (args.out / "accuracy.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {args.out / 'accuracy.json'} and the confusion matrices in {args.out}")
+    print(f"wrote {args.out / 'accuracy.json'}")
 
 
 if __name__ == "__main__":

@@ -10,8 +10,10 @@ make the classifier's per-frame answers flicker as they do on a real robot.
 from __future__ import annotations
 
 import csv
+import json
+import re
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
@@ -166,16 +168,18 @@ def walk_frames(
             yield frame, TruthFrame(number, gi, group.valence)
 
 
-def _degrade(frame: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    gain = float(rng.uniform(0.75, 1.2))
-    out = cv2.convertScaleAbs(frame, alpha=gain, beta=float(rng.uniform(-15, 15)))
-    if rng.random() < 0.15:  # motion blur when the robot turns its head
+def _degrade(frame: np.ndarray, rng: np.random.Generator, noise: float = 6.0, light: float = 1.0) -> np.ndarray:
+    gain = float(rng.uniform(1 - 0.25 * light, 1 + 0.2 * light))
+    out = cv2.convertScaleAbs(frame, alpha=gain, beta=float(rng.uniform(-15, 15)) * light)
+    if rng.random() < 0.15 * light:  # motion blur when the robot turns its head
         k = int(rng.integers(5, 13))
         kernel = np.zeros((k, k), np.float32)
         kernel[k // 2, :] = 1.0 / k
         out = cv2.filter2D(out, -1, kernel)
-    noise = rng.normal(0, 6, out.shape).astype(np.int16)
-    return np.clip(out.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+    if not noise:
+        return out
+    noise_px = rng.normal(0, noise, out.shape).astype(np.int16)
+    return np.clip(out.astype(np.int16) + noise_px, 0, 255).astype(np.uint8)
 
 
 def write_video(frames: Iterator[tuple[np.ndarray, TruthFrame]], path: Path, fps: float = 30.0) -> list[TruthFrame]:
@@ -199,3 +203,202 @@ def write_labels(truth: list[TruthFrame], path: Path) -> None:
         w.writerow(["Frame", "Emotion", "Group"])
         for t in truth:
             w.writerow([t.number, str(t.valence), t.group])
+
+
+# --- walkthroughs: the robot sweeping across 2-3 groups, with occlusions and expression changes ---
+
+
+def identity(file: str) -> str:
+    """Who a faces-dev photo shows (``George_W_Bush_0503.jpg`` -> ``George_W_Bush``), as the splits use."""
+    return re.sub(r"([_-]\d+)+$", "", Path(file).stem) or Path(file).stem
+
+
+@dataclass(frozen=True)
+class FaceTruth:
+    """One visible (or hidden) face of a walkthrough frame."""
+
+    person: str  # unique within the video: "g1p2" = group 1, slot 2
+    identity: str  # who the photo shows
+    label: str  # model label of the photo shown now
+    x: float
+    y: float
+    w: float
+    h: float
+    visible: bool  # False while hidden (occluded or out of the picture)
+
+    @property
+    def valence(self) -> Valence:
+        return VALENCE_OF[self.label]
+
+
+@dataclass(frozen=True)
+class WalkFrame:
+    number: int
+    time_s: float
+    group: int  # 1-based: the true scene
+    faces: tuple[FaceTruth, ...]
+
+    @property
+    def valence(self) -> Valence | None:
+        """The frame's true group emotion: the predominant valence of the faces in sight."""
+        return predominant([f.valence for f in self.faces if f.visible], polar_weight=1.5)
+
+
+@dataclass(frozen=True)
+class Change:
+    """A person's expression switching mid-scene (to another photo, of the same person if any)."""
+
+    person: str
+    frame: int
+    before: str
+    after: str
+    same_identity: bool
+
+
+@dataclass(frozen=True)
+class Walkthrough:
+    path: Path
+    fps: float
+    frames: list[WalkFrame]
+    changes: list[Change]
+
+    def to_json(self) -> str:
+        return json.dumps(
+            {
+                "video": self.path.name,
+                "fps": self.fps,
+                "frames": [
+                    {"number": f.number, "time_s": f.time_s, "group": f.group, "faces": [asdict(x) for x in f.faces]}
+                    for f in self.frames
+                ],
+                "changes": [asdict(c) for c in self.changes],
+            }
+        )
+
+    @classmethod
+    def read(cls, video: Path) -> Walkthrough:
+        """A walkthrough written earlier: the video and its truth beside it (VIDEO.json)."""
+        doc = json.loads(video.with_suffix(".json").read_text())
+        frames = [
+            WalkFrame(f["number"], f["time_s"], f["group"], tuple(FaceTruth(**x) for x in f["faces"]))
+            for f in doc["frames"]
+        ]
+        return cls(video, float(doc["fps"]), frames, [Change(**c) for c in doc["changes"]])
+
+
+def _change_partner(person: Person, pool: list[Person], rng: np.random.Generator) -> tuple[Person, bool]:
+    """Another photo of the same person with another valence if there is one, else of someone else."""
+    own = [p for p in pool if identity(p.file) == identity(person.file) and p.valence is not person.valence]
+    if own:
+        return own[int(rng.integers(len(own)))], True
+    other = [p for p in pool if p.valence is not person.valence]
+    return other[int(rng.integers(len(other)))], False
+
+
+def walkthrough_frames(
+    groups: list[Group],
+    pool: list[Person],
+    *,
+    seconds_per_group: float = 6.0,
+    fps: float = 15.0,
+    size: tuple[int, int] = (640, 480),
+    face_px: tuple[float, float] = (22.0, 140.0),
+    seed: int = 0,
+    noise: float = 6.0,
+    light: float = 1.0,
+    change: bool = True,
+) -> Iterator[tuple[np.ndarray, WalkFrame, list[Change]]]:
+    """Frames of a robot walking up to each group in turn, sweeping its camera across it.
+
+    Per group: faces grow from ``face_px[0]`` to ``face_px[1]`` px while the camera pans across
+    the group and back; one person is hidden for 0.3-0.8 s (someone passes in front); one person
+    changes expression once, in the second half of the approach. Yields (image, truth, changes
+    starting on that frame).
+    """
+    rng = np.random.default_rng(seed)
+    width, height = size
+    n_frames = int(round(seconds_per_group * fps))
+    number = 0
+    for gi, group in enumerate(groups, start=1):
+        bg = _background(width, height, rng)
+        n = len(group.people)
+        shown = list(group.people)
+        heights = [0.42 + 0.07 * float(rng.standard_normal()) for _ in range(n)]
+        tilts = [float(rng.normal(0, 10.0)) for _ in range(n)]
+        hidden = int(rng.integers(n))
+        hide_from = int(rng.integers(int(0.2 * n_frames), int(0.6 * n_frames)))
+        hide_to = hide_from + int(rng.integers(int(0.3 * fps), int(0.8 * fps) + 1))
+        changer = int(rng.integers(n))
+        change_at = int(rng.integers(int(0.5 * n_frames), int(0.75 * n_frames)))
+        partner, same = _change_partner(group.people[changer], pool, rng)
+        sweep_px = float(rng.uniform(80, 160))
+        sweep_phase = float(rng.uniform(0, 2 * np.pi))
+        for i in range(n_frames):
+            number += 1
+            t = i / max(1, n_frames - 1)
+            side = face_px[0] * (face_px[1] / face_px[0]) ** t  # the robot walks at a steady pace
+            changes = []
+            if change and i == change_at:
+                before = shown[changer]
+                shown[changer] = partner
+                changes.append(Change(f"g{gi}p{changer + 1}", number, before.label, partner.label, same))
+            frame = bg.copy()
+            pan = sweep_px * np.sin(2 * np.pi * i / (n_frames / 1.5) + sweep_phase)  # the camera's sweep
+            shake = rng.normal(0, 1.5, 2)
+            truth = []
+            for k, (person, sy, tilt) in enumerate(zip(shown, heights, tilts, strict=True)):
+                cx = width / 2 + (k - (n - 1) / 2) * side * 1.5 + pan + shake[0]
+                cy = height * sy + shake[1]
+                box = (float(cx - side * 0.4), float(cy - side / 2), float(side * 0.8), float(side))
+                inside = box[0] >= 0 and box[0] + box[2] <= width and box[1] >= 0 and box[1] + box[3] <= height
+                occluded = k == hidden and hide_from <= i < hide_to
+                if not occluded:
+                    s = max(2, int(round(side)))
+                    face = cv2.resize(person.image, (s, s), interpolation=cv2.INTER_AREA)
+                    _paste(frame, face, int(cx), int(cy), tilt + float(rng.normal(0, 1.5)))
+                truth.append(
+                    FaceTruth(
+                        f"g{gi}p{k + 1}", identity(person.file), person.label, *box, bool(inside and not occluded)
+                    )
+                )
+            if hide_from <= i < hide_to:  # the passer-by who hides the person
+                x = int(width / 2 + (hidden - (n - 1) / 2) * side * 1.5 + pan)
+                cv2.rectangle(frame, (x - int(side), 0), (x + int(side), height), (60, 60, 70), -1)
+            yield _degrade(frame, rng, noise, light), WalkFrame(number, (number - 1) / fps, gi, tuple(truth)), changes
+
+
+def make_walkthrough(
+    people: list[Person],
+    path: Path,
+    *,
+    groups: int = 3,
+    seed: int = 0,
+    seconds_per_group: float = 6.0,
+    fps: float = 15.0,
+    chosen: list[Group] | None = None,
+    **looks: float | bool,
+) -> Walkthrough:
+    """Write one walkthrough video (MPEG-4) and return its ground truth (also written beside it as
+    JSON). ``chosen``: these groups rather than random ones; ``looks``: noise, light, change."""
+    rng = np.random.default_rng(seed)
+    chosen = chosen or make_groups(people, groups, rng)
+    frames: list[WalkFrame] = []
+    changes: list[Change] = []
+
+    def images() -> Iterator[tuple[np.ndarray, TruthFrame]]:
+        for image, truth, started in walkthrough_frames(
+            chosen,
+            people,
+            seconds_per_group=seconds_per_group,
+            fps=fps,
+            seed=seed + 1,
+            **looks,  # type: ignore[arg-type]
+        ):
+            frames.append(truth)
+            changes.extend(started)
+            yield image, TruthFrame(truth.number, truth.group, truth.valence or Valence.NEUTRAL)
+
+    write_video(images(), path, fps)
+    walk = Walkthrough(path, fps, frames, changes)
+    path.with_suffix(".json").write_text(walk.to_json())
+    return walk

@@ -40,15 +40,18 @@ def test_speed_benchmark_reports_stages_and_memory(tmp_path: Path, shared: Path)
 
 @pytest.mark.slow
 def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> None:
-    small = ("--videos", "1", "--frames-per-group", "12")
+    small = ("--videos", "1", "--seconds-per-group", "1.5", "--photos", "12")
     out = run("benchmarks.accuracy", *small, "--faces", str(FACES), "--out", str(tmp_path))
     report = json.loads((tmp_path / "accuracy.json").read_text())
     for method in ("default", "paper"):
-        faces = report[f"faces_dev_{method}"]
-        assert faces["faces"] > 100 and 0.0 <= faces["acc7"] <= faces["acc_valence"] <= 1.0
-        assert (tmp_path / f"confusion_faces_dev_{method}.png").stat().st_size > 10_000
-        walk = report["walks"][method]
-        assert walk["true_groups"] == 6 and walk["scenes_found"] >= 1 and 0.0 <= walk["frame_acc"] <= 1.0
+        walk = report["walkthroughs"][method]
+        assert walk["scenes_right"].endswith("/3") and walk["videos_right"].endswith("/1")
+        assert 0.0 <= walk["frame_valence_acc"] <= 1.0 and walk["frames_with_face"] > 0
+        assert walk["face_valence_acc_by_height"] and walk["changes_shown"].endswith("/3")
+    photos = report["photos"]
+    assert photos["photos"] == 12 and photos["folder_kind"] == "photos"
+    assert 0.0 <= photos["folder"]["acc7"] <= photos["folder"]["acc_valence"] <= 1.0
+    assert (tmp_path / "walk_1_1.5s.json").is_file()
     assert "per-frame" in out
 
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from app.cli.common import add_engine_options, engine_config, print_summary, run_analysis
+from app.cli.common import add_engine_options, add_images_option, engine_config, print_summary, run_analysis
 
 ANALYZE_EPILOG = """\
 methods:
-  default  YuNet faces, IoU face tracks, temporal smoothing of each track, a quality gate,
+  default  YuNet faces, Kalman face tracks, each reading weighted by its reliability and
+           smoothed both ways along its track (time constant in seconds), a quality gate,
            the mini-Xception fine-tuned on faces-dev, scenes cut on a 25% face-size drop
   paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
            fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
@@ -23,6 +24,11 @@ examples:
   groupmood analyze visit.mp4
   groupmood analyze visit.mp4 --json visit.json --keyframes visit-keyframes/
   groupmood analyze frames/ --method paper --beta 15 --csv frames.csv
+  groupmood analyze holiday-photos/ --images photos --json photos.json
+
+image folders (--images): a folder of a video's frames is analysed as a video (tracks,
+smoothing, scenes); a folder of unrelated photos photo by photo. auto takes a folder as frames
+only when all names are one prefix plus consecutive numbers and all images have one size.
 """
 
 
@@ -36,6 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     a.add_argument("input", type=Path, help="video file (mp4, avi, mkv, mov...), folder of images, or an image")
     add_engine_options(a)
+    add_images_option(a)
     a.add_argument("--json", type=Path, metavar="OUT.json", help="write the full analysis (groupmood.analysis/1)")
     a.add_argument("--csv", type=Path, metavar="OUT.csv", help="write one row per frame")
     a.add_argument("--keyframes", type=Path, metavar="DIR", help="write an annotated key frame per scene")
@@ -50,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from app.pipeline.sources import open_source
 
     config = engine_config(args)
-    analysis = run_analysis(args.input, config, quiet=args.quiet)
+    analysis = run_analysis(args.input, config, quiet=args.quiet, images=args.images)
     print_summary(analysis)
     if args.json:
         write_json(analysis, args.json)
@@ -59,7 +66,12 @@ def run(args: argparse.Namespace) -> int:
         write_csv(analysis, args.csv)
         print(f"wrote {args.csv}")
     if args.keyframes or args.annotate:
-        written = render(open_source(args.input), analysis, keyframes_dir=args.keyframes, video_path=args.annotate)
+        written = render(
+            open_source(args.input, images=args.images),
+            analysis,
+            keyframes_dir=args.keyframes,
+            video_path=args.annotate,
+        )
         if args.keyframes:
             print(f"wrote {sum(1 for p in written if p.suffix == '.jpg')} key frames to {args.keyframes}")
         if args.annotate:

@@ -37,14 +37,14 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="PX",
-        help="ignore faces whose shorter side is below PX pixels (default 20)",
+        help="ignore faces whose shorter side is below PX pixels (default 16: faces about 20 px tall are kept)",
     )
     p.add_argument(
         "--min-score",
         type=float,
         default=None,
         metavar="S",
-        help="YuNet detector confidence, 0-1, a face needs (default 0.6; haar gives no score)",
+        help="YuNet detector confidence, 0-1, a face needs (default 0.4; haar gives no score)",
     )
     p.add_argument(
         "--method",
@@ -52,6 +52,18 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         default="default",
         help="default (better) or paper (reproduces Quiroz et al. 2022)",
     )
+
+
+IMAGES_HELP = (
+    "what a folder of images is: frames (one video's frames: faces tracked and smoothed across them), "
+    "photos (unrelated photos, each read on its own), or auto (the default: frames only when every "
+    "name is one prefix and a consecutive number, e.g. frame_0001.jpg, frame_0002.jpg..., and every "
+    "image has the same size; otherwise photos)"
+)
+
+
+def add_images_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--images", choices=["auto", "frames", "photos"], default="auto", help=IMAGES_HELP)
 
 
 def engine_config(args: argparse.Namespace) -> PipelineConfig:
@@ -66,7 +78,7 @@ def engine_config(args: argparse.Namespace) -> PipelineConfig:
     )
 
 
-def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis:
+def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool, images: str = "auto") -> Analysis:
     from tqdm import tqdm
 
     from app.pipeline.classify import make_classifier
@@ -74,7 +86,7 @@ def run_analysis(path: Path, config: PipelineConfig, *, quiet: bool) -> Analysis
     from app.pipeline.run import analyze
     from app.pipeline.sources import open_source
 
-    source = open_source(path)
+    source = open_source(path, images=images)
     detector, classifier = make_detector(config), make_classifier(config.model)
     bar = tqdm(
         total=source.info.frames or None,
@@ -102,6 +114,14 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
+KIND_NOTES = {
+    "photos": "images read as unrelated photos, each on its own (no tracks, no smoothing); "
+    "--images frames if they are a video's frames",
+    "frames": "images read as the frames of one video (faces tracked and smoothed across them); "
+    "--images photos if they are unrelated",
+}
+
+
 def print_summary(analysis: Analysis) -> None:
     s, t = analysis.source, analysis.timings
     wall = t.get("wall_s", 0.0)
@@ -114,6 +134,8 @@ def print_summary(analysis: Analysis) -> None:
         + (f", {s.fps:.2f} fps" if s.fps else "")
         + f" - analysed in {wall:.1f} s ({fps:.0f} frames/s)"
     )
+    if s.kind in KIND_NOTES:
+        print(KIND_NOTES[s.kind])
     print(
         f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
         f"beta={st['beta']}; {_count(faces, 'face')} read, in {with_face} of {_count(s.frames, 'frame')}"

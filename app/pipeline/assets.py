@@ -9,7 +9,8 @@ YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 #: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
-DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
+#: the demo `serve --demo` loads: a robot walking up to three groups (scripts/make_demo.py)
+DEMO_VIDEO = ASSETS / "demo" / "walkthrough.mp4"
 
 
 def haar_cascade() -> Path:

@@ -41,10 +41,10 @@ class PipelineConfig:
     #: Weight of a positive or negative face against a neutral one in predominant fusion.
     polar_weight: float = 1.5
     #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
-    score_threshold: float = 0.6
-    min_face_px: int = 20
+    score_threshold: float = 0.4
+    min_face_px: int = 16
     #: Frames are scaled so their longer side is at most this before detection (0: never).
-    detect_max_side: int = 512
+    detect_max_side: int = 640
     #: Relative margin added around a face box before it is cropped for the classifier.
     crop_margin: float = 0.2
     #: Tracking (the Kalman tracker of track.py): detections at or above ``track_high_score`` are
@@ -52,7 +52,7 @@ class PipelineConfig:
     #: needs the centre within ``track_max_centre_dist`` face heights of the prediction (plus
     #: ``track_centre_dist_per_s`` per second unseen) and heights within ``track_max_scale_change``x.
     tracking: bool = True
-    track_high_score: float = 0.75
+    track_high_score: float = 0.6
     track_max_age_s: float = 1.5
     track_max_centre_dist: float = 0.9
     track_centre_dist_per_s: float = 1.5
@@ -68,8 +68,8 @@ class PipelineConfig:
     default_fps: float = 15.0
     #: Faces smaller than this (pixels) or whose normalised Laplacian variance is below
     #: ``min_sharpness`` are too small or blurred to judge: they keep their track's last reading.
-    min_judge_px: int = 24
-    min_sharpness: float = 60.0
+    min_judge_px: int = 0
+    min_sharpness: float = 0.0
     #: How many frames are classified together in one batch.
     batch_frames: int = 8
 
@@ -87,6 +87,8 @@ class PipelineConfig:
                 reliability=False,
                 min_sharpness=0.0,
                 min_judge_px=0,
+                min_face_px=20,
+                score_threshold=0.6,
                 scene_min_drop=0.0,
             )
         else:

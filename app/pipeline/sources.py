@@ -8,8 +8,10 @@ for ``timeout_s`` raises :class:`SourceError` instead of hanging.
 from __future__ import annotations
 
 import queue
+import re
 import threading
 from collections.abc import Iterator
+from enum import StrEnum
 from pathlib import Path
 from typing import Protocol
 
@@ -127,18 +129,72 @@ class VideoFileSource:
                 out.put(None)
 
 
-class ImageFolderSource:
-    """Every image of a folder, in sorted file-name order, as consecutive frames."""
+class ImageMode(StrEnum):
+    """What a folder of images is: frames of one video, or unrelated photos."""
 
-    def __init__(self, path: str | Path) -> None:
+    AUTO = "auto"
+    FRAMES = "frames"
+    PHOTOS = "photos"
+
+
+_NUMBERED = re.compile(r"^(.*?)(\d+)$")
+
+
+def _natural_key(path: Path) -> tuple[str, int, str]:
+    m = _NUMBERED.match(path.stem)
+    return (m.group(1), int(m.group(2)), path.name) if m else (path.stem, -1, path.name)
+
+
+def looks_like_frames(files: list[Path]) -> bool:
+    """The ``auto`` rule: a folder is a video's frames only when every name is one prefix and a
+    number, the numbers run consecutively (no gap, no repeat), and every image has the same size.
+    Anything else (a photo collection, a mix of sizes, gaps) is taken as unrelated photos, which
+    is the safe reading: no face is tracked or smoothed into another photo's face."""
+    if len(files) < 2:
+        return False
+    matches = [_NUMBERED.match(f.stem) for f in files]
+    if any(m is None for m in matches):
+        return False
+    prefixes = {m.group(1) for m in matches if m}
+    suffixes = {f.suffix.lower() for f in files}
+    numbers = sorted(int(m.group(2)) for m in matches if m)
+    if len(prefixes) != 1 or len(suffixes) != 1 or numbers != list(range(numbers[0], numbers[0] + len(numbers))):
+        return False
+    return len({_image_size(f) for f in files}) == 1
+
+
+def _image_size(path: Path) -> tuple[int, int] | None:
+    """Width and height from the file's header (no decoding); None if unreadable."""
+    from PIL import Image as PILImage
+
+    try:
+        with PILImage.open(path) as im:
+            return im.size
+    except (OSError, ValueError):
+        return None
+
+
+class ImageFolderSource:
+    """Every image of a folder, in natural file-name order (frame2 before frame10).
+
+    ``images`` says what they are: ``frames`` of one video (tracked and smoothed like a video),
+    ``photos`` (each read on its own), or ``auto`` (see :func:`looks_like_frames`).
+    """
+
+    def __init__(self, path: str | Path, *, images: ImageMode | str = ImageMode.AUTO) -> None:
         self.path = Path(path)
-        self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+        self.files = sorted(
+            (p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()), key=_natural_key
+        )
         if not self.files:
             raise SourceError(self.path, f"folder has no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
+        mode = ImageMode(images)
+        if mode is ImageMode.AUTO:
+            mode = ImageMode.FRAMES if looks_like_frames(self.files) else ImageMode.PHOTOS
         first = _read_image(self.files[0])
         self._errors = 0
         self.decode_seconds = 0.0
-        self.info = SourceInfo(str(self.path), len(self.files), None, first.shape[1], first.shape[0])
+        self.info = SourceInfo(str(self.path), len(self.files), None, first.shape[1], first.shape[0], kind=str(mode))
 
     @property
     def decode_errors(self) -> int:
@@ -163,7 +219,7 @@ class ImageSource:
         _check_file(self.path)
         self._image = _read_image(self.path)
         self.decode_seconds = 0.0
-        self.info = SourceInfo(str(self.path), 1, None, self._image.shape[1], self._image.shape[0])
+        self.info = SourceInfo(str(self.path), 1, None, self._image.shape[1], self._image.shape[0], kind="image")
 
     @property
     def decode_errors(self) -> int:
@@ -173,11 +229,12 @@ class ImageSource:
         yield Frame(1, self._image, None, self.path.name)
 
 
-def open_source(path: str | Path, *, timeout_s: float = 30.0) -> FrameSource:
-    """The right source for a path: a folder of images, an image, or a video."""
+def open_source(path: str | Path, *, timeout_s: float = 30.0, images: ImageMode | str = ImageMode.AUTO) -> FrameSource:
+    """The right source for a path: a folder of images (``images``: frames, photos or auto), an
+    image, or a video."""
     p = Path(path)
     if p.is_dir():
-        return ImageFolderSource(p)
+        return ImageFolderSource(p, images=images)
     if p.suffix.lower() in IMAGE_SUFFIXES:
         return ImageSource(p)
     return VideoFileSource(p, timeout_s=timeout_s)

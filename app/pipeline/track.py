@@ -145,10 +145,11 @@ class KalmanTracker:
     Each track predicts where its face is now (constant velocity of centre and height, so faces
     growing as the robot approaches and sliding as it sweeps are followed); detections at or above
     ``high_score`` are matched first, the weaker ones then only to tracks still unmatched (and start
-    none). A match needs the centre within ``max_centre_dist`` face heights of the prediction (more
-    the longer the track was unseen) and a plausible size change; pairs are taken best first by
-    IoU and normalised centre distance. A track unseen for ``max_age_s`` seconds ends, so a person
-    hidden for a moment keeps their id.
+    none); the median displacement of the matched faces (the camera's own motion, as the robot
+    sweeps) moves the predictions of the unmatched ones too. A match needs the centre within
+    ``max_centre_dist`` face heights of the prediction (more the longer the track was unseen) and
+    a plausible size change; pairs are taken best first by IoU and normalised centre distance.
+    A track unseen for ``max_age_s`` seconds ends, so a person hidden for a moment keeps their id.
     """
 
     def __init__(self, settings: TrackerSettings | None = None, *, fps: float = 15.0) -> None:
@@ -169,11 +170,17 @@ class KalmanTracker:
         strong = [i for i, b in enumerate(boxes) if b.score >= cfg.high_score]
         weak = [i for i, b in enumerate(boxes) if b.score < cfg.high_score]
         for stage in (strong, weak):
+            moves = []
             for ti, bi in self._associate(stage, boxes, free, now):
                 track = self._tracks[ti]
+                moves.append(_centre(boxes[bi]) - track.mean[:2])
                 track.update(boxes[bi])
                 ids[bi] = track.id
                 free.discard(ti)
+            if moves:  # the camera moved: the unmatched faces of the group moved with it
+                shift = np.median(np.asarray(moves), axis=0)
+                for ti in free:
+                    self._tracks[ti].mean[:2] += shift
         for bi in strong:
             if ids[bi] is None:
                 track = _KalmanTrack(self._next_id, boxes[bi], now)
@@ -211,6 +218,10 @@ class KalmanTracker:
             used_b.add(bi)
             matched.append((ti, bi))
         return matched
+
+
+def _centre(b: FaceBox) -> np.ndarray:
+    return np.array([b.x + b.w / 2, b.y + b.h / 2])
 
 
 def _centre_distance(a: FaceBox, b: FaceBox) -> float:

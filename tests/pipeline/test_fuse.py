@@ -3,7 +3,7 @@ from __future__ import annotations
 import pytest
 
 from app.pipeline.config import Fusion
-from app.pipeline.fuse import fuse_faces, predominant
+from app.pipeline.fuse import face_weights, frame_confidence, fuse_faces, predominant
 from app.pipeline.types import Face, FaceBox, Valence
 from tests.fakes import one_hot
 
@@ -60,3 +60,30 @@ def test_mean_fusion_uses_probability_mass_not_labels() -> None:
     emotion, mass = fuse_faces(faces, fusion=Fusion.MEAN, polar_weight=1.0)
     assert emotion is P
     assert mass == pytest.approx(((0.45 * 2 + 1) / 3, 0.55 * 2 / 3, 0.0))
+
+
+def reliable(label: str, reliability: float | None, side: float = 10.0) -> Face:
+    return Face(FaceBox(0, 0, side, side, 1.0), one_hot(label, 0.9), reliability=reliability)
+
+
+@pytest.mark.parametrize("fusion", list(Fusion))
+def test_a_reliable_face_outweighs_two_unreliable_ones(fusion: Fusion) -> None:
+    faces = [reliable("sad", 0.2), reliable("sad", 0.2), reliable("happy", 0.95)]
+    emotion, _ = fuse_faces(faces, fusion=fusion, polar_weight=1.5)
+    assert emotion is P
+    equal = [reliable("sad", 0.5), reliable("sad", 0.5), reliable("happy", 0.5)]
+    assert fuse_faces(equal, fusion=fusion, polar_weight=1.5)[0] is NEG
+
+
+def test_without_reliabilities_every_face_counts_the_same() -> None:
+    faces = [reliable("sad", None), reliable("sad", None), reliable("happy", None)]
+    assert face_weights(faces).tolist() == [1.0, 1.0, 1.0]
+    assert fuse_faces(faces, fusion=Fusion.PREDOMINANT, polar_weight=1.5)[0] is NEG
+    assert frame_confidence(faces, NEG) is None
+
+
+def test_frame_confidence_is_bounded_and_grows_with_reliability() -> None:
+    low = frame_confidence([reliable("happy", 0.3), reliable("happy", 0.4)], P)
+    high = frame_confidence([reliable("happy", 0.9), reliable("happy", 0.8)], P)
+    assert low is not None and high is not None and 0.0 < low < high <= 1.0
+    assert frame_confidence([], None) is None

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from app.pipeline.config import Fusion, PipelineConfig
 from app.pipeline.run import FrameAnalyzer, analyze, iter_results
+from app.pipeline.store import FrameStore
 from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, ScriptedDetector
 
@@ -136,3 +139,55 @@ def test_a_blurred_face_keeps_its_track_reading() -> None:
     analysis = analyze(ListSource(textured), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert analysis.frames[4].emotion is Valence.POSITIVE  # not the sad flash: the track's last reading
     assert analysis.frames[4].faces[0].track == analysis.frames[3].faces[0].track
+
+
+def test_a_recording_smoothed_forward_only_equals_the_live_path() -> None:
+    frames, boxes = walk([(HAPPY, SAD), (NEUTRAL, HAPPY, SAD)], 20)
+    frames[7] = painted([(boxes[7][0], SAD), (boxes[7][1], SAD)], 8)  # a flicker
+    config = PipelineConfig(smooth_two_sided=False, **UNGATED)
+    offline = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+    live = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier(), fps=10.0)
+    stored = FrameStore()  # as the recording's frames are kept (rounded the same way)
+    for f in frames:
+        stored.append(live.process([f])[0])
+    assert list(offline.frames) == list(stored)
+
+
+def test_every_face_has_a_reliability_and_every_frame_a_confidence_in_the_default_method() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 12)
+    analysis = analyze(ListSource(frames), PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    for f in analysis.frames:
+        assert f.confidence is not None and 0.0 <= f.confidence <= 1.0
+        assert all(face.reliability is not None and 0.0 < face.reliability < 1.0 for face in f.faces)
+    paper = analyze(
+        ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert all(f.confidence is None and all(x.reliability is None for x in f.faces) for f in paper.frames)
+
+
+def test_scenes_count_people_not_track_fragments() -> None:
+    frames, boxes = walk([(HAPPY, SAD, NEUTRAL), (SAD, SAD)], 30)
+    for i in range(10, 14):  # person 2 of group 1 missed for 4 frames, then back
+        boxes[i] = [boxes[i][0], boxes[i][2]]
+    boxes[40] = [*boxes[40], FaceBox(290, 200, 20, 20, 0.9)]  # a one-frame false detection
+    analysis = analyze(
+        ListSource(frames), PipelineConfig(beta=10, **UNGATED), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert [s.people for s in analysis.scenes] == [3, 2]
+    paper = analyze(
+        ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert [s.people for s in paper.scenes][:1] == [3]  # no tracks: the most faces in one frame
+
+
+def test_a_folder_of_photos_is_read_photo_by_photo() -> None:
+    frames, boxes = walk([(HAPPY,)], 6)
+    frames[3] = painted([(boxes[3][0], SAD)], 4)  # the same place, another person, another photo
+    source = ListSource(frames)
+    source.info = replace(source.info, kind="photos", fps=None)
+    analysis = analyze(source, PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    assert analysis.frames[3].emotion is Valence.NEGATIVE  # not smoothed into its neighbours
+    assert all(face.track is None for f in analysis.frames for face in f.faces)
+    assert analysis.source.kind == "photos"
+    as_frames = analyze(ListSource(frames), PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    assert as_frames.frames[3].emotion is Valence.POSITIVE  # a video's one-frame flicker is smoothed away

@@ -96,3 +96,53 @@ def test_a_container_announcing_more_frames_than_it_holds_is_not_an_error(shared
     assert source.info.frames == 98
     assert sum(1 for _ in source) == 95
     assert source.decode_errors == 0
+
+
+def write_images(folder: Path, names: list[str], sizes: list[tuple[int, int]] | None = None) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, name in enumerate(names):
+        w, h = sizes[i] if sizes else (64, 48)
+        cv2.imwrite(str(folder / name), np.full((h, w, 3), 40 * (i % 5), np.uint8))
+
+
+@pytest.mark.parametrize(
+    ("names", "sizes", "kind"),
+    [
+        (["frame_0001.png", "frame_0002.png", "frame_0003.png"], None, "frames"),
+        (
+            ["f1.jpg", "f2.jpg", "f10.jpg", "f3.jpg", "f4.jpg", "f5.jpg", "f6.jpg", "f7.jpg", "f8.jpg", "f9.jpg"],
+            None,
+            "frames",
+        ),
+        (["frame_0001.png", "frame_0002.png", "frame_0004.png"], None, "photos"),  # a gap
+        (["a_0001.png", "b_0002.png"], None, "photos"),  # two prefixes
+        (["frame_1.png", "frame_2.png"], [(64, 48), (48, 64)], "photos"),  # two sizes
+        (["George_W_Bush_0001.png", "Tony_Blair_0001.png", "beach.png"], None, "photos"),
+        (["only_0001.png"], None, "photos"),
+    ],
+)
+def test_auto_takes_a_folder_as_frames_only_when_numbered_consecutively_at_one_size(
+    tmp_path: Path, names: list[str], sizes: list[tuple[int, int]] | None, kind: str
+) -> None:
+    write_images(tmp_path / "in", names, sizes)
+    assert open_source(tmp_path / "in").info.kind == kind
+
+
+def test_the_user_says_what_a_folder_is(tmp_path: Path) -> None:
+    write_images(tmp_path / "in", ["frame_1.png", "frame_2.png"])
+    assert open_source(tmp_path / "in", images="photos").info.kind == "photos"
+    write_images(tmp_path / "p", ["a.png", "b.png"])
+    assert open_source(tmp_path / "p", images="frames").info.kind == "frames"
+    with pytest.raises(ValueError, match="'movie' is not a valid ImageMode"):
+        open_source(tmp_path / "p", images="movie")
+
+
+def test_numbered_frames_come_in_natural_order(tmp_path: Path) -> None:
+    names = [f"f{i}.png" for i in (1, 2, 10, 3, 11)]
+    write_images(tmp_path / "in", names)
+    assert [f.file for f in ImageFolderSource(tmp_path / "in")] == ["f1.png", "f2.png", "f3.png", "f10.png", "f11.png"]
+
+
+def test_one_image_is_an_image(tmp_path: Path) -> None:
+    write_images(tmp_path, ["one.png"])
+    assert open_source(tmp_path / "one.png").info.kind == "image"
