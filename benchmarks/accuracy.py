@@ -22,10 +22,11 @@ Everything goes to --out (default benchmarks/out/): accuracy.json, the videos an
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 from collections import Counter, defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,7 +39,7 @@ from app.pipeline.fuse import predominant
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.run import analyze
 from app.pipeline.sources import ImageSource, open_source
-from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Valence
+from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Image, Valence
 from app.training.data import Sample, split
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
 from benchmarks.synth import FaceTruth, Person, Walkthrough, load_people, make_walkthrough
@@ -202,6 +203,64 @@ def score_walks(
     return score.summary(walks[0].fps)
 
 
+class _MemoDetector:
+    """The same detector's answers for the same picture, computed once (ablations of later stages
+    re-run the pipeline on the same videos)."""
+
+    def __init__(self, inner: FaceDetector) -> None:
+        self.inner = inner
+        self.name = getattr(inner, "name", "detector")
+        self._seen: dict[bytes, list[FaceBox]] = {}
+
+    def detect(self, image: Image) -> list[FaceBox]:
+        key = hashlib.blake2b(image.tobytes(), digest_size=16).digest()
+        if key not in self._seen:
+            self._seen[key] = self.inner.detect(image)
+        return list(self._seen[key])
+
+
+class _MemoClassifier:
+    """The same model's probabilities for the same crop, computed once."""
+
+    def __init__(self, inner: EmotionClassifier) -> None:
+        self.inner = inner
+        self.name = getattr(inner, "name", "classifier")
+        self.labels = getattr(inner, "labels", None)
+        self.batch_size = inner.batch_size
+        self._seen: dict[bytes, np.ndarray] = {}
+
+    def predict(self, crops: Sequence[Image]) -> np.ndarray:
+        keys = [
+            hashlib.blake2b(np.ascontiguousarray(c).tobytes() + str(c.shape).encode(), digest_size=16).digest()
+            for c in crops
+        ]
+        todo = [i for i, k in enumerate(keys) if k not in self._seen]
+        if todo:
+            for i, row in zip(todo, self.inner.predict([crops[i] for i in todo]), strict=True):
+                self._seen[keys[i]] = row
+        return np.asarray([self._seen[k] for k in keys]).reshape(len(crops), -1)
+
+
+class Engines:
+    """Detectors and classifiers shared by the runs (memoised: each picture is detected once per
+    detector setting, each crop classified once per model)."""
+
+    def __init__(self) -> None:
+        self._detectors: dict[tuple[object, ...], _MemoDetector] = {}
+        self._classifiers: dict[str, _MemoClassifier] = {}
+
+    def detector(self, c: PipelineConfig) -> FaceDetector:
+        key = (c.detector, c.detect_max_side, c.score_threshold, c.min_face_px)
+        if key not in self._detectors:
+            self._detectors[key] = _MemoDetector(make_detector(c))
+        return self._detectors[key]
+
+    def classifier(self, c: PipelineConfig) -> EmotionClassifier:
+        if c.model not in self._classifiers:
+            self._classifiers[c.model] = _MemoClassifier(make_classifier(c.model))
+        return self._classifiers[c.model]
+
+
 # --- still photos ------------------------------------------------------------------------------
 
 
@@ -226,15 +285,15 @@ def score_photos(
     folder = work / "heldout-photos"
     shutil.rmtree(folder, ignore_errors=True)
     folder.mkdir(parents=True)
-    for p in photos:
-        (folder / Path(p.file).name).symlink_to(Path(p.file).resolve())
+    by_name = {f"{i:04d}_{Path(p.file).name}": p for i, p in enumerate(photos)}  # unique across folders
+    for name, p in by_name.items():
+        (folder / name).symlink_to(Path(p.file).resolve())
     source = open_source(folder)
-    by_name = {p.file.rsplit("/", 1)[-1]: p for p in photos}
     as_folder = analyze(source, config, detector, classifier)
     folder_faces = {f.file: photo_answer(f.faces) for f in as_folder.frames}
     one_by_one = {
-        Path(p.file).name: photo_answer(analyze(ImageSource(p.file), config, detector, classifier).frames[0].faces)
-        for p in photos
+        name: photo_answer(analyze(ImageSource(folder / name), config, detector, classifier).frames[0].faces)
+        for name in by_name
     }
     out: dict[str, object] = {"photos": len(photos), "folder_kind": source.info.kind}
     for name, answers in (("folder", folder_faces), ("one_by_one", one_by_one)):
@@ -254,12 +313,14 @@ def score_photos(
 def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
     """Each default, changed on its own (the README's ablation table)."""
     return {
-        "detection at full resolution (detect_max_side=0)": replace(default, detect_max_side=0),
-        "detection at 640 px": replace(default, detect_max_side=640),
+        "detection at 512 px": replace(default, detect_max_side=512),
+        "detector score 0.6, faces from 20 px (the old defaults)": replace(
+            default, score_threshold=0.6, min_face_px=20
+        ),
         "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
         "crop margin 0": replace(default, crop_margin=0.0),
         "crop margin 0.1": replace(default, crop_margin=0.1),
-        "crop margin 0.2": replace(default, crop_margin=0.2),
+        "crop margin 0.3": replace(default, crop_margin=0.3),
         "no smoothing": replace(default, smooth_tau_s=0.0),
         "smoothing 0.5 s": replace(default, smooth_tau_s=0.5),
         "smoothing 2 s": replace(default, smooth_tau_s=2.0),
@@ -268,6 +329,9 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "reliability power 1": replace(default, reliability_power=1.0),
         "reliability power 4": replace(default, reliability_power=4.0),
         "track age 0.5 s": replace(default, track_max_age_s=0.5),
+        "smoothing 1 s, reliability power 4, track age 3 s": replace(
+            default, reliability_power=4.0, track_max_age_s=3.0
+        ),
     }
 
 
@@ -292,21 +356,22 @@ def main() -> None:
     if args.ablation:
         configs |= ablation(default)
     report: dict[str, object] = {"model": default.model, "videos": args.videos}
-    people = held_out(load_people(args.faces))
-    walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group)
-    print(
-        f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {sum(len(w.frames) for w in walks)} frames"
-    )
     runs: dict[str, object] = {}
-    for name, config in configs.items():
-        r = score_walks(walks, config, make_detector(config), make_classifier(config.model))
-        runs[name] = r
-        print(
-            f"  {name:<48} per-frame {r['frame_valence_acc']:.1%}  no emotion {r['frames_no_emotion']:>4}  "
-            f"scenes {r['scenes_right']}  videos {r['videos_right']}  tracks/person {r['tracks_per_person']}  "
-            f"change {r['change_median_s']} s ({r['changes_shown']})  by height {r['face_valence_acc_by_height']}",
-            flush=True,
-        )
+    if args.videos:
+        people = held_out(load_people(args.faces))
+        walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group)
+        frames = sum(len(w.frames) for w in walks)
+        print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames")
+        engines = Engines()
+        for name, config in configs.items():
+            r = score_walks(walks, config, engines.detector(config), engines.classifier(config))
+            runs[name] = r
+            print(
+                f"  {name:<48} per-frame {r['frame_valence_acc']:.1%}  no emotion {r['frames_no_emotion']:>4}  "
+                f"scenes {r['scenes_right']}  videos {r['videos_right']}  tracks/person {r['tracks_per_person']}  "
+                f"change {r['change_median_s']} s ({r['changes_shown']})  by height {r['face_valence_acc_by_height']}",
+                flush=True,
+            )
     report["walkthroughs"] = runs
     if args.photos:
         photos = held_out_photos([args.faces, args.faces.parent / "faces-extra"], args.photos)

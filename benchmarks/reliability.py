@@ -103,6 +103,7 @@ def main() -> None:
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES, help="faces-dev folder (labels.csv, images/)")
     parser.add_argument("--model", default=None, help="emotion model to fit for (default: the default method's)")
     parser.add_argument("--videos", type=int, default=6, help="training-side walkthroughs of 3 groups each")
+    parser.add_argument("--check-videos", type=int, default=2, help="held-out walkthroughs to check the fit on")
     parser.add_argument("--also-default", action="store_true", help="also write it as reliability-default.json")
     parser.add_argument("--out", type=Path, default=OUT, help="where the walkthroughs and reliability.json go")
     parser.add_argument("--assets", type=Path, default=reliability_path("default").parent, help="where the fit goes")
@@ -120,11 +121,6 @@ def main() -> None:
     model = ReliabilityModel(
         base.model, tuple(map(float, mean)), tuple(map(float, scale)), tuple(map(float, coef)), intercept
     )
-    report: dict[str, object] = {"model": base.model, "training": calibration(model, x, y)}
-    held = sorted(args.out.glob("walk_*.mp4"))
-    if held:
-        hx, hy = readings([Walkthrough.read(p) for p in held], config)
-        report["held_out"] = calibration(model, hx, hy)
     note = f"fitted by benchmarks/reliability.py on {len(y)} readings of {args.videos} training-side walkthroughs"
     text = model.to_json(note=note)
     targets = [reliability_path(base.model, args.assets)]
@@ -133,6 +129,11 @@ def main() -> None:
     for target in targets:
         target.write_text(text)
         print(f"wrote {target}")
+    report: dict[str, object] = {"model": base.model, "training": calibration(model, x, y)}
+    held = sorted(args.out.glob("walk_*_6s.mp4"))[: args.check_videos]
+    if held:
+        hx, hy = readings([Walkthrough.read(p) for p in held], config)
+        report["held_out"] = calibration(model, hx, hy)
     print(json.dumps(report, indent=1))
     print("coefficients (standardised):", dict(zip(FEATURES, np.round(coef, 3).tolist(), strict=True)))
     (args.out / f"reliability-{Path(base.model).stem}.json").write_text(json.dumps(report, indent=2))

@@ -82,7 +82,10 @@ def main() -> None:
     )
     args.out.with_suffix(".json").unlink()  # the truth is for benchmarks; the demo ships the video only
     lines = [f"  group {i} ({g.valence}): " + ", ".join(p.file for p in g.people) for i, g in enumerate(groups, 1)]
-    (args.out.parent / "LICENSE.walkthrough").write_text(LICENCE + "\n".join(lines) + "\n")
+    source_licence = (args.faces / "LICENSE").read_text(encoding="utf-8")
+    (args.out.parent / "LICENSE.walkthrough").write_text(
+        LICENCE + "\n".join(lines) + "\n\nThe licence of the photos (faces-dev/LICENSE):\n\n" + source_licence
+    )
     size = args.out.stat().st_size
     print(f"wrote {args.out} ({len(walk.frames)} frames, {size / 1e6:.2f} MB) and its licence")
 
