@@ -103,7 +103,9 @@ class WalkScore:
     scenes_found: int = 0
     videos: int = 0
     videos_right: int = 0
-    tracks_per_person: list[int] = field(default_factory=list)
+    tracks_per_person: list[int] = field(default_factory=list)  # distinct tracks of each person seen
+    tracked: int = 0  # readings on a track
+    untracked: int = 0  # readings of weak detections that matched no track (they start none)
     change_frames: list[float] = field(default_factory=list)  # frames until a change shows, per change
     changes: int = 0
     people_counted: list[tuple[int, int]] = field(default_factory=list)  # (true, counted) per true scene
@@ -128,7 +130,11 @@ class WalkScore:
             self.frames_right += f.emotion is expected
             self.frames_no_emotion += f.emotion is None
         for readings in faces_of.values():
-            self.tracks_per_person.append(len({r.track for r in readings.values()}))
+            tracks = {r.track for r in readings.values() if r.track is not None}
+            self.untracked += sum(1 for r in readings.values() if r.track is None)
+            self.tracked += sum(1 for r in readings.values() if r.track is not None)
+            if tracks:
+                self.tracks_per_person.append(len(tracks))
         self._changes(walk, faces_of)
         self._scenes(analysis, walk)
 
@@ -183,6 +189,7 @@ class WalkScore:
             "scenes_found": self.scenes_found,
             "videos_right": f"{self.videos_right}/{self.videos}",
             "tracks_per_person": round(float(np.mean(self.tracks_per_person)), 3) if self.tracks_per_person else None,
+            "untracked_readings": f"{self.untracked}/{self.tracked + self.untracked}",
             "changes_shown": f"{len(shown)}/{self.changes}",
             "change_median_s": round(float(np.median(shown)) / fps, 2) if len(shown) else None,
             "change_p90_s": round(float(np.percentile(shown, 90)) / fps, 2) if len(shown) else None,
@@ -311,27 +318,24 @@ def score_photos(
 
 
 def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
-    """Each default, changed on its own (the README's ablation table)."""
+    """Each default, changed on its own (the README's ablation table); the runs that reuse the
+    default's detections come first, the ones that detect again last."""
     return {
-        "detection at 512 px": replace(default, detect_max_side=512),
-        "detector score 0.6, faces from 20 px (the old defaults)": replace(
-            default, score_threshold=0.6, min_face_px=20
-        ),
-        "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
-        "crop margin 0": replace(default, crop_margin=0.0),
-        "crop margin 0.1": replace(default, crop_margin=0.1),
-        "crop margin 0.3": replace(default, crop_margin=0.3),
         "no smoothing": replace(default, smooth_tau_s=0.0),
         "smoothing 0.5 s": replace(default, smooth_tau_s=0.5),
         "smoothing 2 s": replace(default, smooth_tau_s=2.0),
         "forward smoothing only (live)": replace(default, smooth_two_sided=False),
         "no reliability (equal weights)": replace(default, reliability=False),
         "reliability power 1": replace(default, reliability_power=1.0),
-        "reliability power 4": replace(default, reliability_power=4.0),
+        "reliability power 2": replace(default, reliability_power=2.0),
+        "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
         "track age 0.5 s": replace(default, track_max_age_s=0.5),
-        "smoothing 1 s, reliability power 4, track age 3 s": replace(
-            default, reliability_power=4.0, track_max_age_s=3.0
+        "crop margin 0": replace(default, crop_margin=0.0),
+        "crop margin 0.1": replace(default, crop_margin=0.1),
+        "detector score 0.6, faces from 20 px (the old defaults)": replace(
+            default, score_threshold=0.6, min_face_px=20
         ),
+        "detection at 512 px": replace(default, detect_max_side=512),
     }
 
 

@@ -307,6 +307,7 @@ def walkthrough_frames(
     noise: float = 6.0,
     light: float = 1.0,
     change: bool = True,
+    sweep: float = 1.0,
 ) -> Iterator[tuple[np.ndarray, WalkFrame, list[Change]]]:
     """Frames of a robot walking up to each group in turn, sweeping its camera across it.
 
@@ -331,7 +332,7 @@ def walkthrough_frames(
         changer = int(rng.integers(n))
         change_at = int(rng.integers(int(0.5 * n_frames), int(0.75 * n_frames)))
         partner, same = _change_partner(group.people[changer], pool, rng)
-        sweep_px = float(rng.uniform(80, 160))
+        sweep_px = float(rng.uniform(80, 160)) * sweep
         sweep_phase = float(rng.uniform(0, 2 * np.pi))
         for i in range(n_frames):
             number += 1

@@ -5,7 +5,7 @@
 The groups are made of faces-dev photos (Apache-2.0, muxspace/facial_expressions): a happy group,
 a sad one and a neutral one, of photos the default model reads as their label (so the demo shows
 the product at work, not the model's errors: the benchmarks measure those). The robot sweeps its
-camera across each group as it approaches; someone passes in front of one person. Light noise
+camera (gently) across each group as it approaches; someone passes in front of one person. Light noise
 keeps the MPEG-4 file under 2 MB. The photos used are listed in the licence file beside it.
 """
 
@@ -53,7 +53,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--faces", type=Path, default=ROOT.parent / "shared" / "data" / "faces-dev")
     parser.add_argument("--out", type=Path, default=ASSETS / "demo" / "walkthrough.mp4")
-    parser.add_argument("--seconds-per-group", type=float, default=5.0)
+    parser.add_argument("--seconds-per-group", type=float, default=4.0)
+    parser.add_argument("--fps", type=float, default=12.0, help="MPEG-4 here costs ~12 KB a frame: 144 frames < 2 MB")
     args = parser.parse_args()
     config = PipelineConfig()
     people = load_people(args.faces)
@@ -76,9 +77,11 @@ def main() -> None:
         chosen=groups,
         seed=7,
         seconds_per_group=args.seconds_per_group,
+        fps=args.fps,
         noise=2.0,
         light=0.3,
         change=False,
+        sweep=0.4,
     )
     args.out.with_suffix(".json").unlink()  # the truth is for benchmarks; the demo ships the video only
     lines = [f"  group {i} ({g.valence}): " + ", ".join(p.file for p in g.people) for i, g in enumerate(groups, 1)]

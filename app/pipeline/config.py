@@ -61,7 +61,7 @@ class PipelineConfig:
     #: recording (live streams: the forward half), each reading weighted by reliability ** power.
     smooth_tau_s: float = 1.0
     smooth_two_sided: bool = True
-    reliability_power: float = 2.0
+    reliability_power: float = 4.0
     #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
     reliability: bool = True
     #: Frame rate assumed for sources without times (image folders), for tracking and smoothing.

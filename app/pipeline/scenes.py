@@ -151,14 +151,19 @@ class OnlineSegmenter:
         return closed
 
 
-#: A face track must appear in this many frames of a scene to count as a person there.
+#: A face track counts as a person in a scene when it is seen in at least this many of its frames
+#: and in at least this share of the frames of the scene's longest track.
 PEOPLE_MIN_FRAMES = 3
+PEOPLE_MIN_SHARE = 0.2
 
 
-def count_people(frames: Iterable[FrameResult], min_frames: int = PEOPLE_MIN_FRAMES) -> int:
-    """People in a scene: its distinct face tracks seen in at least ``min_frames`` frames (a
-    one-off false detection is nobody). Without tracks (the paper's method), the most faces seen
-    in one frame. The scene cards, the JSON and the database all count with this."""
+def count_people(
+    frames: Iterable[FrameResult], min_frames: int = PEOPLE_MIN_FRAMES, min_share: float = PEOPLE_MIN_SHARE
+) -> int:
+    """People in a scene: its distinct face tracks that last (seen in ``min_frames`` frames and in
+    ``min_share`` of the longest track's): a one-off false detection, or the first glimpses of a
+    far face before its track settles, are nobody. Without tracks (the paper's method), the most
+    faces seen in one frame. The scene cards, the JSON and the database all count with this."""
     seen: dict[int, int] = {}
     most_faces = 0
     for f in frames:
@@ -168,5 +173,6 @@ def count_people(frames: Iterable[FrameResult], min_frames: int = PEOPLE_MIN_FRA
                 seen[face.track] = seen.get(face.track, 0) + 1
     if not seen:
         return most_faces
-    lasting = sum(1 for n in seen.values() if n >= min_frames)
+    need = max(min_frames, min_share * max(seen.values()))
+    lasting = sum(1 for n in seen.values() if n >= need)
     return lasting or min(most_faces, len(seen))
