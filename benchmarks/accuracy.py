@@ -330,8 +330,8 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "reliability power 2": replace(default, reliability_power=2.0),
         "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
         "track age 0.5 s": replace(default, track_max_age_s=0.5),
-        "crop margin 0": replace(default, crop_margin=0.0),
-        "crop margin 0.1": replace(default, crop_margin=0.1),
+        "crop margin 0.2 on video frames": replace(default, frame_crop_margin=0.2),
+        "crop margin 0.1 on video frames": replace(default, frame_crop_margin=0.1),
         "detector score 0.6, faces from 20 px (the old defaults)": replace(
             default, score_threshold=0.6, min_face_px=20
         ),

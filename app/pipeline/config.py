@@ -45,8 +45,11 @@ class PipelineConfig:
     min_face_px: int = 16
     #: Frames are scaled so their longer side is at most this before detection (0: never).
     detect_max_side: int = 640
-    #: Relative margin added around a face box before it is cropped for the classifier.
+    #: Relative margin added around a face box before it is cropped for the classifier: on still
+    #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
+    #: (the bare box reads best there, a 0.2 margin best on photos: both measured, README).
     crop_margin: float = 0.2
+    frame_crop_margin: float = 0.0
     #: Tracking (the Kalman tracker of track.py): detections at or above ``track_high_score`` are
     #: matched first and may start tracks; a track unseen for ``track_max_age_s`` seconds ends; a match
     #: needs the centre within ``track_max_centre_dist`` face heights of the prediction (plus
@@ -89,6 +92,7 @@ class PipelineConfig:
                 min_judge_px=0,
                 min_face_px=20,
                 score_threshold=0.6,
+                frame_crop_margin=0.2,
                 scene_min_drop=0.0,
             )
         else:
@@ -132,7 +136,7 @@ class PipelineConfig:
 
     def for_photos(self) -> PipelineConfig:
         """Unrelated photos: each one on its own (no tracks, so no smoothing across photos)."""
-        return replace(self, tracking=False, smooth_tau_s=0.0)
+        return replace(self, tracking=False, smooth_tau_s=0.0, frame_crop_margin=self.crop_margin)
 
     def summary(self) -> dict[str, str | int]:
         """The settings block of the JSON contract."""

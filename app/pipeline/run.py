@@ -102,7 +102,7 @@ class FrameAnalyzer:
         for frame in frames:
             found = DetectedFrame([], [], [])
             for box in self.detector.detect(frame.image):
-                crop = crop_face(frame.image, box, self.config.crop_margin)
+                crop = crop_face(frame.image, box, self.config.frame_crop_margin)
                 if crop.size == 0:
                     continue
                 sharp = sharpness(crop)

@@ -49,7 +49,7 @@ def walk(groups: list[tuple[int, int]], frames_per_group: int) -> tuple[list[Fra
 
 def test_two_groups_make_two_scenes_with_their_emotions() -> None:
     frames, boxes = walk([(HAPPY, HAPPY), (SAD, NEUTRAL)], 30)
-    config = PipelineConfig(beta=10, crop_margin=0.0, **UNGATED)
+    config = PipelineConfig(beta=10, frame_crop_margin=0.0, **UNGATED)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]
     assert [s.emotion for s in analysis.scenes] == [Valence.POSITIVE, Valence.NEGATIVE]
@@ -107,7 +107,7 @@ def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None
 
 def test_faces_too_small_to_judge_borrow_their_track_reading_and_still_cut_scenes() -> None:
     frames, boxes = walk([(HAPPY,), (SAD,)], 30)  # sides grow 20 -> 107 px in each group
-    config = PipelineConfig(beta=10, crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
+    config = PipelineConfig(beta=10, frame_crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]  # small faces still count
     assert analysis.frames[0].biggest_face_area == 400  # 20 px: not judged, but it borrows the later close-up
@@ -135,7 +135,7 @@ def test_a_blurred_face_keeps_its_track_reading() -> None:
     sad_blur = textured[4].image.copy()
     sad_blur[y : y + side, x : x + side] = SAD  # flat, so no sharpness at all: too blurred to judge
     textured[4] = Frame(5, sad_blur, textured[4].time_s)
-    config = PipelineConfig(crop_margin=0.0, min_sharpness=50.0, min_judge_px=0)
+    config = PipelineConfig(frame_crop_margin=0.0, min_sharpness=50.0, min_judge_px=0)
     analysis = analyze(ListSource(textured), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert analysis.frames[4].emotion is Valence.POSITIVE  # not the sad flash: the track's last reading
     assert analysis.frames[4].faces[0].track == analysis.frames[3].faces[0].track
