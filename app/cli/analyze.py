@@ -10,8 +10,9 @@ from app.cli.common import add_engine_options, add_images_option, engine_config,
 ANALYZE_EPILOG = """\
 methods:
   default  YuNet faces, Kalman face tracks, each reading weighted by its reliability and
-           smoothed both ways along its track (time constant in seconds), a quality gate,
-           the mini-Xception fine-tuned on faces-dev, scenes cut on a 25% face-size drop
+           smoothed both ways along its track (1 s time constant), faces weighted by
+           reliability in fusion, the mini-Xception fine-tuned on faces-dev, scenes cut on a
+           25% face-size drop
   paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
            fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
 
