@@ -6,12 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.cli.common import add_engine_options, engine_config, print_summary, run_analysis
+from app.cli.common import add_engine_options, add_images_option, engine_config, print_summary, run_analysis
 
 ANALYZE_EPILOG = """\
 methods:
-  default  YuNet faces, IoU face tracks, temporal smoothing of each track, a quality gate,
-           the mini-Xception fine-tuned on faces-dev, scenes cut on a 25% face-size drop
+  default  YuNet faces, Kalman face tracks, each reading weighted by its reliability and
+           smoothed both ways along its track (1 s time constant), faces weighted by
+           reliability in fusion, the mini-Xception fine-tuned on faces-dev, scenes cut on a
+           25% face-size drop
   paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
            fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
 
@@ -26,6 +28,11 @@ examples:
   groupmood analyze frames/ --method paper --beta 15 --csv frames.csv
   groupmood analyze visit.mp4 --annotate visit-blurred.mp4 --blur-faces
   groupmood analyze run.bag --topic /pepper/camera/front/image_raw
+  groupmood analyze holiday-photos/ --images photos --json photos.json
+
+image folders (--images): a folder of a video's frames is analysed as a video (tracks,
+smoothing, scenes); a folder of unrelated photos photo by photo. auto takes a folder as frames
+only when all names are one prefix plus consecutive numbers and all images have one size.
 """
 
 
@@ -49,6 +56,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="ROS bags: the image topic to read (needed when the bag has several; `groupmood inspect` lists them)",
     )
     add_engine_options(a)
+    add_images_option(a)
     a.add_argument("--json", type=Path, metavar="OUT.json", help="write the full analysis (groupmood.analysis/1)")
     a.add_argument("--csv", type=Path, metavar="OUT.csv", help="write one row per frame")
     a.add_argument("--keyframes", type=Path, metavar="DIR", help="write an annotated key frame per scene")
@@ -70,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     if args.blur_faces and not (args.keyframes or args.annotate):
         print("groupmood: --blur-faces changes only --keyframes and --annotate; neither was given", file=sys.stderr)
     config = engine_config(args)
-    analysis = run_analysis(args.input, config, quiet=args.quiet, topic=args.topic)
+    analysis = run_analysis(args.input, config, quiet=args.quiet, topic=args.topic, images=args.images)
     print_summary(analysis)
     if args.json:
         write_json(analysis, args.json)
@@ -80,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {args.csv}")
     if args.keyframes or args.annotate:
         written = render(
-            open_source(args.input, topic=args.topic),
+            open_source(args.input, topic=args.topic, images=args.images),
             analysis,
             keyframes_dir=args.keyframes,
             video_path=args.annotate,

@@ -13,7 +13,8 @@ MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
-DEMO_VIDEO = ASSETS / "demo" / "single_face.mp4"
+#: the demo `serve --demo` loads: a robot walking up to three groups (scripts/make_demo.py)
+DEMO_VIDEO = ASSETS / "demo" / "walkthrough.mp4"
 
 
 def haar_cascade() -> Path:

@@ -25,6 +25,7 @@ def face_document(face: Face) -> dict[str, Any]:
         "label": face.label,
         "valence": str(face.valence),
         "probs": dict(zip(EMOTIONS, face.probs, strict=True)),
+        "reliability": face.reliability,
     }
 
 
@@ -35,6 +36,7 @@ def frame_document(frame: FrameResult, scene: int) -> dict[str, Any]:
         "file": frame.file,
         "emotion": None if frame.emotion is None else str(frame.emotion),
         "scene": scene,
+        "confidence": frame.confidence,
         "faces": [face_document(f) for f in frame.faces],
     }
 
@@ -45,6 +47,7 @@ def _head(analysis: Analysis) -> dict[str, Any]:
         "schema": SCHEMA,
         "source": {
             "path": s.path,
+            "kind": s.kind,
             "frames": s.frames,
             "expected_frames": s.expected_frames,
             "fps": s.fps,
@@ -64,6 +67,7 @@ def _tail(analysis: Analysis) -> dict[str, Any]:
                 "end_frame": sc.end_frame,
                 "emotion": None if sc.emotion is None else str(sc.emotion),
                 "key_frame": sc.key_frame,
+                "people": sc.people,
             }
             for sc in analysis.scenes
         ],

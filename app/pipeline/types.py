@@ -123,6 +123,8 @@ class Scene:
     end_frame: int
     emotion: Valence | None
     key_frame: int
+    #: People seen in the scene: its distinct face tracks that last (see scenes.count_people).
+    people: int = 0
 
     @property
     def frame_count(self) -> int:
@@ -139,6 +141,9 @@ class SourceInfo:
     decode_errors: int = 0
     #: frames the container announces (None when it announces none, as for a live stream)
     expected_frames: int | None = None
+
+    #: "video", "frames" (a folder of a video's frames), "photos" (unrelated photos) or "image"
+    kind: str = "video"
 
     @property
     def decode_warning(self) -> str | None:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from app.pipeline.config import Fusion, PipelineConfig
 from app.pipeline.run import FrameAnalyzer, analyze, iter_results
+from app.pipeline.store import FrameStore
 from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, ScriptedDetector
 
@@ -46,7 +49,7 @@ def walk(groups: list[tuple[int, int]], frames_per_group: int) -> tuple[list[Fra
 
 def test_two_groups_make_two_scenes_with_their_emotions() -> None:
     frames, boxes = walk([(HAPPY, HAPPY), (SAD, NEUTRAL)], 30)
-    config = PipelineConfig(beta=10, crop_margin=0.0, **UNGATED)
+    config = PipelineConfig(beta=10, frame_crop_margin=0.0, **UNGATED)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]
     assert [s.emotion for s in analysis.scenes] == [Valence.POSITIVE, Valence.NEGATIVE]
@@ -78,7 +81,7 @@ def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
     frames[5] = painted([(b, SAD)], 6)
     smooth = analyze(
         ListSource(frames),
-        PipelineConfig(smoothing_alpha=0.35, **UNGATED),
+        PipelineConfig(smooth_tau_s=1.0, **UNGATED),
         ScriptedDetector(boxes),
         BrightnessClassifier(),
     )
@@ -102,15 +105,21 @@ def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None
     assert analysis.emotion is Valence.POSITIVE
 
 
-def test_faces_too_small_to_judge_keep_their_track_reading_and_still_cut_scenes() -> None:
+def test_faces_too_small_to_judge_borrow_their_track_reading_and_still_cut_scenes() -> None:
     frames, boxes = walk([(HAPPY,), (SAD,)], 30)  # sides grow 20 -> 107 px in each group
-    config = PipelineConfig(beta=10, crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
+    config = PipelineConfig(beta=10, frame_crop_margin=0.0, min_sharpness=0.0, min_judge_px=30)
     analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert [(s.start_frame, s.end_frame) for s in analysis.scenes] == [(1, 30), (31, 60)]  # small faces still count
-    assert analysis.frames[0].faces == () and analysis.frames[0].biggest_face_area == 400  # 20 px: not judged
+    assert analysis.frames[0].biggest_face_area == 400  # 20 px: not judged, but it borrows the later close-up
+    assert analysis.frames[0].emotion is Valence.POSITIVE
     assert analysis.frames[5].faces and analysis.frames[5].emotion is Valence.POSITIVE  # 35 px: judged
-    # the next group starts small again: frames before it reaches 30 px carry no reading of their own
-    assert analysis.frames[30].faces == ()
+    # the next group starts small again: its own track's later reading, not the last group's
+    assert analysis.frames[30].emotion is Valence.NEGATIVE
+    # live (forward only): a small face before its track's first reading has none
+    live = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier())
+    forward = [live.process([f])[0] for f in frames]
+    assert forward[0].faces == () and forward[30].faces == ()
+    assert forward[5].emotion is Valence.POSITIVE
 
 
 def test_a_blurred_face_keeps_its_track_reading() -> None:
@@ -126,7 +135,59 @@ def test_a_blurred_face_keeps_its_track_reading() -> None:
     sad_blur = textured[4].image.copy()
     sad_blur[y : y + side, x : x + side] = SAD  # flat, so no sharpness at all: too blurred to judge
     textured[4] = Frame(5, sad_blur, textured[4].time_s)
-    config = PipelineConfig(crop_margin=0.0, min_sharpness=50.0, min_judge_px=0, smoothing_alpha=1.0)
+    config = PipelineConfig(frame_crop_margin=0.0, min_sharpness=50.0, min_judge_px=0)
     analysis = analyze(ListSource(textured), config, ScriptedDetector(boxes), BrightnessClassifier())
     assert analysis.frames[4].emotion is Valence.POSITIVE  # not the sad flash: the track's last reading
     assert analysis.frames[4].faces[0].track == analysis.frames[3].faces[0].track
+
+
+def test_a_recording_smoothed_forward_only_equals_the_live_path() -> None:
+    frames, boxes = walk([(HAPPY, SAD), (NEUTRAL, HAPPY, SAD)], 20)
+    frames[7] = painted([(boxes[7][0], SAD), (boxes[7][1], SAD)], 8)  # a flicker
+    config = PipelineConfig(smooth_two_sided=False, **UNGATED)
+    offline = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+    live = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier(), fps=10.0)
+    stored = FrameStore()  # as the recording's frames are kept (rounded the same way)
+    for f in frames:
+        stored.append(live.process([f])[0])
+    assert list(offline.frames) == list(stored)
+
+
+def test_every_face_has_a_reliability_and_every_frame_a_confidence_in_the_default_method() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 12)
+    analysis = analyze(ListSource(frames), PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    for f in analysis.frames:
+        assert f.confidence is not None and 0.0 <= f.confidence <= 1.0
+        assert all(face.reliability is not None and 0.0 < face.reliability < 1.0 for face in f.faces)
+    paper = analyze(
+        ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert all(f.confidence is None and all(x.reliability is None for x in f.faces) for f in paper.frames)
+
+
+def test_scenes_count_people_not_track_fragments() -> None:
+    frames, boxes = walk([(HAPPY, SAD, NEUTRAL), (SAD, SAD)], 30)
+    for i in range(10, 14):  # person 2 of group 1 missed for 4 frames, then back
+        boxes[i] = [boxes[i][0], boxes[i][2]]
+    boxes[40] = [*boxes[40], FaceBox(290, 200, 20, 20, 0.9)]  # a one-frame false detection
+    analysis = analyze(
+        ListSource(frames), PipelineConfig(beta=10, **UNGATED), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert [s.people for s in analysis.scenes] == [3, 2]
+    paper = analyze(
+        ListSource(frames), PipelineConfig.for_method("paper"), ScriptedDetector(boxes), BrightnessClassifier()
+    )
+    assert [s.people for s in paper.scenes][:1] == [3]  # no tracks: the most faces in one frame
+
+
+def test_a_folder_of_photos_is_read_photo_by_photo() -> None:
+    frames, boxes = walk([(HAPPY,)], 6)
+    frames[3] = painted([(boxes[3][0], SAD)], 4)  # the same place, another person, another photo
+    source = ListSource(frames)
+    source.info = replace(source.info, kind="photos", fps=None)
+    analysis = analyze(source, PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    assert analysis.frames[3].emotion is Valence.NEGATIVE  # not smoothed into its neighbours
+    assert all(face.track is None for f in analysis.frames for face in f.faces)
+    assert analysis.source.kind == "photos"
+    as_frames = analyze(ListSource(frames), PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
+    assert as_frames.frames[3].emotion is Valence.POSITIVE  # a video's one-frame flicker is smoothed away
