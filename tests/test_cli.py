@@ -28,8 +28,7 @@ def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
     for s in scenes:
         assert s["start_frame"] <= s["key_frame"] <= s["end_frame"]
     for f in doc["frames"]:
-        # "confidence" is new (the engine's JSON has it; the REST export once the database stores it)
-        assert set(f) - {"confidence"} == {"number", "time_s", "file", "emotion", "scene", "faces"}
+        assert set(f) == {"number", "time_s", "file", "emotion", "scene", "confidence", "faces"}
         scene = scenes[f["scene"] - 1]
         assert scene["start_frame"] <= f["number"] <= scene["end_frame"]
         assert (f["emotion"] is None) == (not f["faces"])

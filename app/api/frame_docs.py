@@ -54,6 +54,15 @@ def _nullable(value: float) -> str:
     return "null" if math.isnan(value) else repr(value)
 
 
+#: decimals of a face's reliability and a frame's confidence in the JSON (the engine's export too):
+#: they are kept as float32, which holds a 4-decimal figure exactly enough to round back to it
+SCORE_DECIMALS = 4
+
+
+def _score(value: float) -> str:
+    return "null" if math.isnan(value) else repr(round(value, SCORE_DECIMALS))
+
+
 def _faces(packed: Packed, *, reliability: bool) -> list[str]:
     """Each face as JSON text, in frame order."""
     f = packed.faces
@@ -70,7 +79,7 @@ def _faces(packed: Packed, *, reliability: bool) -> list[str]:
     ]
     if reliability:
         rel = f["reliability"].tolist()
-        return [text + ',"reliability":' + _nullable(r) + "}" for text, r in zip(out, rel, strict=True)]
+        return [text + ',"reliability":' + _score(r) + "}" for text, r in zip(out, rel, strict=True)]
     return [text + "}" for text in out]
 
 
@@ -99,7 +108,7 @@ def api_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> Iterato
         yield (
             f'{{"number":{numbers[i]},"time_s":{_nullable(times[i])},"file":{_file(packed, i)},'
             f'"emotion":{_emotion(emotions[i])},"scene":{scenes[i]},"faces":[{faces}],'
-            f'"biggest_area":{areas[i]!r},"confidence":{_nullable(confidence[i])}}}'
+            f'"biggest_area":{areas[i]!r},"confidence":{_score(confidence[i])}}}'
         )
 
 
@@ -109,10 +118,12 @@ def document_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> It
     numbers, emotions = f["number"].tolist(), f["emotion"].tolist()
     times = ["null" if math.isnan(t) else repr(round(t, 4)) for t in f["time_s"].tolist()]
     scenes = scene_numbers(f["number"], spans).tolist()
-    for i, faces in _per_frame(packed, _faces(packed, reliability=False)):
+    confidence = f["confidence"].tolist()
+    for i, faces in _per_frame(packed, _faces(packed, reliability=True)):
         yield (
             f'{{"number":{numbers[i]},"time_s":{times[i]},"file":{_file(packed, i)},'
-            f'"emotion":{_emotion(emotions[i])},"scene":{scenes[i]},"faces":[{faces}]}}'
+            f'"emotion":{_emotion(emotions[i])},"scene":{scenes[i]},"confidence":{_score(confidence[i])},'
+            f'"faces":[{faces}]}}'
         )
 
 
@@ -175,7 +186,7 @@ def frame_result(packed: Packed, i: int) -> FrameResult:
                 FaceBox(x, y, w, h, float(face["score"]) / SCORE_SCALE),
                 tuple(float(p) / PROB_SCALE for p in face["probs"]),
                 None if track == NO_TRACK else track,
-                None if math.isnan(reliability) else reliability,
+                None if math.isnan(reliability) else round(reliability, SCORE_DECIMALS),
             )
         )
     t, code = float(row["time_s"]), int(row["emotion"])
@@ -187,7 +198,7 @@ def frame_result(packed: Packed, i: int) -> FrameResult:
         tuple(faces),
         None if code < 0 else Valence(_EMOTION[code]),
         detected_area=float(row["biggest_area"]),
-        confidence=None if math.isnan(confidence) else confidence,
+        confidence=None if math.isnan(confidence) else round(confidence, SCORE_DECIMALS),
     )
 
 
@@ -197,6 +208,7 @@ def document_head(rec: Recording) -> dict[str, Any]:
         "schema": SCHEMA,
         "source": {
             "path": rec.original_name or rec.title,
+            "kind": "video",  # the service analyses videos and ROS bags (frames of one camera)
             "frames": rec.frames,
             "expected_frames": rec.expected_frames,
             "fps": rec.fps,
@@ -217,6 +229,7 @@ def document_tail(rec: Recording, scenes: Sequence[SceneRow]) -> dict[str, Any]:
                 "end_frame": s.end_frame,
                 "emotion": s.emotion,
                 "key_frame": s.key_frame,
+                "people": s.people,
             }
             for s in scenes
         ],

@@ -25,7 +25,7 @@ def face_document(face: Face) -> dict[str, Any]:
         "label": face.label,
         "valence": str(face.valence),
         "probs": dict(zip(EMOTIONS, face.probs, strict=True)),
-        "reliability": face.reliability,
+        "reliability": None if face.reliability is None else round(face.reliability, 4),
     }
 
 
@@ -36,7 +36,7 @@ def frame_document(frame: FrameResult, scene: int) -> dict[str, Any]:
         "file": frame.file,
         "emotion": None if frame.emotion is None else str(frame.emotion),
         "scene": scene,
-        "confidence": frame.confidence,
+        "confidence": None if frame.confidence is None else round(frame.confidence, 4),
         "faces": [face_document(f) for f in frame.faces],
     }
 

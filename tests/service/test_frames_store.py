@@ -8,6 +8,7 @@ import json
 import random
 import sqlite3
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -223,7 +224,7 @@ def test_frames_api_window_single_frame_and_timeline(done_recording: tuple[TestC
     assert window["count"] == 100 and [f["number"] for f in window["data"]] == list(range(1000, 1100))
     for got, want in zip(window["data"], engine[999:1099], strict=True):
         assert got["scene"] == want["scene"] and got["emotion"] == want["emotion"]
-        assert [{k: v for k, v in f.items() if k != "reliability"} for f in got["faces"]] == want["faces"]
+        assert got["faces"] == want["faces"] and got["confidence"] == want["confidence"]
     one = client.get(f"/api/v1/recordings/{rid}/frames/1500").json()
     assert one["confidence"] == 0.5
     assert one == client.get(f"/api/v1/recordings/{rid}/frames", params={"start": 1500, "end": 1500}).json()["data"][0]
@@ -250,7 +251,11 @@ def test_migration_packs_the_old_frame_rows(tmp_path: Path) -> None:
     with engine.begin() as conn:
         cfg.attributes["connection"] = conn
         command.upgrade(cfg, "0002")
-    results = random_results(700, seed=6)
+    # rows of the old schema knew no frame confidence and no face reliability
+    results = [
+        replace(r, confidence=None, faces=tuple(replace(f, reliability=None) for f in r.faces))
+        for r in random_results(700, seed=6)
+    ]
     with engine.begin() as conn:
         conn.exec_driver_sql(
             "insert into recording (id, title, kind, status, original_name, source_path, settings, frames, width,"
