@@ -18,7 +18,7 @@ from app.db.models import Job, JobStatus, utcnow
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
-from app.pipeline.run import FrameAnalyzer, iter_results, summarise
+from app.pipeline.run import FrameAnalyzer, iter_results, smooth_recording, summarise
 from app.pipeline.sources import SourceError, open_source
 from app.pipeline.store import FrameStore
 from app.pipeline.types import FrameResult
@@ -115,7 +115,11 @@ def _analyse(
     ctx: WorkerContext, job_id: int, recording_id: int, path: Path, config: PipelineConfig, topic: str | None = None
 ) -> None:
     source = open_source(path, max_pixels=ctx.settings.max_pixels, topic=topic)
-    analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model))
+    # the same engine as `groupmood analyze`: readings stored as they come, then, once the whole
+    # recording is read, each track smoothed both ways and its frames stored again
+    fps = source.info.fps or config.default_fps
+    two_way = config.smoothing and config.smooth_two_sided
+    analyzer = FrameAnalyzer(config, make_detector(config), ctx.classifier(config.model), fps=fps, two_sided=two_way)
     expected = source.info.frames or 0
     results = FrameStore()
     pending: list[FrameResult] = []
@@ -144,6 +148,13 @@ def _analyse(
         if ctx.stop.is_set():
             raise Interrupted
     flush()
+    if two_way:
+        results = smooth_recording(results, config, fps)
+        for start in range(0, len(results), ctx.settings.frame_batch):
+            pending = [results[i] for i in range(start, min(start + ctx.settings.frame_batch, len(results)))]
+            flush()
+            if ctx.stop.is_set():
+                raise Interrupted
     info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)
     analysis = summarise(info, config, results)
     keyframes = write_keyframes(ctx, recording_id, path, analysis, topic)

@@ -164,3 +164,24 @@ def test_the_web_process_does_not_load_torch() -> None:
     code = "import sys, app.main, app.web.views, app.api.routes.stream; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_the_worker_reads_a_recording_as_the_cli_does(
+    client: TestClient, worker: WorkerProcess, tmp_path: Path
+) -> None:
+    """Uploads get the same engine as `groupmood analyze`, two-sided smoothing of each track
+    included: the stored frames equal the CLI's JSON, face by face."""
+    import json
+
+    from app.cli import main
+
+    video = VIDEOS / "WolfgangLanger_Pexels.mp4"
+    rid = upload(client, video)["id"]
+    assert wait_for(client, rid, {"done", "failed"}, timeout=240)["status"] == "done"
+    stored = client.get(f"/api/v1/recordings/{rid}/export.json").json()
+    out = tmp_path / "cli.json"
+    assert main(["analyze", str(video), "--json", str(out), "--quiet"]) == 0
+    engine = json.loads(out.read_text())
+    assert stored["frames"] == engine["frames"]
+    assert stored["scenes"] == [{k: s[k] for k in stored["scenes"][0]} for s in engine["scenes"]]
+    assert stored["video"] == engine["video"]
