@@ -88,13 +88,22 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/_data/alembic.ini",
         "app/assets/models/yunet_s_640_640.onnx",
         "app/assets/models/minixception_ft.pt",
-        "app/assets/demo/single_face.mp4",
+        "app/assets/models/face_expression_model.bin",
+        "app/assets/models/reliability-default.json",
+        "app/assets/demo/walkthrough.mp4",
     ):
         assert name in names, f"{name} is not in {release.wheel.name}"
     versions = {Path(n).name for n in names if n.startswith("app/_data/migrations/versions/")}
     assert versions == {p.name for p in (ROOT / "migrations" / "versions").glob("*.py")}
     licences = {Path(n).name for n in names if "/licenses/" in n}
-    assert licences == {"LICENSE", "LICENSE.yunet", "LICENSE.fer-minixception", "LICENSE.minixception-ft"}
+    assert licences == {
+        "LICENSE",
+        "LICENSE.walkthrough",
+        "LICENSE.yunet",
+        "LICENSE.fer-minixception",
+        "LICENSE.minixception-ft",
+        "LICENSE.face-api",
+    }
     assert not any("__pycache__" in n or n.startswith(("tests/", "benchmarks/")) for n in names)
 
 
@@ -111,7 +120,8 @@ def test_analyze_the_demo_clip(release: Release) -> None:
     demo_path = Path(demo.strip())
     assert demo_path.is_relative_to(release.venv) and demo_path.is_file()
     out = must(release.run(release.bin("groupmood"), "analyze", str(demo_path)))
-    assert "72 frames" in out and re.search(r"^\s+1\s+1-72\s", out, re.MULTILINE), out
+    # the walkthrough demo: 144 frames, the robot walking up to three groups
+    assert "144 frames" in out and re.search(r"^\s+3\s+\d+-144\s", out, re.MULTILINE), out
     assert "video emotion:" in out
 
 

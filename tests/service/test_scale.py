@@ -158,7 +158,7 @@ def test_without_a_registered_worker_the_stream_says_so(client: TestClient) -> N
     with client.websocket_connect("/api/v1/stream") as ws:
         ws.send_text(json.dumps({"fps": 25}))
         error = ws.receive_json()
-    assert error == {"type": "error", "message": error["message"]}
+    assert error == {"type": "error", "message": error["message"], "retry_after_s": 2}  # a client retries
     assert "no analysis worker is running" in error["message"] and "groupmood worker" in error["message"]
 
 
