@@ -211,10 +211,7 @@ class StreamClient:
         if ready.get("type") != "ready" and ready.get("retry_after_s") is not None:
             raise ServerBusy(f"the server is not ready: {ready.get('message', ready)}")
         if ready.get("type") != "ready":
-            message = str(ready.get("message", ready))
-            if "worker is not running" in message:  # e.g. a server restarting: its worker comes up later
-                raise ConnectionError(message)
-            raise StreamError(f"{self.url}: the server refused the stream: {message}")
+            raise StreamError(f"{self.url}: the server refused the stream: {ready.get('message', ready)}")
         previous, self.recording_id = self.recording_id, int(ready["recording"])
         self.summary.recordings.append(self.recording_id)
         if previous is None:

@@ -140,7 +140,7 @@ def test_rest_with_bearer_and_with_cookie_and_csrf(web: WebOnly) -> None:
         connect(ws_url, open_timeout=10)
     with connect(ws_url, additional_headers={**cookie, "Origin": web.url}, open_timeout=10) as ws:
         ws.send("{}")
-        assert "worker is not running" in json.loads(ws.recv(timeout=10))["message"]
+        assert "no analysis worker is running" in json.loads(ws.recv(timeout=10))["message"]
 
     # logging out clears the cookie
     status, headers, _ = call(web.url + "/logout", "POST", {**cookie, "Origin": web.url})
