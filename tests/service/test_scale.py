@@ -19,13 +19,12 @@ from fastapi.testclient import TestClient
 from app.db.migrate import upgrade
 from app.db.models import Base
 from app.db.session import make_engine
-from app.pipeline.assets import DEMO_VIDEO
 from app.settings import Settings
 from tests.conftest import VIDEOS
 from tests.service.conftest import WorkerProcess, frame_counts, make_client, query, upload, wait_for
 from tests.service.test_stream import jpeg_frames
 
-DEMO_FRAMES = 72
+CLIP, CLIP_FRAMES = VIDEOS / "single_face.mp4", 72  # short jobs: the one-visitor clip
 
 
 @pytest.fixture
@@ -60,11 +59,11 @@ def test_three_workers_ten_jobs_each_analysed_once(
 ) -> None:
     registered = query(data_dir, "select name, address from worker order by name")
     assert len(registered) == 3 and len({a for _, a in registered}) == 3  # three TCP listeners
-    ids = [upload(client, DEMO_VIDEO, site="Scale", title=f"clip {i}")["id"] for i in range(10)]
+    ids = [upload(client, CLIP, site="Scale", title=f"clip {i}")["id"] for i in range(10)]
     done = [wait_for(client, rid, {"done", "failed"}, timeout=300) for rid in ids]
     assert [d["status"] for d in done] == ["done"] * 10
     assert all(d["job"]["status"] == "done" and d["job"]["attempt"] == 1 for d in done)
-    assert [frame_counts(data_dir, rid) for rid in ids] == [(DEMO_FRAMES, DEMO_FRAMES)] * 10
+    assert [frame_counts(data_dir, rid) for rid in ids] == [(CLIP_FRAMES, CLIP_FRAMES)] * 10
     analyses = query(
         data_dir, "select recording_id, count(*) from analysis group by recording_id order by recording_id"
     )
