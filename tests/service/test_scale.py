@@ -129,7 +129,7 @@ def test_live_stream_reaches_a_worker_on_another_data_dir_over_tcp(
         assert not (data_dir / "live.key").exists() and not (worker_dir / "live.key").exists()
         ((address,),) = query(data_dir, "select address from worker")
         assert address.startswith("127.0.0.1:") and not address.endswith(":0")
-        frames = jpeg_frames(DEMO_VIDEO, limit=30)
+        frames = jpeg_frames(CLIP, limit=30)
         with make_client(data_dir, live_secret="s3cret") as client:
             assert client.get("/api/v1/health").json()["worker"] is True
             ready, answers, closed = _stream(client, frames)
