@@ -18,10 +18,19 @@ from typing import Any
 import numpy as np
 
 from app.api.views import SETTINGS_KEYS
-from app.db.chunks import BOX_SCALE, LABEL_VALENCE, NO_TRACK, PROB_SCALE, SCORE_SCALE, Packed, scene_numbers
+from app.db.chunks import (
+    BOX_SCALE,
+    LABEL_VALENCE,
+    NO_TRACK,
+    PROB_SCALE,
+    SCORE_DECIMALS,
+    SCORE_SCALE,
+    Packed,
+    scene_numbers,
+)
 from app.db.models import Recording, SceneRow
 from app.pipeline.export import CSV_COLUMNS, SCHEMA
-from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Face, FaceBox, FrameResult, Valence
+from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
 _EMOTION = (*(str(v) for v in VALENCES),)
 _LABEL_VALENCE = [str(VALENCE_OF[e]) for e in EMOTIONS]
@@ -52,11 +61,6 @@ def _lookup(values: Any, scale: int, low: int, high: int) -> list[Any]:
 
 def _nullable(value: float) -> str:
     return "null" if math.isnan(value) else repr(value)
-
-
-#: decimals of a face's reliability and a frame's confidence in the JSON (the engine's export too):
-#: they are kept as float32, which holds a 4-decimal figure exactly enough to round back to it
-SCORE_DECIMALS = 4
 
 
 def _score(value: float) -> str:
@@ -170,36 +174,6 @@ def stream_csv(parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]) -
     yield out.getvalue().encode()
     for packed in parts:
         yield csv_lines(packed, spans).encode()
-
-
-def frame_result(packed: Packed, i: int) -> FrameResult:
-    """Frame ``i`` of ``packed`` as the engine's FrameResult (to draw its faces)."""
-    row = packed.frames[i]
-    start = int(packed.face_start[i])
-    faces = []
-    for face in packed.faces[start : start + int(row["faces"])]:
-        x, y, w, h = (float(v) / BOX_SCALE for v in face["box"])
-        track = int(face["track"])
-        reliability = float(face["reliability"])
-        faces.append(
-            Face(
-                FaceBox(x, y, w, h, float(face["score"]) / SCORE_SCALE),
-                tuple(float(p) / PROB_SCALE for p in face["probs"]),
-                None if track == NO_TRACK else track,
-                None if math.isnan(reliability) else round(reliability, SCORE_DECIMALS),
-            )
-        )
-    t, code = float(row["time_s"]), int(row["emotion"])
-    confidence = float(row["confidence"])
-    return FrameResult(
-        int(row["number"]),
-        None if math.isnan(t) else t,
-        packed.files[i] if packed.files else None,
-        tuple(faces),
-        None if code < 0 else Valence(_EMOTION[code]),
-        detected_area=float(row["biggest_area"]),
-        confidence=None if math.isnan(confidence) else round(confidence, SCORE_DECIMALS),
-    )
 
 
 def document_head(rec: Recording) -> dict[str, Any]:

@@ -14,6 +14,7 @@ writes. Scene numbers are not stored per frame: they come from the scene table, 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, FaceBox, FrameResult
+from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES, Face, FaceBox, FrameResult, Valence
 
 #: Frames per stored chunk. A storage-format constant, not a setting: stored chunks depend on it.
 FRAMES_PER_CHUNK = 512
@@ -285,3 +286,39 @@ def scene_numbers(numbers: Array, spans: Sequence[tuple[int, int, int]]) -> Arra
     ok = (i >= 0) & (numbers <= ends[np.clip(i, 0, None)])
     out[ok] = nums[i[ok]]
     return out
+
+
+#: decimals of a face's reliability and a frame's confidence in the JSON (the engine's export too):
+#: they are kept as float32, which holds a 4-decimal figure exactly enough to round back to it
+SCORE_DECIMALS = 4
+_VALENCE_NAMES = (*(str(v) for v in VALENCES),)
+
+
+def frame_result(packed: Packed, i: int) -> FrameResult:
+    """Frame ``i`` of ``packed`` as the engine's FrameResult (to draw its faces)."""
+    row = packed.frames[i]
+    start = int(packed.face_start[i])
+    faces = []
+    for face in packed.faces[start : start + int(row["faces"])]:
+        x, y, w, h = (float(v) / BOX_SCALE for v in face["box"])
+        track = int(face["track"])
+        reliability = float(face["reliability"])
+        faces.append(
+            Face(
+                FaceBox(x, y, w, h, float(face["score"]) / SCORE_SCALE),
+                tuple(float(p) / PROB_SCALE for p in face["probs"]),
+                None if track == NO_TRACK else track,
+                None if math.isnan(reliability) else round(reliability, SCORE_DECIMALS),
+            )
+        )
+    t, code = float(row["time_s"]), int(row["emotion"])
+    confidence = float(row["confidence"])
+    return FrameResult(
+        int(row["number"]),
+        None if math.isnan(t) else t,
+        packed.files[i] if packed.files else None,
+        tuple(faces),
+        None if code < 0 else Valence(_VALENCE_NAMES[code]),
+        detected_area=float(row["biggest_area"]),
+        confidence=None if math.isnan(confidence) else round(confidence, SCORE_DECIMALS),
+    )

@@ -283,6 +283,9 @@ def _open_session(ctx: WorkerContext, hello: Hello) -> tuple[LiveSession, dict[s
             except live_resume.NotResumable as exc:
                 live_resume.release(resume_id)
                 note = {"resumed": False, "resume_refused": str(exc)}
+            except BaseException:  # never leave the recording claimed by a session that did not start
+                live_resume.release(resume_id)
+                raise
         else:
             note = {"resumed": False, "resume_refused": f"recording {resume_id} is still streaming"}
     session = LiveSession(ctx, hello)

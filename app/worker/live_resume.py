@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.db import repository as repo
+from app.db.chunks import frame_result
 from app.db.models import Recording, RecordingStatus
-from app.pipeline.types import EMOTIONS, Face, FaceBox, FrameResult, Valence
+from app.pipeline.types import FrameResult
 
 #: recordings a live session is streaming into right now (in this worker)
 _active: set[int] = set()
@@ -51,21 +52,6 @@ def release(recording_id: int) -> None:
         _active.discard(recording_id)
 
 
-def frame_from_row(
-    number: int, time_s: float | None, emotion: str | None, area: float, faces: list[Any]
-) -> FrameResult:
-    """A stored frame back as an engine result (enough for scenes, their emotions and people)."""
-    rebuilt = tuple(
-        Face(
-            FaceBox(f["x"], f["y"], f["w"], f["h"], f["score"]),
-            tuple(float(f["probs"][label]) for label in EMOTIONS),
-            f.get("track"),
-        )
-        for f in faces
-    )
-    return FrameResult(number, time_s, None, rebuilt, Valence(emotion) if emotion else None, detected_area=area)
-
-
 def load(session: Any, *, recording_id: int) -> ResumePoint:
     """The stored frames of a resumable live recording, which goes back to ``live``; else NotResumable."""
     rec = session.get(Recording, recording_id)
@@ -76,8 +62,8 @@ def load(session: Any, *, recording_id: int) -> ResumePoint:
     abrupt = (rec.settings or {}).get("ended") == "abrupt"
     if rec.status != RecordingStatus.LIVE and not abrupt:
         raise NotResumable(f"recording {recording_id} was ended by its client ({rec.status})")
-    rows = repo.frames(session, recording_id=recording_id)
-    frames = tuple(frame_from_row(r.number, r.time_s, r.emotion, r.biggest_area, r.faces) for r in rows)
+    packed = repo.frames(session, recording_id=recording_id)
+    frames = tuple(frame_result(packed, i) for i in range(len(packed)))
     if [f.number for f in frames] != list(range(1, len(frames) + 1)):
         raise NotResumable(f"recording {recording_id} has gaps in its stored frames")
     rec.status = RecordingStatus.LIVE

@@ -96,7 +96,7 @@ def test_frames_come_back_exactly_as_the_engine_writes_them(sessions: sessionmak
     with sessions() as s:
         assert repo.frame_count(s, recording_id=rid) == 1300
         packed = repo.frames(s, recording_id=rid, start=9, end=9)
-    from app.api.frame_docs import frame_result
+    from app.db.chunks import frame_result
 
     back = frame_result(packed, 0)
     assert back.confidence == 0.5 and back.biggest_face_area == results[8].biggest_face_area

@@ -24,7 +24,7 @@ from app.api.deps import (
     Since,
     Until,
 )
-from app.api.frame_docs import api_frames, document_head, document_tail, frame_result, stream_csv, stream_document
+from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
 from app.api.frames import blurred_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
@@ -42,7 +42,7 @@ from app.api.timeline import timeline
 from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
 from app.api.views import recording_public, scene_public
 from app.db import repository as repo
-from app.db.chunks import Packed
+from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.models import ModelError, resolve_model
 
