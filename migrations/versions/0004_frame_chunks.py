@@ -108,7 +108,7 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    from app.api.frame_docs import frame_result
+    from app.db.chunks import frame_result
     from app.db import chunks
     from app.pipeline.export import face_document
 
