@@ -47,10 +47,10 @@ SessionDep = Annotated[Session, Depends(get_session)]
 QueueDep = Annotated[Queue, Depends(get_queue)]
 
 
-# -- parameters: every integer the API takes fits SQLite's 64-bit integers (else 422, not a 500) --
+# -- parameters: every integer the API takes fits the database's integers (else 422, not a 500) --
 
-#: the largest integer SQLite (and the API) takes
-MAX_INT = 2**63 - 1
+#: the largest integer the API takes: PostgreSQL's INTEGER (ids, frame numbers) ends here; SQLite's at 2**63 - 1
+MAX_INT = 2**31 - 1
 _ISO_DATE = re.compile(
     r"^\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?(Z|[+-]\d{2}:?\d{2})?)?$", re.IGNORECASE
 )

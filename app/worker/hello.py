@@ -79,7 +79,7 @@ def _beta(value: Any) -> int | None:
 def _resume(value: Any) -> int | None:
     if value is None:
         return None
-    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value < 2**63:
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value < 2**31:
         raise HelloError("resume must be the recording id the server gave in its ready message")
     return value
 

@@ -16,9 +16,10 @@ import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
+from app.api.deps import MAX_INT
 from tests.service.serve_process import ServeProcess, multipart
 
-BIG = 2**63  # one more than SQLite's largest integer
+BIG = 2**63  # one more than SQLite's largest integer (PostgreSQL's INTEGER ends at 2**31 - 1)
 MP4_HEAD = b"\x00\x00\x00\x18ftypmp42" + b"\x00" * 500
 
 
@@ -144,14 +145,15 @@ INTEGERS = [
 def test_integers_beyond_64_bits_are_422_not_500(serve: ServeProcess, path: str) -> None:
     status, answer = serve.get(path)
     assert status == 422, answer
-    assert "less than or equal to 9223372036854775807" in answer["detail"] or "integer" in answer["detail"]
+    assert "less than or equal to 2147483647" in answer["detail"] or "integer" in answer["detail"]
     assert answer["errors"] and answer["errors"][0]["loc"][0] in ("path", "query")
 
 
 def test_the_largest_integer_is_a_plain_404_and_a_delete_too(serve: ServeProcess) -> None:
-    assert serve.get(f"/api/v1/recordings/{BIG - 1}") == (404, {"detail": f"no recording {BIG - 1}"})
+    assert serve.get(f"/api/v1/recordings/{MAX_INT}") == (404, {"detail": f"no recording {MAX_INT}"})
+    assert serve.get(f"/api/v1/recordings/{MAX_INT + 1}")[0] == 422  # beyond PostgreSQL's INTEGER
     assert serve.request("DELETE", f"/api/v1/recordings/{BIG}")[0] == 422
-    assert serve.get(f"/api/v1/recordings?offset={BIG - 1}")[1]["data"] == []
+    assert serve.get(f"/api/v1/recordings?offset={MAX_INT}")[1]["data"] == []
 
 
 @pytest.mark.parametrize("path", ["/api/v1/recordings?start=0.5", "/api/v1/scenes?end=1700000000"])
