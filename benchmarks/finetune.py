@@ -34,20 +34,21 @@ SPLIT_SEED = 2022  # the held-out people; the accuracy benchmark uses the same s
 BASE = {"minixception": "minixception", "faceapi": "faceapi"}
 
 
-def held_out_folders(faces: Path, work: Path, extra: Path | None = None) -> tuple[Path, Path]:
-    """faces-dev imported, then split by person into work/train and work/test; the training side
-    of ``extra`` (same split rule: a held-out person stays held out) joins work/train."""
-    sources = [(faces, True)] + ([(extra, False)] if extra is not None else [])
-    for i, (source, keep_test) in enumerate(sources):
+def held_out_folders(faces: Path, work: Path, extra: Path | None = None) -> tuple[Path, Path, Path | None]:
+    """faces-dev imported, then split by person into work/train and work/test; ``extra`` is split
+    by the same rule (a held-out person stays held out): its training side joins work/train, its
+    held-out side goes to work/test-extra (returned as the third folder, None without extra)."""
+    sources = [(faces, "test")] + ([(extra, "test-extra")] if extra is not None else [])
+    for i, (source, test_name) in enumerate(sources):
         all_dir = work / f"all{i}"
         import_labels(source / "labels.csv", source / "images", all_dir)
         train_s, test_s = split(read_folder(all_dir).samples, HELD_OUT, SPLIT_SEED)
-        for name, samples in (("train", train_s), ("test", test_s if keep_test else [])):
+        for name, samples in (("train", train_s), (test_name, test_s)):
             for s in samples:
                 (work / name / s.label).mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(s.path, work / name / s.label / s.path.name)
         shutil.rmtree(all_dir)
-    return work / "train", work / "test"
+    return work / "train", work / "test", (work / "test-extra" if extra is not None else None)
 
 
 def main() -> None:
@@ -80,21 +81,27 @@ def main() -> None:
         max_minutes=args.max_minutes,
     )
     with tempfile.TemporaryDirectory() as tmp:
-        train_dir, test_dir = held_out_folders(args.faces, Path(tmp), extra)
+        train_dir, test_dir, test_extra = held_out_folders(args.faces, Path(tmp), extra)
         t0 = time.monotonic()
         report = train(train_dir, args.out, config)
         seconds = time.monotonic() - t0
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        test = read_folder(test_dir)
-        paths, truth = [s.path for s in test.samples], [s.label for s in test.samples]
-        results = {}
+        tests = {"faces-dev": read_folder(test_dir).samples}
+        if test_extra is not None:
+            tests["faces-extra"] = read_folder(test_extra).samples
+            tests["both"] = tests["faces-dev"] + tests["faces-extra"]
+        results: dict[str, dict[str, object]] = {}
         for name in (BASE[args.backbone], str(args.out)):
-            scores, _ = evaluate_model_on_faces(name, paths, truth)
-            results[name] = scores.as_dict()
-            print(
-                f"{Path(name).stem:<14} held-out {len(truth)} faces: 7-class {scores.accuracy:.1%}, "
-                f"valence {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}"
-            )
+            results[name] = {}
+            for part, samples in tests.items():
+                paths, truth = [s.path for s in samples], [s.label for s in samples]
+                scores, _ = evaluate_model_on_faces(name, paths, truth)
+                results[name][part] = scores.as_dict()
+                print(
+                    f"{Path(name).stem:<14} held-out {part} ({len(truth)} faces): 7-class {scores.accuracy:.1%}, "
+                    f"valence {scores.valence_accuracy:.1%}, macro-F1 {scores.macro_f1:.3f}",
+                    flush=True,
+                )
     print(f"training: {report.epochs_run} epochs (best {report.best_epoch}) in {seconds:.0f} s, peak RSS {rss:.0f} MB")
     (args.out.parent / "finetune.json").write_text(
         json.dumps(
