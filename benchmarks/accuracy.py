@@ -269,6 +269,44 @@ class Engines:
         return self._classifiers[c.model]
 
 
+# --- walkthroughs of every person: the folds of benchmarks/crossval.py ---------------------------
+
+
+def score_crossval(
+    cv_json: Path,
+    faces: Path,
+    videos_per_fold: int,
+    out: Path,
+    default: PipelineConfig,
+    *,
+    baselines: Sequence[str] = ("faceapi", "minixception"),
+    seconds_per_group: float = 6.0,
+) -> dict[str, dict[str, object]]:
+    """Walkthroughs made of each fold's faces-dev people, read by the model that fold trained
+    (it never saw them) and, for comparison, by zero-shot models; scores pooled over the folds."""
+    cv = json.loads(cv_json.read_text())
+    fold_of: dict[str, int] = cv["fold_of_person"]
+    people = load_people(faces)
+    walks_of: dict[int, list[Walkthrough]] = {}
+    for run in cv["folds"]:
+        k = int(run["fold"])
+        mine = [p for p in people if fold_of.get(Sample(Path(p.file), p.label).group) == k]
+        walks_of[k] = walkthroughs(mine, videos_per_fold, out, prefix=f"cv{k}", seconds_per_group=seconds_per_group)
+    engines = Engines()
+    results: dict[str, dict[str, object]] = {}
+    models = {"fine-tuned (the fold's model)": None} | {name: name for name in baselines}
+    for title, name in models.items():
+        total = WalkScore()
+        for run in cv["folds"]:
+            config = replace(default, model=name or str(run["model"]))
+            for walk in walks_of[int(run["fold"])]:
+                total.add(
+                    analyze(open_source(walk.path), config, engines.detector(config), engines.classifier(config)), walk
+                )
+        results[title] = total.summary(next(iter(walks_of.values()))[0].fps)
+    return results
+
+
 # --- still photos ------------------------------------------------------------------------------
 
 
@@ -347,6 +385,12 @@ def main() -> None:
     parser.add_argument("--model", default=None, help="emotion model of the default method (default: its default)")
     parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
+    parser.add_argument(
+        "--crossval",
+        type=Path,
+        default=None,
+        help="a benchmarks/crossval.py result: also walkthroughs of each fold's people, read by that fold's model",
+    )
     parser.add_argument("--ablation", action="store_true", help="also score each default changed on its own")
     parser.add_argument("--no-paper", action="store_true", help="skip the paper's method")
     parser.add_argument("--out", type=Path, default=OUT, help="where videos, truth and accuracy.json go")
@@ -378,6 +422,15 @@ def main() -> None:
                 flush=True,
             )
     report["walkthroughs"] = runs
+    if args.crossval:
+        cv = score_crossval(args.crossval, args.faces, max(1, args.videos // 4), args.out, default)
+        report["crossval_walkthroughs"] = cv
+        for name, r in cv.items():
+            print(
+                f"  cross-validated walkthroughs, {name:<30} per-frame {r['frame_valence_acc']:.1%}  "
+                f"scenes {r['scenes_right']}  videos {r['videos_right']}  by height {r['face_valence_acc_by_height']}",
+                flush=True,
+            )
     if args.photos:
         photos = held_out_photos([args.faces, args.faces.parent / "faces-extra"], args.photos)
         r = score_photos(photos, default, make_detector(default), make_classifier(default.model), args.out)

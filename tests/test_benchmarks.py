@@ -77,3 +77,50 @@ def test_classifier_benchmark_reports_each_batch_size() -> None:  # the shipped 
     out = run("benchmarks.classifier", "--sizes", "1", "4", "--seconds", "0.2", "--faces", str(FACES))
     rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
     assert [r[0] for r in rows] == ["1", "4"] and all(float(r[1]) > 0 for r in rows)
+
+
+def test_crossval_folds_keep_a_person_together_and_spread_the_biggest(tmp_path: Path) -> None:
+    from app.training.data import Sample
+    from benchmarks.crossval import Photo, assign_folds
+
+    def photo(name: str) -> Photo:
+        return Photo(Sample(tmp_path / f"{name}.jpg", "happy"), "faces-dev", crop=None)  # type: ignore[arg-type]
+
+    photos = [photo(f"Big_{i}") for i in range(40)] + [photo(f"Tall_{i}") for i in range(30)]
+    photos += [photo(f"Person{j}_0001") for j in range(50)]
+    folds = assign_folds(photos, 5)
+    by_person: dict[str, set[int]] = {}
+    for p, f in zip(photos, folds, strict=True):
+        by_person.setdefault(p.sample.group, set()).add(f)
+    assert all(len(s) == 1 for s in by_person.values())  # nobody on both sides of a fold
+    assert by_person["Big"] != by_person["Tall"]  # the two biggest people are in different folds
+    sizes = sorted(folds.count(k) for k in range(5))
+    assert sizes == [16, 17, 17, 30, 40]  # the 50 one-photo people fill the three folds left
+
+
+@pytest.mark.slow
+def test_crossval_benchmark_reads_every_photo_once(tmp_path: Path) -> None:
+    faces = tmp_path / "faces-dev"  # the bundled test faces, without a faces-extra beside them
+    import shutil
+
+    shutil.copytree(FACES, faces)
+    out = run(
+        "benchmarks.crossval",
+        "--backbone",
+        "minixception",
+        "--head-only",
+        "--folds",
+        "2",
+        "--epochs",
+        "1",
+        "--faces",
+        str(faces),
+        "--out",
+        str(tmp_path / "cv.json"),
+    )
+    report = json.loads((tmp_path / "cv.json").read_text())
+    assert [r["fold"] for r in report["folds"]] == [0, 1]
+    assert all(Path(r["model"]).is_file() for r in report["folds"])
+    assert report["fine_tuned"]["faces-dev"]["photos"] == report["zero_shot"]["faces-dev"]["photos"] == 26
+    assert set(report["fold_of_person"].values()) == {0, 1}
+    assert "fine-tuned 7-class / valence" in out

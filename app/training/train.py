@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -173,9 +174,19 @@ def _set_mode(net: nn.Module, training: bool) -> None:
             m.eval()
 
 
+@dataclass
+class Fitted:
+    """A trained network (its best epoch's weights loaded) and how it got there."""
+
+    net: nn.Module
+    history: list[dict[str, float]]
+    best_epoch: int
+    #: the validation crops' predictions and the loss used, for the report
+    val_predicted: list[int]
+
+
 def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False) -> TrainReport:
     started = time.monotonic()
-    torch.set_num_threads(os.cpu_count() or 1)  # training has the machine to itself
     folder: Folder = read_folder(data_dir)
     labels = folder.labels
     if len(labels) < 2:
@@ -183,17 +194,77 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
     train_s, val_s = split(folder.samples, config.val_split, config.seed)
     if not train_s or not val_s:
         raise DatasetError(f"{data_dir}: too few groups of images to split {config.val_split:.0%} off for validation")
-    net = _build(config, labels)
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
     cropper = FaceCropper()
     train_crops, bad_t = cropper.crops([s.path for s in train_s])
     val_crops, bad_v = cropper.crops([s.path for s in val_s])
     bad = set(bad_t + bad_v)
-    keep = max(128, int(PREPROCESS[config.backbone]["size"] * 1.5))
-    train_crops, val_crops = [_shrink(c, keep) for c in train_crops], [_shrink(c, keep) for c in val_crops]
     train_y = [labels.index(s.label) for s in train_s if str(s.path) not in bad]
     val_y = [labels.index(s.label) for s in val_s if str(s.path) not in bad]
+    fitted = fit(train_crops, train_y, val_crops, val_y, labels, config, quiet=quiet, started=started)
+    net, history, best_epoch = fitted.net, fitted.history, fitted.best_epoch
+    scores = score([labels[i] for i in val_y], [labels[i] for i in fitted.val_predicted], labels)
+    report_dir = out.with_name(out.stem + ".report")
+    report_dir.mkdir(parents=True, exist_ok=True)
+    curves_png(history, report_dir / "curves.png")
+    confusion_png(
+        scores,
+        f"validation, epoch {best_epoch}: {scores.accuracy:.1%} ({len(val_y)} faces)",
+        report_dir / "confusion.png",
+    )
+    settings = {
+        **asdict(config),
+        "data": str(data_dir),
+        "train_images": len(train_y),
+        "val_images": len(val_y),
+        "unreadable": sorted(bad),
+        "counts": folder.counts(),
+    }
+    (report_dir / "metrics.json").write_text(
+        json.dumps({"best_epoch": best_epoch, "history": history, "validation": scores.as_dict()}, indent=2)
+    )
+    (report_dir / "settings.json").write_text(json.dumps(settings, indent=2))
+    (report_dir / "labels.txt").write_text("\n".join(labels) + "\n")
+    name = config.name or out.stem
+    save_model(
+        out,
+        net,
+        arch=config.backbone,
+        labels=labels,
+        name=name,
+        meta={"best_epoch": best_epoch, "val_accuracy": scores.accuracy, "settings": settings},
+    )
+    return TrainReport(
+        out,
+        report_dir,
+        labels,
+        len(history),
+        best_epoch,
+        scores.accuracy,
+        scores.valence_accuracy,
+        time.monotonic() - started,
+    )
+
+
+def fit(
+    train_crops: list[Image],
+    train_y: list[int],
+    val_crops: list[Image],
+    val_y: list[int],
+    labels: tuple[str, ...],
+    config: TrainConfig,
+    *,
+    quiet: bool = False,
+    started: float | None = None,
+) -> Fitted:
+    """Fine-tune ``config.backbone`` on face crops (indices into ``labels``), early-stopped on the
+    validation crops' loss; the best epoch's weights are kept."""
+    started = time.monotonic() if started is None else started
+    torch.set_num_threads(os.cpu_count() or 1)  # training has the machine to itself
+    net = _build(config, labels)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    keep = max(128, int(PREPROCESS[config.backbone]["size"] * 1.5))
+    train_crops, val_crops = [_shrink(c, keep) for c in train_crops], [_shrink(c, keep) for c in val_crops]
     preprocess = PREPROCESS[config.backbone]
     params = _trainable(net, config.freeze_backbone)
     optimiser = torch.optim.Adam(params, lr=config.lr or (1e-3 if config.freeze_backbone else 3e-4))
@@ -252,6 +323,13 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
             }
         )
         bar.set_postfix(val_loss=f"{val_loss:.3f}", val_acc=f"{val_acc:.1%}")
+        if bar.disable and not quiet:  # no terminal (a log file): a line an epoch instead of the bar
+            print(
+                f"epoch {epoch}: train loss {running / total:.3f}, val loss {val_loss:.3f}, val acc {val_acc:.1%} "
+                f"({time.monotonic() - started:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
         if best is None or val_loss < best[0]:
             best = (val_loss, epoch, {k: v.detach().clone() for k, v in net.state_dict().items()})
         elif epoch - best[1] >= config.patience:
@@ -262,45 +340,7 @@ def train(data_dir: Path, out: Path, config: TrainConfig, *, quiet: bool = False
     assert best is not None
     net.load_state_dict(best[2])
     _, _, predicted = _evaluate(net, val_crops, val_y, preprocess, loss_fn, feats_v if frozen_features else None)
-    scores = score([labels[i] for i in val_y], [labels[i] for i in predicted], labels)
-    report_dir = out.with_name(out.stem + ".report")
-    report_dir.mkdir(parents=True, exist_ok=True)
-    curves_png(history, report_dir / "curves.png")
-    confusion_png(
-        scores, f"validation, epoch {best[1]}: {scores.accuracy:.1%} ({len(val_y)} faces)", report_dir / "confusion.png"
-    )
-    settings = {
-        **asdict(config),
-        "data": str(data_dir),
-        "train_images": len(train_y),
-        "val_images": len(val_y),
-        "unreadable": sorted(bad),
-        "counts": folder.counts(),
-    }
-    (report_dir / "metrics.json").write_text(
-        json.dumps({"best_epoch": best[1], "history": history, "validation": scores.as_dict()}, indent=2)
-    )
-    (report_dir / "settings.json").write_text(json.dumps(settings, indent=2))
-    (report_dir / "labels.txt").write_text("\n".join(labels) + "\n")
-    name = config.name or out.stem
-    save_model(
-        out,
-        net,
-        arch=config.backbone,
-        labels=labels,
-        name=name,
-        meta={"best_epoch": best[1], "val_accuracy": scores.accuracy, "settings": settings},
-    )
-    return TrainReport(
-        out,
-        report_dir,
-        labels,
-        len(history),
-        best[1],
-        scores.accuracy,
-        scores.valence_accuracy,
-        time.monotonic() - started,
-    )
+    return Fitted(net, history, best[1], predicted)
 
 
 @torch.no_grad()
