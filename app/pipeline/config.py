@@ -73,6 +73,11 @@ class PipelineConfig:
     #: ``min_sharpness`` are too small or blurred to judge: they keep their track's last reading.
     min_judge_px: int = 0
     min_sharpness: float = 0.0
+    #: A tracked face is read at most this many times a second (0: on every frame); between reads
+    #: it takes its track's smoothed reading. Expressions change over tenths of a second and the
+    #: smoother's time constant is a second, so 15 reads a second lose nothing measurable while
+    #: halving the classifier's work on 30 fps video (README: speed and accuracy).
+    max_reads_per_s: float = 15.0
     #: How many frames are classified together in one batch.
     batch_frames: int = 8
 
@@ -107,6 +112,8 @@ class PipelineConfig:
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
         if self.track_max_age_s < 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
+        if not self.max_reads_per_s >= 0:
+            raise ValueError(f"max_reads_per_s must be 0 (every frame) or more, got {self.max_reads_per_s}")
         if self.default_fps <= 0:
             raise ValueError(f"default_fps must be positive, got {self.default_fps}")
         if not 0.0 <= self.scene_min_drop < 1.0:

@@ -48,7 +48,8 @@ class FrameStamp:
 class DetectedFrame:
     boxes: list[FaceBox]
     judged: list[bool]  # whether each box goes to the classifier
-    sharpness: list[float]  # of each box's crop (quality.sharpness)
+    sharpness: list[float]  # of each judged box's crop (quality.sharpness); 0 for the others
+    tracks: list[int | None] = field(default_factory=list)  # each box's track (empty: no tracking)
 
 
 @dataclass(slots=True)
@@ -89,33 +90,57 @@ class FrameAnalyzer:
             else None
         )
         self.times = StageTimes()
+        self._read_at: dict[int, float] = {}  # track -> when a face of it was last read
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
         """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
         return self.classify_and_fuse(self.detect(frames))
 
     def detect(self, frames: Sequence[Frame]) -> DetectedBatch:
-        """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces and crops."""
+        """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces, their tracks,
+        and the crops to read: a face is read if it is judgeable and its track was not read in the
+        last ``1 / max_reads_per_s`` seconds (between reads it takes its track's smoothed reading)."""
         t0 = time.perf_counter()
         per_frame: list[DetectedFrame] = []
         crops = []
         for frame in frames:
-            found = DetectedFrame([], [], [])
+            kept = []
             for box in self.detector.detect(frame.image):
                 crop = crop_face(frame.image, box, self.config.frame_crop_margin)
-                if crop.size == 0:
-                    continue
-                sharp = sharpness(crop)
-                ok = self._judgeable(box, sharp)
-                found.boxes.append(box)
+                if crop.size:
+                    kept.append((box, crop))
+            boxes = [box for box, _ in kept]
+            now = self._now(frame.number, frame.time_s)
+            tracks = self.tracker.update(frame.number, boxes, now) if self.tracker is not None else []
+            found = DetectedFrame(boxes, [], [], list(tracks))
+            for i, (box, crop) in enumerate(kept):
+                track = tracks[i] if tracks else None
+                due = self._due(track, now)
+                sharp = sharpness(crop) if due else 0.0
+                ok = due and self._judgeable(box, sharp)
+                if ok:
+                    if track is not None:
+                        self._read_at[track] = now
+                    crops.append(crop)
                 found.judged.append(ok)
                 found.sharpness.append(sharp)
-                if ok:
-                    crops.append(crop)
             per_frame.append(found)
         self.times.detect += time.perf_counter() - t0
         stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
         return DetectedBatch(stamps, per_frame, crops)
+
+    def _now(self, number: int, time_s: float | None) -> float:
+        return time_s if time_s is not None else (number - 1) / self.fps
+
+    def _due(self, track: int | None, now: float) -> bool:
+        """Whether a face of ``track`` is to be read now (untracked faces always are)."""
+        rate = self.config.max_reads_per_s
+        if track is None or rate <= 0:
+            return True
+        last = self._read_at.get(track)
+        if len(self._read_at) > 512:  # forget tracks that ended long ago
+            self._read_at = {k: v for k, v in self._read_at.items() if now - v < 60.0}
+        return last is None or now - last >= 1.0 / rate - 1e-3
 
     def classify_and_fuse(self, batch: DetectedBatch) -> list[FrameResult]:
         """Stage 2 for one batch (live streams): classify its crops at once, then track, smooth, fuse."""
@@ -187,14 +212,13 @@ class FrameAnalyzer:
         return [float(r) for r in self.reliability.predict(features)]
 
     def _fuse_frame(self, frame: FrameStamp, found: DetectedFrame, probs: np.ndarray) -> FrameResult:
-        """Track, smooth and fuse. A face too small or blurred to judge takes its track's smoothed
-        reading; one with no reading near it is left out of the frame's faces (not of its face size)."""
+        """Smooth and fuse. A face not read (too small or blurred to judge, or its track read a moment
+        ago) takes its track's smoothed reading; one with no reading near it is left out of the
+        frame's faces (not of its face size)."""
         cfg = self.config
         boxes = found.boxes
-        now = frame.time_s if frame.time_s is not None else (frame.number - 1) / self.fps
-        ids: list[int | None] = (
-            self.tracker.update(frame.number, boxes, now) if self.tracker is not None else [None] * len(boxes)
-        )
+        now = self._now(frame.number, frame.time_s)
+        ids: list[int | None] = found.tracks or [None] * len(boxes)
         readings = iter(probs)
         reliabilities = iter(self._reliabilities(found, probs))
         faces = []

@@ -191,3 +191,26 @@ def test_a_folder_of_photos_is_read_photo_by_photo() -> None:
     assert analysis.source.kind == "photos"
     as_frames = analyze(ListSource(frames), PipelineConfig(**UNGATED), ScriptedDetector(boxes), BrightnessClassifier())
     assert as_frames.frames[3].emotion is Valence.POSITIVE  # a video's one-frame flicker is smoothed away
+
+
+def test_a_tracked_face_is_read_at_most_max_reads_per_s() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 30)
+    frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]  # 30 fps: 1 s
+    for rate, reads in ((15.0, 2 * 15), (0.0, 2 * 30), (10.0, 2 * 10)):
+        classifier = BrightnessClassifier()
+        config = PipelineConfig(max_reads_per_s=rate, **UNGATED)
+        analyzer = FrameAnalyzer(config, ScriptedDetector(boxes), classifier, fps=30.0)
+        results = list(iter_results(frames, analyzer, batch=4))
+        assert sum(classifier.batches) == reads, rate
+        # every frame still shows both faces, with their track's reading
+        assert all(len(r.faces) == 2 for r in results)
+        assert all({f.label for f in r.faces} == {"happy", "sad"} for r in results)
+
+
+def test_faces_without_a_track_are_read_on_every_frame() -> None:
+    frames, boxes = walk([(HAPPY,)], 20)
+    frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]
+    classifier = BrightnessClassifier()
+    config = PipelineConfig(tracking=False, smooth_tau_s=0.0, max_reads_per_s=5.0, **UNGATED)
+    results = list(iter_results(frames, FrameAnalyzer(config, ScriptedDetector(boxes), classifier), batch=4))
+    assert sum(classifier.batches) == 20 and all(len(r.faces) == 1 for r in results)
