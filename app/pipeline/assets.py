@@ -11,6 +11,9 @@ YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 #: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
+#: the face-api.js expression network, the whole of it fine-tuned on faces-dev + faces-extra
+#: (benchmarks/finetune.py --backbone faceapi --full)
+FACEAPI_FT = ASSETS / "models" / "faceapi_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
 #: the demo `serve --demo` loads: a robot walking up to three groups (scripts/make_demo.py)

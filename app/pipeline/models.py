@@ -5,10 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from app.pipeline.assets import FACEAPI_MANIFEST, MINIXCEPTION_FT
+from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, MINIXCEPTION_FT
 
 #: names that need no file: the bundled models
-BUNDLED = ("minixception", "minixception-ft", "faceapi")
+BUNDLED = ("minixception", "minixception-ft", "faceapi", "faceapi-ft")
 
 
 class ModelError(Exception):
@@ -22,13 +22,19 @@ def models_dir() -> Path:
 
 def resolve_model(model: str) -> Path | None:
     """A model name or path -> the file (None for the bundled minixception; faceapi's is its
-    tfjs weights manifest)."""
+    tfjs weights manifest). An ensemble (``a+b``) is checked member by member; None."""
+    if "+" in model:
+        for member in model.split("+"):
+            resolve_model(member)
+        return None
     if model == "minixception":
         return None
     if model == "minixception-ft":
         return MINIXCEPTION_FT
     if model == "faceapi":
         return FACEAPI_MANIFEST
+    if model == "faceapi-ft":
+        return FACEAPI_FT
     path = Path(model)
     if path.suffix == ".pt" or path.exists():
         return path

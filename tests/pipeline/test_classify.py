@@ -171,3 +171,23 @@ def test_make_classifier_faceapi_reads_real_faces() -> None:
     probs = clf.predict(crops)
     assert [EMOTIONS[i] for i in probs.argmax(1)] == list(photos.values())
     np.testing.assert_allclose(probs.sum(1), 1, atol=1e-5)
+
+
+def test_an_ensemble_reads_the_normalised_geometric_mean_of_its_members() -> None:
+    from app.pipeline.classify.ensemble import EnsembleClassifier
+    from app.pipeline.models import ModelError
+
+    rng = np.random.default_rng(3)
+    crops = [rng.integers(0, 255, (40 + 3 * i, 36, 3), dtype=np.uint8) for i in range(5)]
+    ensemble = make_classifier("minixception+faceapi")
+    assert isinstance(ensemble, EnsembleClassifier) and ensemble.labels == EMOTIONS
+    assert ensemble.name == "minixception+faceapi"
+    assert ensemble.batch_size == min(m.batch_size for m in ensemble.members)
+    a, b = (m.predict(crops).astype(np.float64) for m in ensemble.members)
+    expected = np.sqrt(np.maximum(a, 1e-6) * np.maximum(b, 1e-6))  # each floored at 1e-6
+    expected /= expected.sum(axis=1, keepdims=True)
+    got = ensemble.predict(crops)
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+    assert got.shape == (5, 7) and ensemble.predict([]).shape == (0, 7)
+    with pytest.raises(ModelError, match="unknown emotion model 'nosuch'"):
+        make_classifier("minixception+nosuch")

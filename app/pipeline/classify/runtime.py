@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from app.pipeline.assets import FACEAPI_MANIFEST, MINIXCEPTION_WEIGHTS
+from app.pipeline.classify.ensemble import JOIN, EnsembleClassifier
 from app.pipeline.classify.faceapi import FACEAPI_LABELS, FaceApiExpressionNet, faceapi_input, load_faceapi, normalise
 from app.pipeline.classify.minixception import MiniXception, fold_batchnorm
 from app.pipeline.classify.vggface import VGGFACE_MEAN_RGB, VGGFace
@@ -188,6 +189,8 @@ def make_classifier(model: str, *, threads: int | None = 1) -> EmotionClassifier
     engine detects the next frames on the other core meanwhile; measured 5% faster end to end)."""
     if threads is not None:
         torch.set_num_threads(threads)
+    if JOIN in model:  # an ensemble: "faceapi-ft+minixception-ft"
+        return EnsembleClassifier([make_classifier(m, threads=None) for m in model.split(JOIN)])
     path = resolve_model(model)
     if path is None:
         return TorchEmotionClassifier.minixception()
