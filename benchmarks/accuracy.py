@@ -280,6 +280,7 @@ def score_crossval(
     default: PipelineConfig,
     *,
     baselines: Sequence[str] = ("faceapi", "minixception"),
+    ensemble_with: Sequence[str] = ("minixception",),
     seconds_per_group: float = 6.0,
 ) -> dict[str, dict[str, object]]:
     """Walkthroughs made of each fold's faces-dev people, read by the model that fold trained
@@ -294,11 +295,15 @@ def score_crossval(
         walks_of[k] = walkthroughs(mine, videos_per_fold, out, prefix=f"cv{k}", seconds_per_group=seconds_per_group)
     engines = Engines()
     results: dict[str, dict[str, object]] = {}
-    models = {"fine-tuned (the fold's model)": None} | {name: name for name in baselines}
+    # None: the fold's model; "+m": the fold's model in an ensemble with m; else a zero-shot model
+    models = {"fine-tuned (the fold's model)": None} | {f"fine-tuned + {m}": f"+{m}" for m in ensemble_with}
+    models |= {name: name for name in baselines}
     for title, name in models.items():
         total = WalkScore()
         for run in cv["folds"]:
-            config = replace(default, model=name or str(run["model"]))
+            fold_model = str(run["model"])
+            model = fold_model if name is None else (fold_model + name if name.startswith("+") else name)
+            config = replace(default, model=model)
             for walk in walks_of[int(run["fold"])]:
                 total.add(
                     analyze(open_source(walk.path), config, engines.detector(config), engines.classifier(config)), walk

@@ -46,7 +46,7 @@ def make_video(minutes: float, faces: Path, out: Path = OUT) -> Path:
     return path
 
 
-def child(mode: str, video: Path, method: str) -> dict[str, float]:
+def child(mode: str, video: Path, method: str, model: str | None = None) -> dict[str, float]:
     """One measurement, in this process."""
     from app.pipeline.classify import make_classifier
     from app.pipeline.config import PipelineConfig
@@ -55,7 +55,7 @@ def child(mode: str, video: Path, method: str) -> dict[str, float]:
     from app.pipeline.sources import open_source
     from app.pipeline.types import Frame
 
-    config = PipelineConfig.for_method(method)
+    config = PipelineConfig.for_method(method, model=model)
     source = open_source(video)
     result: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -103,8 +103,9 @@ def current_rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def measure(mode: str, video: Path, method: str) -> dict[str, float]:
+def measure(mode: str, video: Path, method: str, model: str | None = None) -> dict[str, float]:
     cmd = [sys.executable, "-m", "benchmarks.speed", "--child", mode, str(video), "--method", method]
+    cmd += ["--model", model] if model else []
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"{mode} on {video.name} failed:\n{proc.stderr[-2000:]}")
@@ -115,6 +116,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, nargs="+", default=[1.0])
     parser.add_argument("--method", default="default")
+    parser.add_argument("--model", default=None, help="emotion model (default: the method's)")
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
     parser.add_argument("--out", type=Path, default=OUT, help="where the test videos are made and kept")
     parser.add_argument(
@@ -130,14 +132,14 @@ def main() -> None:
     parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child[0], Path(args.child[1]), args.method)))
+        print(json.dumps(child(args.child[0], Path(args.child[1]), args.method, args.model)))
         return
     rows = []
     for minutes in args.minutes:
         video = make_video(minutes, args.faces, args.out)
         modes = ["decode", *["detect", "full"] * max(1, args.repeat)] if minutes == args.minutes[0] else ["full"]
         for mode in modes:
-            r = measure(mode, video, args.method)
+            r = measure(mode, video, args.method, args.model)
             rows.append((minutes, mode, r))
             print(
                 f"{minutes:g} min  {mode:<7} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
@@ -158,7 +160,7 @@ def main() -> None:
                     + ", ".join(f"{share}% {r[f'rss_at_{share / 100:g}_mb']:.0f} MB" for share in (10, 50, 100))
                 )
     if args.live:
-        r = measure(f"live{args.live}", make_video(args.minutes[0], args.faces, args.out), args.method)
+        r = measure(f"live{args.live}", make_video(args.minutes[0], args.faces, args.out), args.method, args.model)
         peaks = ", ".join(f"{r[f'peak_after_{k}']:.0f}" for k in range(1, args.live + 1))
         print(
             f"{args.minutes[0]:g} min  live x{args.live} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "

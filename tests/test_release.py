@@ -88,6 +88,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/_data/alembic.ini",
         "app/assets/models/yunet_s_640_640.onnx",
         "app/assets/models/minixception_ft.pt",
+        "app/assets/models/faceapi_ft.pt",
         "app/assets/models/face_expression_model.bin",
         "app/assets/models/reliability-default.json",
         "app/assets/demo/walkthrough.mp4",
@@ -103,6 +104,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "LICENSE.fer-minixception",
         "LICENSE.minixception-ft",
         "LICENSE.face-api",
+        "LICENSE.faceapi-ft",
     }
     assert not any("__pycache__" in n or n.startswith(("tests/", "benchmarks/")) for n in names)
 

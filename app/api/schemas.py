@@ -64,7 +64,10 @@ class AnalysisSettings(BaseModel):
     fusion: Literal["predominant", "area", "mean"] | None = None
     method: Literal["default", "paper"] = "default"
     model: str | None = Field(
-        None, max_length=200, description="minixception, minixception-ft, faceapi or a registered name"
+        None,
+        max_length=200,
+        description="faceapi-ft+minixception-ft (default), faceapi-ft, minixception-ft, minixception, faceapi, "
+        "a registered name, or names joined by + (an ensemble)",
     )
 
 

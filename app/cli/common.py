@@ -30,8 +30,9 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--model",
         default=None,
-        help="emotion model: minixception-ft (default), minixception (FER2013, the paper method's), faceapi "
-        "(face-api.js), a file or a name",
+        help="emotion model: faceapi-ft+minixception-ft (default: an ensemble of the two fine-tuned models), "
+        "faceapi-ft, minixception-ft, minixception (FER2013, the paper method's), faceapi (face-api.js as "
+        "published), a file, a registered name, or several joined by + (an ensemble)",
     )
     p.add_argument(
         "--min-face",

@@ -18,7 +18,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     ef.add_argument("data", type=Path, help="a labelled folder, or a labels CSV followed by its image folder")
     ef.add_argument("images", type=Path, nargs="?")
-    ef.add_argument("--model", default="minixception-ft", help="minixception-ft, minixception, a name or a file")
+    ef.add_argument(
+        "--model",
+        default="faceapi-ft+minixception-ft",
+        help="faceapi-ft+minixception-ft (the default method's), faceapi-ft, minixception-ft, minixception, "
+        "faceapi, a name or a file",
+    )
     ef.add_argument("--out", type=Path, default=Path("evaluation"), help="folder for the confusion matrix PNG")
 
     cp = sub.add_parser("compare", help="run several models or methods on the same input, side by side")

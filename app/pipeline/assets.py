@@ -9,7 +9,7 @@ from app.resources import assets_dir
 ASSETS = assets_dir()
 YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
-#: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py): the default model
+#: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py); half the default ensemble
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
 #: the face-api.js expression network, the whole of it fine-tuned on faces-dev + faces-extra
 #: (benchmarks/finetune.py --backbone faceapi --full)

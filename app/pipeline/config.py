@@ -30,9 +30,11 @@ class PipelineConfig:
 
     method: Method = Method.DEFAULT
     detector: DetectorName = DetectorName.YUNET
-    #: minixception-ft: the FER2013 mini-Xception with its head fine-tuned on faces-dev (the README
-    #: gives the held-out figures); the paper's method keeps the original FER2013 weights.
-    model: str = "minixception-ft"
+    #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole and the
+    #: FER2013 mini-Xception with its head fine-tuned (both on faces-dev + faces-extra, people of
+    #: the benchmarks held out); chosen by measurement on held-out photos and walkthroughs (README).
+    #: The paper's method keeps the original FER2013 weights.
+    model: str = "faceapi-ft+minixception-ft"
     fusion: Fusion = Fusion.PREDOMINANT
     #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).
     beta: int = 10

@@ -17,7 +17,7 @@ def features_for(heights: list[float], confidence: float = 0.6) -> np.ndarray:
 
 def test_the_shipped_fits_are_bounded_and_monotone_in_face_size() -> None:
     heights = [12.0, 20.0, 30.0, 45.0, 70.0, 100.0, 140.0, 300.0]
-    for name in ("default", "minixception-ft"):
+    for name in ("default", "minixception-ft", "faceapi-ft+minixception-ft"):
         model = load_reliability(name)
         r = model.predict(features_for(heights))
         assert ((r > 0) & (r < 1)).all()
@@ -46,3 +46,11 @@ def test_the_fit_learns_what_predicts_error_and_keeps_size_nonnegative() -> None
     assert coef[1] > 1.5 and coef[0] < 0
     _, _, coef, _ = fit_logistic(x, right, nonnegative=[0])
     assert coef[0] == 0 and coef[1] > 1.5
+
+
+def test_the_default_model_ships_its_own_fit() -> None:
+    from app.pipeline.config import PipelineConfig
+
+    model = PipelineConfig().model
+    assert reliability_path(model).is_file(), f"{model} has no reliability fit of its own"
+    assert load_reliability(model).model == model

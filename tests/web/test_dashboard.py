@@ -186,7 +186,7 @@ def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) 
     page.click("#reanalyze button[type=submit]")
     page.wait_for_selector("#compare-box:not([hidden])", timeout=90_000)
     options = page.locator("#compare option").all_inner_texts()
-    assert len(options) == 2 and "β=10" in options[1] and "minixception-ft" in options[1]
+    assert len(options) == 2 and "β=10" in options[1] and "faceapi-ft+minixception-ft" in options[1]
     page.select_option("#compare", index=1)
     page.wait_for_function("document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')")
     earlier = page.evaluate(
