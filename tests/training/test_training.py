@@ -153,7 +153,7 @@ def test_evaluate_faces_and_stats_cli(tmp_path: Path, capsys) -> None:  # type: 
     assert main(["evaluate-faces", str(data), "--out", str(tmp_path / "ev")]) == 0
     out = capsys.readouterr().out
     assert "7-class accuracy" in out and "macro-F1" in out
-    assert (tmp_path / "ev" / "confusion_minixception-ft.png").is_file()
+    assert (tmp_path / "ev" / "confusion_faceapi-ft+minixception-ft.png").is_file()
 
 
 def test_dataset_extract_from_a_real_video(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
