@@ -124,3 +124,14 @@ def test_crossval_benchmark_reads_every_photo_once(tmp_path: Path) -> None:
     assert report["fine_tuned"]["faces-dev"]["photos"] == report["zero_shot"]["faces-dev"]["photos"] == 26
     assert set(report["fold_of_person"].values()) == {0, 1}
     assert "fine-tuned 7-class / valence" in out
+
+
+@pytest.mark.slow
+def test_heldout_benchmark_scores_each_part(tmp_path: Path) -> None:
+    import shutil
+
+    shutil.copytree(FACES, tmp_path / "faces-dev")  # no faces-extra beside it
+    out = run("benchmarks.heldout", "minixception", "--faces", str(tmp_path / "faces-dev"))
+    header, row = out.strip().splitlines()[-2:]
+    assert "faces-dev" in header and "film-stills" in header and "faces-extra" not in header
+    assert row.startswith("minixception") and row.count("%") == 8
