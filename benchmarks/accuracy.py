@@ -60,15 +60,24 @@ def held_out(people: list[Person], *, keep: bool = True) -> list[Person]:
 
 
 def walkthroughs(
-    people: list[Person], n_videos: int, out: Path, *, prefix: str = "walk", seconds_per_group: float = 6.0
+    people: list[Person],
+    n_videos: int,
+    out: Path,
+    *,
+    prefix: str = "walk",
+    seconds_per_group: float = 6.0,
+    fps: float = 15.0,
 ) -> list[Walkthrough]:
-    """n videos of 3 groups each, made once and reused (delete them to remake them)."""
+    """n videos of 3 groups each, made once and reused (delete them to remake them). The same
+    seeds at another ``fps``: the same people and walks, filmed at that rate."""
     walks = []
+    rate = "" if fps == 15.0 else f"_{fps:g}fps"
     for v in range(1, n_videos + 1):
-        path = out / f"{prefix}_{v}_{seconds_per_group:g}s.mp4"
+        path = out / f"{prefix}_{v}_{seconds_per_group:g}s{rate}.mp4"
         walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
         walks.append(
-            walk or make_walkthrough(people, path, groups=3, seed=1000 * v, seconds_per_group=seconds_per_group)
+            walk
+            or make_walkthrough(people, path, groups=3, seed=1000 * v, seconds_per_group=seconds_per_group, fps=fps)
         )
     return walks
 
@@ -374,6 +383,8 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "reliability power 2": replace(default, reliability_power=2.0),
         "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
         "track age 0.5 s": replace(default, track_max_age_s=0.5),
+        "detection on every frame": replace(default, max_detects_per_s=0.0),
+        "detection and reading on every frame": replace(default, max_detects_per_s=0.0, max_reads_per_s=0.0),
         "crop margin 0.2 on video frames": replace(default, frame_crop_margin=0.2),
         "crop margin 0.1 on video frames": replace(default, frame_crop_margin=0.1),
         "detector score 0.6, faces from 20 px (the old defaults)": replace(
@@ -389,6 +400,7 @@ def main() -> None:
     parser.add_argument("--videos", type=int, default=8, help="walkthroughs of 3 groups each (default 8: 24 scenes)")
     parser.add_argument("--model", default=None, help="emotion model of the default method (default: its default)")
     parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
+    parser.add_argument("--fps", type=float, default=15.0, help="frame rate of the walkthroughs (default 15)")
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
     parser.add_argument(
         "--crossval",
@@ -397,6 +409,9 @@ def main() -> None:
         help="a benchmarks/crossval.py result: also walkthroughs of each fold's people, read by that fold's model",
     )
     parser.add_argument("--ablation", action="store_true", help="also score each default changed on its own")
+    parser.add_argument(
+        "--only", nargs="+", default=None, metavar="WORDS", help="with --ablation: only the rows whose name holds one"
+    )
     parser.add_argument("--no-paper", action="store_true", help="skip the paper's method")
     parser.add_argument("--out", type=Path, default=OUT, help="where videos, truth and accuracy.json go")
     args = parser.parse_args()
@@ -408,14 +423,15 @@ def main() -> None:
     if not args.no_paper:
         configs["paper"] = PipelineConfig.for_method("paper")
     if args.ablation:
-        configs |= ablation(default)
+        rows = ablation(default)
+        configs |= {k: v for k, v in rows.items() if not args.only or any(w in k for w in args.only)}
     report: dict[str, object] = {"model": default.model, "videos": args.videos}
     runs: dict[str, object] = {}
     if args.videos:
         people = held_out(load_people(args.faces))
-        walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group)
+        walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group, fps=args.fps)
         frames = sum(len(w.frames) for w in walks)
-        print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames")
+        print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames at {args.fps:g} fps")
         engines = Engines()
         for name, config in configs.items():
             r = score_walks(walks, config, engines.detector(config), engines.classifier(config))

@@ -46,7 +46,22 @@ def make_video(minutes: float, faces: Path, out: Path = OUT) -> Path:
     return path
 
 
-def child(mode: str, video: Path, method: str, model: str | None = None) -> dict[str, float]:
+def settings(pairs: list[str]) -> dict[str, object]:
+    """``KEY=VALUE`` pairs as PipelineConfig overrides, each value of its field's type."""
+    from app.pipeline.config import PipelineConfig
+
+    defaults = PipelineConfig().as_dict()
+    out: dict[str, object] = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        if key not in defaults or not value:
+            raise SystemExit(f"--set {pair}: expected KEY=VALUE with KEY one of {', '.join(defaults)}")
+        kind = type(defaults[key])
+        out[key] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+    return out
+
+
+def child(mode: str, video: Path, method: str, model: str | None = None, overrides: list[str] = ()) -> dict[str, float]:
     """One measurement, in this process."""
     from app.pipeline.classify import make_classifier
     from app.pipeline.config import PipelineConfig
@@ -55,7 +70,7 @@ def child(mode: str, video: Path, method: str, model: str | None = None) -> dict
     from app.pipeline.sources import open_source
     from app.pipeline.types import Frame
 
-    config = PipelineConfig.for_method(method, model=model)
+    config = PipelineConfig.for_method(method, model=model, **settings(list(overrides)))
     source = open_source(video)
     result: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -103,9 +118,12 @@ def current_rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def measure(mode: str, video: Path, method: str, model: str | None = None) -> dict[str, float]:
+def measure(
+    mode: str, video: Path, method: str, model: str | None = None, overrides: list[str] = ()
+) -> dict[str, float]:
     cmd = [sys.executable, "-m", "benchmarks.speed", "--child", mode, str(video), "--method", method]
     cmd += ["--model", model] if model else []
+    cmd += [f"--set={pair}" for pair in overrides]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"{mode} on {video.name} failed:\n{proc.stderr[-2000:]}")
@@ -117,6 +135,13 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, nargs="+", default=[1.0])
     parser.add_argument("--method", default="default")
     parser.add_argument("--model", default=None, help="emotion model (default: the method's)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a PipelineConfig setting, e.g. --set max_detects_per_s=0 (repeatable)",
+    )
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
     parser.add_argument("--out", type=Path, default=OUT, help="where the test videos are made and kept")
     parser.add_argument(
@@ -132,14 +157,15 @@ def main() -> None:
     parser.add_argument("--child", nargs=2, metavar=("MODE", "VIDEO"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child[0], Path(args.child[1]), args.method, args.model)))
+        print(json.dumps(child(args.child[0], Path(args.child[1]), args.method, args.model, args.set)))
         return
+    settings(args.set)  # a bad --set fails here, not in each child
     rows = []
     for minutes in args.minutes:
         video = make_video(minutes, args.faces, args.out)
         modes = ["decode", *["detect", "full"] * max(1, args.repeat)] if minutes == args.minutes[0] else ["full"]
         for mode in modes:
-            r = measure(mode, video, args.method, args.model)
+            r = measure(mode, video, args.method, args.model, args.set)
             rows.append((minutes, mode, r))
             print(
                 f"{minutes:g} min  {mode:<7} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "
@@ -160,7 +186,8 @@ def main() -> None:
                     + ", ".join(f"{share}% {r[f'rss_at_{share / 100:g}_mb']:.0f} MB" for share in (10, 50, 100))
                 )
     if args.live:
-        r = measure(f"live{args.live}", make_video(args.minutes[0], args.faces, args.out), args.method, args.model)
+        video = make_video(args.minutes[0], args.faces, args.out)
+        r = measure(f"live{args.live}", video, args.method, args.model, args.set)
         peaks = ", ".join(f"{r[f'peak_after_{k}']:.0f}" for k in range(1, args.live + 1))
         print(
             f"{args.minutes[0]:g} min  live x{args.live} {r['frames']:>6.0f} frames  {r['fps']:7.1f} frames/s  "

@@ -15,16 +15,19 @@ def one_hot(label: str, confidence: float = 0.9) -> tuple[float, ...]:
 
 
 class ScriptedDetector:
-    """Returns the boxes scripted for each call, in call order (one call per frame)."""
+    """Returns the boxes scripted for each call, in call order (one call per frame), or, given
+    the frames' images, the boxes scripted for the image it is given (frames may be skipped)."""
 
     name = "scripted"
 
-    def __init__(self, per_frame: Sequence[Sequence[FaceBox]]) -> None:
+    def __init__(self, per_frame: Sequence[Sequence[FaceBox]], images: Sequence[Image] | None = None) -> None:
         self.per_frame = list(per_frame)
+        self.index = None if images is None else {id(image): i for i, image in enumerate(images)}
         self.calls = 0
 
     def detect(self, image: Image) -> list[FaceBox]:
-        boxes = list(self.per_frame[self.calls]) if self.calls < len(self.per_frame) else []
+        i = self.calls if self.index is None else self.index[id(image)]
+        boxes = list(self.per_frame[i]) if i < len(self.per_frame) else []
         self.calls += 1
         return boxes
 

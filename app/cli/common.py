@@ -49,6 +49,14 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         help="YuNet detector confidence, 0-1, a face needs (default 0.4; haar gives no score)",
     )
     p.add_argument(
+        "--detect-fps",
+        type=float,
+        default=None,
+        metavar="N",
+        help="detect faces at most N times a second, the tracks carrying faces across the frames between "
+        "(default 15: every other frame of 30 fps video; 0: every frame, slower, a little more accurate)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -77,6 +85,7 @@ def engine_config(args: argparse.Namespace) -> PipelineConfig:
         model=args.model,
         min_face_px=args.min_face,
         score_threshold=args.min_score,
+        max_detects_per_s=args.detect_fps,
     )
 
 

@@ -80,6 +80,11 @@ class PipelineConfig:
     #: smoother's time constant is a second, so 15 reads a second lose nothing measurable while
     #: halving the classifier's work on 30 fps video (README: speed and accuracy).
     max_reads_per_s: float = 15.0
+    #: Faces are detected at most this many times a second (0: on every frame); on the frames
+    #: between, each track seen at the last detection is shown where its Kalman filter predicts it,
+    #: with its smoothed reading (as Frigate's detect fps). Needs tracking (else every frame).
+    #: At 15 a second a 30 fps recording is detected every other frame (README: speed and accuracy).
+    max_detects_per_s: float = 15.0
     #: How many frames are classified together in one batch.
     batch_frames: int = 8
 
@@ -116,6 +121,8 @@ class PipelineConfig:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:
             raise ValueError(f"max_reads_per_s must be 0 (every frame) or more, got {self.max_reads_per_s}")
+        if not self.max_detects_per_s >= 0:
+            raise ValueError(f"max_detects_per_s must be 0 (every frame) or more, got {self.max_detects_per_s}")
         if self.default_fps <= 0:
             raise ValueError(f"default_fps must be positive, got {self.default_fps}")
         if not 0.0 <= self.scene_min_drop < 1.0:

@@ -91,6 +91,7 @@ class FrameAnalyzer:
         )
         self.times = StageTimes()
         self._read_at: dict[int, float] = {}  # track -> when a face of it was last read
+        self._detected_at: float | None = None  # when faces were last detected
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
         """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
@@ -99,18 +100,26 @@ class FrameAnalyzer:
     def detect(self, frames: Sequence[Frame]) -> DetectedBatch:
         """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces, their tracks,
         and the crops to read: a face is read if it is judgeable and its track was not read in the
-        last ``1 / max_reads_per_s`` seconds (between reads it takes its track's smoothed reading)."""
+        last ``1 / max_reads_per_s`` seconds (between reads it takes its track's smoothed reading).
+        Faces are detected at most ``max_detects_per_s`` times a second; between, the tracks coast."""
         t0 = time.perf_counter()
         per_frame: list[DetectedFrame] = []
         crops = []
         for frame in frames:
+            now = self._now(frame.number, frame.time_s)
+            if self.tracker is not None and not self._detect_due(now):
+                coasted = self.tracker.coast(now)
+                boxes = [box for _, box in coasted]
+                n = len(boxes)
+                per_frame.append(DetectedFrame(boxes, [False] * n, [0.0] * n, [t for t, _ in coasted]))
+                continue
+            self._detected_at = now
             kept = []
             for box in self.detector.detect(frame.image):
                 crop = crop_face(frame.image, box, self.config.frame_crop_margin)
                 if crop.size:
                     kept.append((box, crop))
             boxes = [box for box, _ in kept]
-            now = self._now(frame.number, frame.time_s)
             tracks = self.tracker.update(frame.number, boxes, now) if self.tracker is not None else []
             found = DetectedFrame(boxes, [], [], list(tracks))
             for i, (box, crop) in enumerate(kept):
@@ -131,6 +140,16 @@ class FrameAnalyzer:
 
     def _now(self, number: int, time_s: float | None) -> float:
         return time_s if time_s is not None else (number - 1) / self.fps
+
+    def _detect_due(self, now: float) -> bool:
+        """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most
+        ``max_detects_per_s`` times a second, but on the next frame whenever the last detections
+        missed a face tracked a moment before (a face lost is looked for again at once)."""
+        rate = self.config.max_detects_per_s
+        last = self._detected_at
+        if rate <= 0 or last is None or not 0 <= now - last < 1.0 / rate - 1e-3:
+            return True
+        return self.tracker is not None and not self.tracker.steady()
 
     def _due(self, track: int | None, now: float) -> bool:
         """Whether a face of ``track`` is to be read now (untracked faces always are)."""

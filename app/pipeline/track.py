@@ -99,7 +99,7 @@ class TrackerSettings:
 class _KalmanTrack:
     """Constant velocity and constant growth of (centre x, centre y, height); width from the aspect."""
 
-    __slots__ = ("aspect", "cov", "id", "last_time", "mean", "time")
+    __slots__ = ("aspect", "cov", "id", "last_box", "last_time", "mean", "time")
 
     def __init__(self, track_id: int, box: FaceBox, time_s: float) -> None:
         self.id = track_id
@@ -107,6 +107,7 @@ class _KalmanTrack:
         self.mean = np.array([box.x + box.w / 2, box.y + box.h / 2, h, 0.0, 0.0, 0.0])
         self.cov = np.diag(np.square([0.1 * h, 0.1 * h, 0.1 * h, 2.0 * h, 2.0 * h, 0.5 * h]))
         self.aspect = box.w / h
+        self.last_box = box
         self.time = self.last_time = time_s
 
     def predict(self, time_s: float) -> None:
@@ -131,12 +132,24 @@ class _KalmanTrack:
         self.mean = self.mean + gain @ (z - self.mean[:3])
         self.cov = self.cov - gain @ self.cov[:3, :]
         self.aspect = 0.7 * self.aspect + 0.3 * box.w / max(box.h, 1.0)
+        self.last_box = box
         self.last_time = self.time
 
     def box(self) -> FaceBox:
         cx, cy, h = self.mean[:3]
         w = h * self.aspect
         return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), 1.0)
+
+    def extrapolate(self, time_s: float) -> FaceBox:
+        """The last detected box moved and grown at the filter's velocities to ``time_s`` (the
+        filter's own position lags a detection; its velocities are what it adds)."""
+        dt = time_s - self.last_time
+        b = self.last_box
+        vx, vy, vh = self.mean[3:6]
+        h = max(1.0, b.h + vh * dt)
+        w = b.w * h / max(b.h, 1e-6)
+        cx, cy = b.x + b.w / 2 + vx * dt, b.y + b.h / 2 + vy * dt
+        return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), b.score)
 
 
 class KalmanTracker:
@@ -157,10 +170,12 @@ class KalmanTracker:
         self.fps = fps
         self._tracks: list[_KalmanTrack] = []
         self._next_id = 1
+        self._updated: float | None = None  # time of the last detections given
 
     def update(self, frame_number: int, boxes: Sequence[FaceBox], time_s: float | None = None) -> list[int | None]:
         """Track id of each box, in the order given (None: a weak detection that matched no track)."""
         now = (frame_number - 1) / self.fps if time_s is None else time_s
+        self._updated = now
         cfg = self.settings
         self._tracks = [t for t in self._tracks if now - t.last_time <= cfg.max_age_s]
         for t in self._tracks:
@@ -188,6 +203,22 @@ class KalmanTracker:
                 self._tracks.append(track)
                 ids[bi] = track.id
         return ids
+
+    def steady(self, recent_s: float = 0.5) -> bool:
+        """Whether the last detections found every face tracked in the ``recent_s`` before them
+        (if one was missed, the next frame had better be detected rather than coasted)."""
+        last = self._updated
+        return last is not None and all(t.last_time == last for t in self._tracks if last - t.last_time <= recent_s)
+
+    def coast(self, time_s: float) -> list[tuple[int, FaceBox]]:
+        """Between detections: each track seen in the last detections, with its box extrapolated to
+        ``time_s`` (its last detection score). Tracks unseen then are not shown (they may be gone).
+        The filters are left as they are: tracking is the same as on the detected frames alone."""
+        return [
+            (t.id, t.extrapolate(time_s))
+            for t in self._tracks
+            if self._updated is not None and t.last_time == self._updated
+        ]
 
     def _associate(
         self, candidates: list[int], boxes: Sequence[FaceBox], free: set[int], now: float

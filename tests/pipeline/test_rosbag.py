@@ -199,7 +199,9 @@ def test_raw_bgr8_bag_gives_exactly_the_video_files_results(tmp_path: Path) -> N
     assert len(from_bag.frames) == len(from_video.frames) == 72
     for a, b in zip(from_bag.frames, from_video.frames, strict=True):
         assert b.time_s is not None and a.time_s == pytest.approx(b.time_s, abs=1e-6)
-        assert replace(a, time_s=None) == replace(b, time_s=None)
+        # between detections a face's box is predicted from the frame times, which agree to 1e-6 s
+        assert a.detected_area == pytest.approx(b.detected_area, rel=1e-6)
+        assert replace(a, time_s=None, detected_area=0.0) == replace(b, time_s=None, detected_area=0.0)
     assert from_bag.scenes == from_video.scenes
     assert from_bag.emotion == from_video.emotion
     assert from_bag.source.fps == pytest.approx(fps, rel=1e-4)

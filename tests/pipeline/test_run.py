@@ -198,13 +198,48 @@ def test_a_tracked_face_is_read_at_most_max_reads_per_s() -> None:
     frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]  # 30 fps: 1 s
     for rate, reads in ((15.0, 2 * 15), (0.0, 2 * 30), (10.0, 2 * 10)):
         classifier = BrightnessClassifier()
-        config = PipelineConfig(max_reads_per_s=rate, **UNGATED)
+        config = PipelineConfig(max_reads_per_s=rate, max_detects_per_s=0.0, **UNGATED)
         analyzer = FrameAnalyzer(config, ScriptedDetector(boxes), classifier, fps=30.0)
         results = list(iter_results(frames, analyzer, batch=4))
         assert sum(classifier.batches) == reads, rate
         # every frame still shows both faces, with their track's reading
         assert all(len(r.faces) == 2 for r in results)
         assert all({f.label for f in r.faces} == {"happy", "sad"} for r in results)
+
+
+def test_faces_are_detected_at_most_max_detects_per_s_and_coast_between() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 30)  # faces growing 20 -> 107 px in 1 s
+    frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]  # 30 fps
+    detector = ScriptedDetector(boxes, [f.image for f in frames])
+    config = PipelineConfig(max_detects_per_s=15.0, **UNGATED)
+    results = list(iter_results(frames, FrameAnalyzer(config, detector, BrightnessClassifier(), fps=30.0), batch=4))
+    assert detector.calls == 15  # frames 1, 3, 5, ...
+    for r, truth in zip(results, boxes, strict=True):
+        assert [f.label for f in r.faces] == ["happy", "sad"]
+        for face, box in zip(r.faces, truth, strict=True):  # on the frames between: predicted boxes
+            off = np.hypot(
+                face.box.x + face.box.w / 2 - box.x - box.w / 2, face.box.y + face.box.h / 2 - box.y - box.h / 2
+            )
+            assert off < 0.15 * box.h and abs(face.box.h - box.h) < 0.15 * box.h, (r.number, face.box, box)
+    assert {f.track for r in results for f in r.faces} == {1, 2}
+    assert [r.biggest_face_area for r in results] == sorted(r.biggest_face_area for r in results)  # still growing
+
+    for untracked in (PipelineConfig(max_detects_per_s=0.0, **UNGATED), PipelineConfig(tracking=False, **UNGATED)):
+        detector = ScriptedDetector(boxes, [f.image for f in frames])
+        list(iter_results(frames, FrameAnalyzer(untracked, detector, BrightnessClassifier(), fps=30.0), batch=4))
+        assert detector.calls == 30
+
+
+def test_a_face_missed_by_a_detection_is_looked_for_again_on_the_next_frame() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 30)
+    frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]
+    boxes[8] = boxes[8][:1]  # frame 9, a detection frame, misses the second face
+    detector = ScriptedDetector(boxes, [f.image for f in frames])
+    config = PipelineConfig(max_detects_per_s=15.0, **UNGATED)
+    results = list(iter_results(frames, FrameAnalyzer(config, detector, BrightnessClassifier(), fps=30.0), batch=4))
+    assert detector.calls == 16  # frame 10 detected as well, finding the face again
+    assert len(results[8].faces) == 1 and len(results[9].faces) == 2
+    assert {f.track for f in results[9].faces} == {1, 2}
 
 
 def test_faces_without_a_track_are_read_on_every_frame() -> None:

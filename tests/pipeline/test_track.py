@@ -112,3 +112,27 @@ def test_two_people_side_by_side_do_not_swap_when_one_is_missed() -> None:
     assert tracker.update(1, [a, b], 0.0) == [1, 2]
     assert tracker.update(2, [b], 1 / FPS) == [2]
     assert tracker.update(3, [b, a], 2 / FPS) == [2, 1]
+
+
+def test_one_person_moving_alone_is_not_taken_for_the_camera() -> None:
+    tracker = kalman()
+    still, walker = box(100, 100, 60), box(300, 100, 60)
+    assert tracker.update(1, [still, walker], 0.0) == [1, 2]
+    moved = FaceBox(340, 100, 60, 60, 0.9)  # 0.67 face heights in one frame: still the same person
+    assert tracker.update(2, [still, moved], 1 / FPS) == [1, 2]
+
+
+def test_between_detections_the_tracks_seen_last_coast_on_their_motion() -> None:
+    tracker = kalman()
+    for n in range(1, 11):  # two faces moving right 6 px a frame and growing 1 px a frame; one more face once
+        extra = [box(500, 300, 40)] if n == 1 else []
+        tracker.update(n, [box(100 + 6 * n, 100, 50 + n), box(300 + 6 * n, 100, 50 + n), *extra], (n - 1) / FPS)
+    assert tracker.steady(recent_s=0.5)  # the third face was last seen 0.6 s ago
+    assert not tracker.steady(recent_s=1.0)
+    coasted = dict(tracker.coast(9.5 / FPS))  # half a frame after frame 10
+    assert sorted(coasted) == [1, 2]
+    for track, x in ((1, 100 + 6 * 10.5), (2, 300 + 6 * 10.5)):
+        b = coasted[track]
+        assert abs(b.x + b.w / 2 - (x + (50 + 10.5) / 2)) < 2.0 and abs(b.h - 60.5) < 1.0
+    assert tracker.update(11, [box(166, 100, 61)], 10 / FPS) == [1]
+    assert not tracker.steady()  # the second face was missed
