@@ -151,7 +151,7 @@ def print_summary(analysis: Analysis) -> None:
         print(KIND_NOTES[s.kind])
     print(
         f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
-        f"beta={st['beta']}; {_count(faces, 'face')} read, in {with_face} of {_count(s.frames, 'frame')}"
+        f"beta={st['beta']}; {_count(faces, 'face')} with an emotion, in {with_face} of {_count(s.frames, 'frame')}"
     )
     if s.decode_warning:
         print(f"warning: {s.decode_warning}")
