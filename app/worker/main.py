@@ -81,6 +81,11 @@ def lower_priority(settings: Settings) -> None:
 def run_worker(settings: Settings) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("huey").setLevel(logging.WARNING)
+    # a stop asked for while starting (migrations, models, the live listener) is kept, not fatal:
+    # it is carried out once the consumer's handlers are in place, so the worker still exits clean
+    early: list[int] = []
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda signum, _frame: early.append(signum))
     lower_priority(settings)
     ctx = start_context(settings)
     live = start_live(ctx)
@@ -112,6 +117,9 @@ def run_worker(settings: Settings) -> None:
         signal.signal(signal.SIGINT, on_signal),
     )
     consumer._set_signal_handlers()
+    if early:
+        log.info("worker %s asked to stop while starting", ctx.worker_id)
+        on_signal(signal.SIGTERM, None)
     threading.Thread(target=watch_stop, name="stop-watch", daemon=True).start()
     log.info("worker %s ready: live streams on %s, media %s", ctx.worker_id, live.address, settings.media)
     try:

@@ -37,7 +37,8 @@ class WorkerProcess:
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = data / f"worker-{time.monotonic_ns()}.log"
 
-    def start(self) -> WorkerProcess:
+    def start(self, until: bytes = b" ready: ") -> WorkerProcess:
+        """Start it and wait for ``until`` in its log (default: registered, listening, consuming)."""
         self.data.mkdir(parents=True, exist_ok=True)
         with self.log.open("wb") as out:
             self.proc = subprocess.Popen(
@@ -48,7 +49,7 @@ class WorkerProcess:
                 stderr=subprocess.STDOUT,
             )
         deadline = time.monotonic() + 60
-        while b" ready: " not in self.log.read_bytes():  # registered, listening, consuming
+        while until not in self.log.read_bytes():
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"worker did not start:\n{self.log.read_text()}")
             time.sleep(0.05)

@@ -76,3 +76,11 @@ def test_a_burst_of_sigterms_mid_job_still_stops_cleanly(client: TestClient, dat
     assert "stopped" in worker.log.read_text()
     body = client.get(f"/api/v1/recordings/{rid}").json()
     assert body["status"] == "queued" and body["job"]["status"] == "queued"
+
+
+def test_sigterm_while_the_worker_starts_ends_it_cleanly(data_dir: Path) -> None:
+    """A stop asked for before the consumer runs (a deploy restarting at once) is kept, not fatal."""
+    worker = WorkerProcess(data_dir).start(until=b"worker runs at niceness")  # the first thing it does
+    assert worker.kill(signal.SIGTERM) == 0
+    log = worker.log.read_text()
+    assert "asked to stop while starting" in log and " stopped" in log, log
