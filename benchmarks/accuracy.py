@@ -26,7 +26,7 @@ import hashlib
 import json
 import shutil
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -230,9 +230,15 @@ class _MemoDetector:
         self._seen: dict[bytes, list[FaceBox]] = {}
 
     def detect(self, image: Image) -> list[FaceBox]:
-        key = hashlib.blake2b(image.tobytes(), digest_size=16).digest()
+        return self._memo(image, "near", self.inner.detect)
+
+    def detect_far(self, image: Image) -> list[FaceBox]:
+        return self._memo(image, "far", getattr(self.inner, "detect_far", self.inner.detect))
+
+    def _memo(self, image: Image, kind: str, find: Callable[[Image], list[FaceBox]]) -> list[FaceBox]:
+        key = hashlib.blake2b(image.tobytes() + kind.encode(), digest_size=16).digest()
         if key not in self._seen:
-            self._seen[key] = self.inner.detect(image)
+            self._seen[key] = find(image)
         return list(self._seen[key])
 
 
@@ -267,7 +273,14 @@ class Engines:
         self._classifiers: dict[str, _MemoClassifier] = {}
 
     def detector(self, c: PipelineConfig) -> FaceDetector:
-        key = (c.detector, c.detect_max_side, c.score_threshold, c.min_face_px)
+        key = (
+            c.detector,
+            c.detect_max_side,
+            c.score_threshold,
+            c.min_face_px,
+            c.far_search_scale,
+            c.far_search_below_px,
+        )
         if key not in self._detectors:
             self._detectors[key] = _MemoDetector(make_detector(c))
         return self._detectors[key]
@@ -391,6 +404,12 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
             default, score_threshold=0.6, min_face_px=20
         ),
         "detection at 512 px": replace(default, detect_max_side=512),
+        "no far-face search": replace(default, far_search_scale=0.0),
+        "scene and video: every frame weighs the same": replace(default, weigh_frames_by_confidence=False),
+        "no tracking gate floor": replace(default, track_min_gate_px=0.0),
+        "tracking gate floor 48 px": replace(default, track_min_gate_px=48.0),
+        "far-face search at 2x": replace(default, far_search_scale=2.0),
+        "far-face search below 30 px": replace(default, far_search_below_px=30),
     }
 
 

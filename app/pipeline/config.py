@@ -42,11 +42,19 @@ class PipelineConfig:
     scene_min_drop: float = 0.25
     #: Weight of a positive or negative face against a neutral one in predominant fusion.
     polar_weight: float = 1.5
+    #: Scene and video emotion: each frame weighs its fused confidence (False: every frame with a
+    #: face counts the same, the paper's rule).
+    weigh_frames_by_confidence: bool = True
     #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
     score_threshold: float = 0.4
     min_face_px: int = 16
     #: Frames are scaled so their longer side is at most this before detection (0: never).
     detect_max_side: int = 640
+    #: Far-face search (YuNet): when no face found is ``far_search_below_px`` tall or more, the
+    #: frame is searched again scaled up ``far_search_scale`` times (0: never), where faces of
+    #: 20-30 px are found that YuNet misses at their own size (README: the ablation).
+    far_search_scale: float = 1.5
+    far_search_below_px: int = 40
     #: Relative margin added around a face box before it is cropped for the classifier: on still
     #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
     #: (the bare box reads best there, a 0.2 margin best on photos: both measured, README).
@@ -62,6 +70,7 @@ class PipelineConfig:
     track_max_centre_dist: float = 0.9
     track_centre_dist_per_s: float = 1.5
     track_max_scale_change: float = 1.6
+    track_min_gate_px: float = 32.0
     #: Smoothing of each track's readings: time constant in seconds (0 = off), two-sided over a
     #: recording (live streams: the forward half), each reading weighted by reliability ** power.
     smooth_tau_s: float = 1.0
@@ -106,6 +115,8 @@ class PipelineConfig:
                 score_threshold=0.6,
                 frame_crop_margin=0.2,
                 scene_min_drop=0.0,
+                far_search_scale=0.0,
+                weigh_frames_by_confidence=False,
             )
         else:
             base = cls(method=method)
@@ -148,6 +159,7 @@ class PipelineConfig:
             max_centre_dist=self.track_max_centre_dist,
             centre_dist_per_s=self.track_centre_dist_per_s,
             max_scale_change=self.track_max_scale_change,
+            min_gate_px=self.track_min_gate_px,
         )
 
     def for_photos(self) -> PipelineConfig:

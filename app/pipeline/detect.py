@@ -26,6 +26,15 @@ def _clip(x: float, y: float, w: float, h: float, score: float, width: int, heig
     return FaceBox(round(x0, 1), round(y0, 1), round(x1 - x0, 1), round(y1 - y0, 1), round(score, 4))
 
 
+FAR_BIG_MIN_SCORE = 0.6
+
+
+def _inside(a: FaceBox, b: FaceBox) -> bool:
+    """Whether ``a``'s centre lies in ``b`` (the same face found twice)."""
+    cx, cy = a.x + a.w / 2, a.y + a.h / 2
+    return b.x <= cx <= b.x + b.w and b.y <= cy <= b.y + b.h
+
+
 class YuNetDetector:
     """OpenCV's ``FaceDetectorYN`` with the YuNet ONNX model shipped in the package."""
 
@@ -39,21 +48,58 @@ class YuNetDetector:
         nms_threshold: float = 0.3,
         max_side: int = 640,
         min_face_px: int = 0,
+        far_scale: float = 0.0,
+        far_below_px: int = 40,
     ) -> None:
-        self._net = cv2.FaceDetectorYN.create(str(model), "", (320, 320), score_threshold, nms_threshold, 5000)
-        self._size: tuple[int, int] | None = None
+        self._model = str(model)
+        self._thresholds = (score_threshold, nms_threshold)
+        self._nets: dict[tuple[int, int], cv2.FaceDetectorYN] = {}  # one per input size (resizing costs)
         self.max_side = max_side
         self.min_face_px = min_face_px
+        self.far_scale = far_scale
+        self.far_below_px = far_below_px
 
     def detect(self, image: Image) -> list[FaceBox]:
-        height, width = image.shape[:2]
+        """Faces at up to ``max_side``; if none found is ``far_below_px`` tall or more (nobody near:
+        the robot is far from any group), the frame is searched again scaled up ``far_scale`` times,
+        where YuNet finds faces of 20-30 px it misses at their own size; the faces that search
+        adds are kept beside the first ones."""
         scale = _scale_for(image, self.max_side)
-        small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        boxes = self._detect_at(image, scale)
+        if self.far_scale > 1.0 and not any(b.h >= self.far_below_px for b in boxes):
+            boxes += [f for f in self._far(image, scale) if not any(_inside(f, b) or _inside(b, f) for b in boxes)]
+        return boxes
+
+    def detect_far(self, image: Image) -> list[FaceBox]:
+        """Faces on the frame scaled up ``far_scale`` times at once (a tracker that knows small
+        faces are about asks for this, so one group is not searched at two scales in turn)."""
+        if self.far_scale <= 1.0:
+            return self.detect(image)
+        return self._far(image, _scale_for(image, self.max_side))
+
+    def _far(self, image: Image, scale: float) -> list[FaceBox]:
+        """The far-face pass. A face of ``far_below_px`` or more it finds must score 0.6 or more:
+        scaled up, YuNet sees weak faces in background texture, and a big one would cut a scene."""
+        return [
+            b
+            for b in self._detect_at(image, scale * self.far_scale)
+            if b.h < self.far_below_px or b.score >= FAR_BIG_MIN_SCORE
+        ]
+
+    def _detect_at(self, image: Image, scale: float) -> list[FaceBox]:
+        height, width = image.shape[:2]
+        if scale == 1.0:
+            small = image
+        else:
+            shrink = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
+            small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=shrink)
         size = (small.shape[1], small.shape[0])
-        if size != self._size:
-            self._net.setInputSize(size)
-            self._size = size
-        _, found = self._net.detect(small)
+        net = self._nets.get(size)
+        if net is None:
+            if len(self._nets) >= 4:  # the source changed size: forget the old ones
+                self._nets.clear()
+            net = self._nets[size] = cv2.FaceDetectorYN.create(self._model, "", size, *self._thresholds, 5000)
+        _, found = net.detect(small)
         boxes: list[FaceBox] = []
         if found is None:
             return boxes
@@ -114,5 +160,9 @@ def make_detector(config: PipelineConfig) -> FaceDetector:
     if config.detector is DetectorName.HAAR:
         return HaarDetector(min_face_px=config.min_face_px, max_side=config.detect_max_side)
     return YuNetDetector(
-        score_threshold=config.score_threshold, max_side=config.detect_max_side, min_face_px=config.min_face_px
+        score_threshold=config.score_threshold,
+        max_side=config.detect_max_side,
+        min_face_px=config.min_face_px,
+        far_scale=config.far_search_scale,
+        far_below_px=config.far_search_below_px,
     )

@@ -115,7 +115,7 @@ class FrameAnalyzer:
                 continue
             self._detected_at = now
             kept = []
-            for box in self.detector.detect(frame.image):
+            for box in self._find_faces(frame.image):
                 crop = crop_face(frame.image, box, self.config.frame_crop_margin)
                 if crop.size:
                     kept.append((box, crop))
@@ -140,6 +140,18 @@ class FrameAnalyzer:
 
     def _now(self, number: int, time_s: float | None) -> float:
         return time_s if time_s is not None else (number - 1) / self.fps
+
+    def _find_faces(self, image: Image) -> list[FaceBox]:
+        """The detector's faces; while a tracked face smaller than ``far_search_below_px`` is about,
+        straight from its far-face search (the scale a group's faces were found at stays the same
+        until they are all near, rather than switching back and forth as the nearest one crosses)."""
+        cfg = self.config
+        far = getattr(self.detector, "detect_far", None)
+        if far is not None and cfg.far_search_scale > 1.0 and self.tracker is not None:
+            smallest = self.tracker.smallest_recent()
+            if smallest is not None and smallest < cfg.far_search_below_px:
+                return list(far(image))
+        return self.detector.detect(image)
 
     def _detect_due(self, now: float) -> bool:
         """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most
@@ -370,14 +382,16 @@ def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int
                 worker.join(0.05)
 
 
-def scene_emotion(frames: Iterable[FrameResult], polar_weight: float) -> Valence | None:
-    """Predominant frame emotion, frames without a face left out (the paper's rule for scenes)."""
-    emotions, masses = [], []
+def scene_emotion(frames: Iterable[FrameResult], polar_weight: float, *, by_confidence: bool = False) -> Valence | None:
+    """Predominant frame emotion, frames without a face left out (the paper's rule for scenes);
+    ``by_confidence``: each frame weighs its fused confidence (far, uncertain frames count less)."""
+    emotions, masses, weights = [], [], []
     for f in frames:
         if f.emotion is not None:
             emotions.append(f.emotion)
             masses.append(f.valence_probs)
-    return predominant(emotions, polar_weight=polar_weight, tiebreak=masses)
+            weights.append(f.confidence if by_confidence and f.confidence is not None else 1.0)
+    return predominant(emotions, polar_weight=polar_weight, tiebreak=masses, weights=weights)
 
 
 def key_frame(frames: Iterable[FrameResult]) -> int:
@@ -397,10 +411,13 @@ def span_frames(frames: Sequence[FrameResult], start: int, end: int) -> Iterator
     return (frames[i] for i in range(start - 1, end))
 
 
-def build_scenes(frames: Sequence[FrameResult], spans: Sequence[SceneSpan], polar_weight: float) -> list[Scene]:
+def build_scenes(
+    frames: Sequence[FrameResult], spans: Sequence[SceneSpan], polar_weight: float, *, by_confidence: bool = False
+) -> list[Scene]:
     scenes = []
     for span in spans:
-        emotion = scene_emotion(span_frames(frames, span.start_frame, span.end_frame), polar_weight)
+        members = span_frames(frames, span.start_frame, span.end_frame)
+        emotion = scene_emotion(members, polar_weight, by_confidence=by_confidence)
         key = key_frame(span_frames(frames, span.start_frame, span.end_frame))
         people = count_people(span_frames(frames, span.start_frame, span.end_frame))
         scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key, people))
@@ -412,8 +429,9 @@ def summarise(
 ) -> Analysis:
     """Scenes (Algorithm 1), scene and video emotions for analysed frames."""
     spans = segment_scenes([f.biggest_face_area for f in frames], config.beta, config.scene_min_drop)
-    scenes = build_scenes(frames, spans, config.polar_weight)
-    video = scene_emotion(frames, config.polar_weight)
+    by_confidence = config.weigh_frames_by_confidence
+    scenes = build_scenes(frames, spans, config.polar_weight, by_confidence=by_confidence)
+    video = scene_emotion(frames, config.polar_weight, by_confidence=by_confidence)
     return Analysis(info, config.summary(), frames, tuple(scenes), video, timings or {})
 
 

@@ -94,6 +94,9 @@ class TrackerSettings:
     centre_dist_per_s: float = 1.5
     #: the two heights may differ by at most this factor
     max_scale_change: float = 1.6
+    #: the centre distance allowed is never under this many pixels: the camera's own motion is in
+    #: pixels, whatever the face size, so small far faces swept across need the floor
+    min_gate_px: float = 0.0
 
 
 class _KalmanTrack:
@@ -210,6 +213,15 @@ class KalmanTracker:
         last = self._updated
         return last is not None and all(t.last_time == last for t in self._tracks if last - t.last_time <= recent_s)
 
+    def smallest_recent(self, recent_s: float = 0.5) -> float | None:
+        """The smallest face height among the tracks found in the ``recent_s`` before the last
+        detections (None: no such track)."""
+        last = self._updated
+        if last is None:
+            return None
+        heights = [t.last_box.h for t in self._tracks if last - t.last_time <= recent_s]
+        return min(heights) if heights else None
+
     def coast(self, time_s: float) -> list[tuple[int, FaceBox]]:
         """Between detections: each track seen in the last detections, with its box extrapolated to
         ``time_s`` (its last detection score). Tracks unseen then are not shown (they may be gone).
@@ -234,8 +246,10 @@ class KalmanTracker:
                 scale = max(b.h, predicted.h) / max(min(b.h, predicted.h), 1e-6)
                 if scale > cfg.max_scale_change:
                     continue
-                dist = _centre_distance(predicted, b) / max(predicted.h, b.h, 1e-6)
-                if dist > cfg.max_centre_dist + cfg.centre_dist_per_s * unseen:
+                height = max(predicted.h, b.h, 1e-6)
+                dist = _centre_distance(predicted, b) / height
+                gate = max(cfg.max_centre_dist + cfg.centre_dist_per_s * unseen, cfg.min_gate_px / height)
+                if dist > gate:
                     continue
                 pairs.append((dist - iou(predicted, b), ti, bi))
         pairs.sort()

@@ -115,14 +115,20 @@ class LiveSession:
         for frame in frames:
             self.frames.append(frame)
             for span in self.segmenter.push(frame.biggest_face_area):
-                self.scenes += build_scenes(self.frames, [span], self.config.polar_weight)
+                self.scenes += build_scenes(
+                    self.frames, [span], self.config.polar_weight, by_confidence=self.config.weigh_frames_by_confidence
+                )
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
         if last is not None and not self.fps:  # the clock goes on from the last stored frame
             self.started = time.monotonic() - last - 1e-3
 
     def _running_emotion(self) -> Valence | None:
-        return scene_emotion(self.frames[self.segmenter.current_scene_start - 1 :], self.config.polar_weight)
+        return scene_emotion(
+            self.frames[self.segmenter.current_scene_start - 1 :],
+            self.config.polar_weight,
+            by_confidence=self.config.weigh_frames_by_confidence,
+        )
 
     def _time(self, number: int) -> float | None:
         return self.frames[number - 1].time_s if 0 < number <= len(self.frames) else None
@@ -180,7 +186,9 @@ class LiveSession:
         }
 
     def _close(self, span: SceneSpan) -> list[dict[str, Any]]:
-        (scene,) = build_scenes(self.frames, [span], self.config.polar_weight)
+        (scene,) = build_scenes(
+            self.frames, [span], self.config.polar_weight, by_confidence=self.config.weigh_frames_by_confidence
+        )
         self.scenes.append(scene)
         best = self.keyframes.close(span.end_frame)
         path = None
