@@ -149,6 +149,13 @@ def test_invalid_beta_is_a_usage_error(capsys) -> None:  # type: ignore[no-untyp
     assert "beta" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(("option", "value"), [("--detect-fps", "-1"), ("--min-score", "2"), ("--min-face", "-3")])
+def test_an_out_of_range_option_is_named_in_its_error(capsys, option: str, value: str) -> None:  # type: ignore[no-untyped-def]
+    assert main(["analyze", str(VIDEOS / "multi_face.jpg"), option, value, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert option in err and value in err and "Traceback" not in err, err
+
+
 def test_evaluate_with_csv_labels(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     labels = tmp_path / "labels.csv"
     rows = ["Frame,Emotion"] + [f"{n},{'positive' if n <= 36 else ''}" for n in range(1, 73)] + ["200,negative"]

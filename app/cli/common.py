@@ -76,7 +76,26 @@ def add_images_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--images", choices=["auto", "frames", "photos"], default="auto", help=IMAGES_HELP)
 
 
+#: the engine settings the options set, for errors that name the option the user typed
+OPTION_OF = {
+    "score_threshold": "--min-score",
+    "min_face_px": "--min-face",
+    "max_detects_per_s": "--detect-fps",
+    "beta": "--beta",
+}
+
+
 def engine_config(args: argparse.Namespace) -> PipelineConfig:
+    try:
+        return _engine_config(args)
+    except ValueError as exc:
+        message = str(exc)
+        for setting, option in OPTION_OF.items():
+            message = message.replace(setting, option)
+        raise ValueError(message) from None
+
+
+def _engine_config(args: argparse.Namespace) -> PipelineConfig:
     return PipelineConfig.for_method(
         args.method,
         beta=args.beta,
