@@ -230,7 +230,13 @@ class _MemoDetector:
         self._seen: dict[bytes, list[FaceBox]] = {}
 
     def detect(self, image: Image) -> list[FaceBox]:
-        return self._memo(image, "near", self.inner.detect)
+        return self._memo(image, "frame", self.inner.detect)
+
+    def detect_near(self, image: Image, expected: FaceBox) -> list[FaceBox]:
+        near = getattr(self.inner, "detect_near", None)
+        if near is None:
+            return []
+        return self._memo(image, f"near {expected}", lambda im: list(near(im, expected)))
 
     def detect_far(self, image: Image) -> list[FaceBox]:
         return self._memo(image, "far", getattr(self.inner, "detect_far", self.inner.detect))
@@ -280,6 +286,7 @@ class Engines:
             c.min_face_px,
             c.far_search_scale,
             c.far_search_below_px,
+            c.track_look_px,
         )
         if key not in self._detectors:
             self._detectors[key] = _MemoDetector(make_detector(c))
@@ -410,6 +417,9 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "tracking gate floor 48 px": replace(default, track_min_gate_px=48.0),
         "far-face search at 2x": replace(default, far_search_scale=2.0),
         "far-face search below 30 px": replace(default, far_search_below_px=30),
+        "no second look for missed tracked faces": replace(default, track_look_px=0),
+        "second look at 64 px": replace(default, track_look_px=64),
+        "second look at 128 px": replace(default, track_look_px=128),
     }
 
 

@@ -4,6 +4,7 @@
     python -m benchmarks.speed --minutes 1 10  # also checks peak RSS stays flat with video length
     python -m benchmarks.speed --live 4        # also frame by frame (the live path), 4 passes
     python -m benchmarks.speed --repeat 3      # detect and full 3 times, alternating: speed drifts
+    python -m benchmarks.speed --video W.mp4   # any video instead, e.g. a walkthrough of far groups
 
 Each measurement runs in a fresh process, so peak RSS is that of one analysis. The test video
 is made from the faces-dev photos (../shared, or --faces) and cached under benchmarks/out/.
@@ -145,6 +146,9 @@ def main() -> None:
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES)
     parser.add_argument("--out", type=Path, default=OUT, help="where the test videos are made and kept")
     parser.add_argument(
+        "--video", type=Path, default=None, help="time this video instead of the made ones (--minutes is ignored)"
+    )
+    parser.add_argument(
         "--live", type=int, default=0, metavar="N", help="also run the first video N times frame by frame (live path)"
     )
     parser.add_argument(
@@ -160,9 +164,13 @@ def main() -> None:
         print(json.dumps(child(args.child[0], Path(args.child[1]), args.method, args.model, args.set)))
         return
     settings(args.set)  # a bad --set fails here, not in each child
+    if args.video is not None and not args.video.is_file():
+        parser.error(f"--video {args.video}: no such file")
+    if args.video is not None:
+        args.minutes = [args.minutes[0]]
     rows = []
     for minutes in args.minutes:
-        video = make_video(minutes, args.faces, args.out)
+        video = args.video or make_video(minutes, args.faces, args.out)
         modes = ["decode", *["detect", "full"] * max(1, args.repeat)] if minutes == args.minutes[0] else ["full"]
         for mode in modes:
             r = measure(mode, video, args.method, args.model, args.set)
@@ -186,7 +194,7 @@ def main() -> None:
                     + ", ".join(f"{share}% {r[f'rss_at_{share / 100:g}_mb']:.0f} MB" for share in (10, 50, 100))
                 )
     if args.live:
-        video = make_video(args.minutes[0], args.faces, args.out)
+        video = args.video or make_video(args.minutes[0], args.faces, args.out)
         r = measure(f"live{args.live}", video, args.method, args.model, args.set)
         peaks = ", ".join(f"{r[f'peak_after_{k}']:.0f}" for k in range(1, args.live + 1))
         print(

@@ -32,6 +32,24 @@ class ScriptedDetector:
         return boxes
 
 
+class LookingDetector(ScriptedDetector):
+    """A ScriptedDetector with a second look (``detect_near``): it answers with the boxes of
+    ``near`` scripted for the image, and keeps each expected box it was asked about."""
+
+    def __init__(
+        self, per_frame: Sequence[Sequence[FaceBox]], images: Sequence[Image], near: dict[int, list[FaceBox]]
+    ) -> None:
+        super().__init__(per_frame, images)
+        self.near = near
+        self.asked: list[tuple[int, FaceBox]] = []
+
+    def detect_near(self, image: Image, expected: FaceBox) -> list[FaceBox]:
+        assert self.index is not None
+        i = self.index[id(image)]
+        self.asked.append((i, expected))
+        return list(self.near.get(i, []))
+
+
 class BrightnessClassifier:
     """Labels a crop from its mean brightness: the fake videos paint each face's emotion as a grey level."""
 

@@ -94,6 +94,9 @@ class PipelineConfig:
     #: with its smoothed reading (as Frigate's detect fps). Needs tracking (else every frame).
     #: At 15 a second a 30 fps recording is detected every other frame (README: speed and accuracy).
     max_detects_per_s: float = 15.0
+    #: A face tracked a moment ago that a detection misses is looked for again around where its
+    #: track predicts it, that region scaled so the face is this many pixels tall (YuNet; 0: never).
+    track_look_px: int = 96
     #: How many frames are classified together in one batch.
     batch_frames: int = 8
 
@@ -116,6 +119,7 @@ class PipelineConfig:
                 frame_crop_margin=0.2,
                 scene_min_drop=0.0,
                 far_search_scale=0.0,
+                track_look_px=0,
                 weigh_frames_by_confidence=False,
             )
         else:
@@ -142,6 +146,8 @@ class PipelineConfig:
             raise ValueError(f"min_face_px must be 0 or more, got {self.min_face_px}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"score_threshold must be in [0, 1], got {self.score_threshold}")
+        if self.track_look_px < 0:
+            raise ValueError(f"track_look_px must be 0 (off) or more pixels, got {self.track_look_px}")
         if self.polar_weight <= 0:
             raise ValueError(f"polar_weight must be positive, got {self.polar_weight}")
         object.__setattr__(self, "method", Method(self.method))

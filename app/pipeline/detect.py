@@ -27,12 +27,9 @@ def _clip(x: float, y: float, w: float, h: float, score: float, width: int, heig
 
 
 FAR_BIG_MIN_SCORE = 0.6
-
-
-def _inside(a: FaceBox, b: FaceBox) -> bool:
-    """Whether ``a``'s centre lies in ``b`` (the same face found twice)."""
-    cx, cy = a.x + a.w / 2, a.y + a.h / 2
-    return b.x <= cx <= b.x + b.w and b.y <= cy <= b.y + b.h
+#: detect_near: the region searched is this many (scaled) face heights square; scaled at most so much
+NEAR_SPAN = 3
+NEAR_MAX_SCALE = 3.0
 
 
 class YuNetDetector:
@@ -50,6 +47,7 @@ class YuNetDetector:
         min_face_px: int = 0,
         far_scale: float = 0.0,
         far_below_px: int = 40,
+        near_px: int = 0,
     ) -> None:
         self._model = str(model)
         self._thresholds = (score_threshold, nms_threshold)
@@ -58,6 +56,7 @@ class YuNetDetector:
         self.min_face_px = min_face_px
         self.far_scale = far_scale
         self.far_below_px = far_below_px
+        self.near_px = near_px
 
     def detect(self, image: Image) -> list[FaceBox]:
         """Faces at up to ``max_side``; if none found is ``far_below_px`` tall or more (nobody near:
@@ -67,7 +66,7 @@ class YuNetDetector:
         scale = _scale_for(image, self.max_side)
         boxes = self._detect_at(image, scale)
         if self.far_scale > 1.0 and not any(b.h >= self.far_below_px for b in boxes):
-            boxes += [f for f in self._far(image, scale) if not any(_inside(f, b) or _inside(b, f) for b in boxes)]
+            boxes += [f for f in self._far(image, scale) if not any(f.same_face(b) for b in boxes)]
         return boxes
 
     def detect_far(self, image: Image) -> list[FaceBox]:
@@ -76,6 +75,28 @@ class YuNetDetector:
         if self.far_scale <= 1.0:
             return self.detect(image)
         return self._far(image, _scale_for(image, self.max_side))
+
+    def detect_near(self, image: Image, expected: FaceBox) -> list[FaceBox]:
+        """Faces around where a tracked face is expected: a square of ``NEAR_SPAN`` face heights
+        about ``expected``, scaled so that face is ``near_px`` tall (at least its own size, at most
+        ``NEAR_MAX_SCALE`` times), on one fixed canvas (one net). Boxes in ``image`` coordinates.
+        A face missed on the whole frame is often found so: far faces of 20-30 px are near the
+        smallest YuNet finds, and scaled up a small region costs a fraction of a frame."""
+        if self.near_px <= 0:
+            return []
+        scale = min(max(self.near_px / max(expected.h, 1.0), 1.0), NEAR_MAX_SCALE)
+        side = NEAR_SPAN * self.near_px
+        cx, cy = expected.x + expected.w / 2, expected.y + expected.h / 2
+        x0, y0 = cx - side / (2 * scale), cy - side / (2 * scale)
+        warp = np.array([[scale, 0.0, -scale * x0], [0.0, scale, -scale * y0]])
+        canvas = cv2.warpAffine(image, warp, (side, side), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        height, width = image.shape[:2]
+        boxes = []
+        for b in self._run(canvas):
+            box = _clip(x0 + b.x / scale, y0 + b.y / scale, b.w / scale, b.h / scale, b.score, width, height)
+            if box is not None and min(box.w, box.h) >= self.min_face_px:
+                boxes.append(box)
+        return boxes
 
     def _far(self, image: Image, scale: float) -> list[FaceBox]:
         """The far-face pass. A face of ``far_below_px`` or more it finds must score 0.6 or more:
@@ -93,22 +114,25 @@ class YuNetDetector:
         else:
             shrink = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
             small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=shrink)
-        size = (small.shape[1], small.shape[0])
-        net = self._nets.get(size)
-        if net is None:
-            if len(self._nets) >= 4:  # the source changed size: forget the old ones
-                self._nets.clear()
-            net = self._nets[size] = cv2.FaceDetectorYN.create(self._model, "", size, *self._thresholds, 5000)
-        _, found = net.detect(small)
         boxes: list[FaceBox] = []
-        if found is None:
-            return boxes
-        for row in found:
-            x, y, w, h = (float(v) / scale for v in row[:4])
-            box = _clip(x, y, w, h, float(row[14]), width, height)
+        for b in self._run(small):
+            box = _clip(b.x / scale, b.y / scale, b.w / scale, b.h / scale, b.score, width, height)
             if box is not None and min(box.w, box.h) >= self.min_face_px:
                 boxes.append(box)
         return boxes
+
+    def _run(self, image: Image) -> list[FaceBox]:
+        """YuNet's raw boxes on ``image`` as it is (unclipped, its own pixels)."""
+        size = (image.shape[1], image.shape[0])
+        net = self._nets.get(size)
+        if net is None:
+            if len(self._nets) >= 6:  # the source changed size: forget the old ones
+                self._nets.clear()
+            net = self._nets[size] = cv2.FaceDetectorYN.create(self._model, "", size, *self._thresholds, 5000)
+        _, found = net.detect(image)
+        if found is None:
+            return []
+        return [FaceBox(float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[14])) for r in found]
 
 
 class HaarDetector:
@@ -165,4 +189,5 @@ def make_detector(config: PipelineConfig) -> FaceDetector:
         min_face_px=config.min_face_px,
         far_scale=config.far_search_scale,
         far_below_px=config.far_search_below_px,
+        near_px=config.track_look_px,
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -115,7 +116,7 @@ class FrameAnalyzer:
                 continue
             self._detected_at = now
             kept = []
-            for box in self._find_faces(frame.image):
+            for box in self._find_faces(frame.image, now):
                 crop = crop_face(frame.image, box, self.config.frame_crop_margin)
                 if crop.size:
                     kept.append((box, crop))
@@ -141,17 +142,44 @@ class FrameAnalyzer:
     def _now(self, number: int, time_s: float | None) -> float:
         return time_s if time_s is not None else (number - 1) / self.fps
 
-    def _find_faces(self, image: Image) -> list[FaceBox]:
+    def _find_faces(self, image: Image, now: float) -> list[FaceBox]:
         """The detector's faces; while a tracked face smaller than ``far_search_below_px`` is about,
         straight from its far-face search (the scale a group's faces were found at stays the same
-        until they are all near, rather than switching back and forth as the nearest one crosses)."""
+        until they are all near, rather than switching back and forth as the nearest one crosses).
+        Then each face tracked a moment ago that none of them covers is looked for again around
+        where its track expects it (:meth:`_look_again`)."""
         cfg = self.config
         far = getattr(self.detector, "detect_far", None)
+        boxes: list[FaceBox] | None = None
         if far is not None and cfg.far_search_scale > 1.0 and self.tracker is not None:
             smallest = self.tracker.smallest_recent()
             if smallest is not None and smallest < cfg.far_search_below_px:
-                return list(far(image))
-        return self.detector.detect(image)
+                boxes = list(far(image))
+        if boxes is None:
+            boxes = list(self.detector.detect(image))
+        return self._look_again(image, now, boxes)
+
+    def _look_again(self, image: Image, now: float, boxes: list[FaceBox]) -> list[FaceBox]:
+        """``boxes`` plus, for each recently tracked face they miss, the face the detector's
+        ``detect_near`` finds closest to where the track expects it (within a face height of it
+        and of a size the tracker would match), if any."""
+        near = getattr(self.detector, "detect_near", None)
+        if near is None or self.tracker is None or self.config.track_look_px <= 0:
+            return boxes
+        limit = self.config.track_max_scale_change
+        for _, expected in self.tracker.expected(now):
+            if any(b.same_face(expected) for b in boxes):
+                continue
+            best: tuple[float, FaceBox] | None = None
+            for b in near(image, expected):
+                ratio = max(b.h, expected.h) / max(min(b.h, expected.h), 1e-6)
+                dist = math.dist(b.centre, expected.centre) / max(expected.h, 1.0)
+                fits = ratio <= limit and dist <= 1.0 and not any(o.same_face(b) for o in boxes)
+                if fits and (best is None or dist < best[0]):
+                    best = (dist, b)
+            if best is not None:
+                boxes.append(best[1])
+        return boxes
 
     def _detect_due(self, now: float) -> bool:
         """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most

@@ -222,6 +222,11 @@ class KalmanTracker:
         heights = [t.last_box.h for t in self._tracks if last - t.last_time <= recent_s]
         return min(heights) if heights else None
 
+    def expected(self, time_s: float, recent_s: float = 0.5) -> list[tuple[int, FaceBox]]:
+        """Where the faces of the tracks seen in the ``recent_s`` before ``time_s`` should be then
+        (each last box extrapolated): the places to look again for a face a detection missed."""
+        return [(t.id, t.extrapolate(time_s)) for t in self._tracks if 0.0 <= time_s - t.last_time <= recent_s]
+
     def coast(self, time_s: float) -> list[tuple[int, FaceBox]]:
         """Between detections: each track seen in the last detections, with its box extrapolated to
         ``time_s`` (its last detection score). Tracks unseen then are not shown (they may be gone).

@@ -60,6 +60,19 @@ class FaceBox:
     def area(self) -> float:
         return self.w * self.h
 
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.x + self.w / 2, self.y + self.h / 2)
+
+    def same_face(self, other: FaceBox) -> bool:
+        """Whether either box's centre lies in the other (one face found twice)."""
+
+        def holds(a: FaceBox, b: FaceBox) -> bool:
+            cx, cy = b.centre
+            return a.x <= cx <= a.x + a.w and a.y <= cy <= a.y + a.h
+
+        return holds(self, other) or holds(other, self)
+
 
 @dataclass(frozen=True, slots=True)
 class Face:

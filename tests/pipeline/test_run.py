@@ -10,7 +10,7 @@ from app.pipeline.config import Fusion, PipelineConfig
 from app.pipeline.run import FrameAnalyzer, analyze, iter_results
 from app.pipeline.store import FrameStore
 from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
-from tests.fakes import BrightnessClassifier, ScriptedDetector
+from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector
 
 HAPPY, SAD, NEUTRAL = 230, 30, 128
 #: painted faces are flat (no texture) and start small: the quality gate would refuse them all
@@ -240,6 +240,30 @@ def test_a_face_missed_by_a_detection_is_looked_for_again_on_the_next_frame() ->
     assert detector.calls == 16  # frame 10 detected as well, finding the face again
     assert len(results[8].faces) == 1 and len(results[9].faces) == 2
     assert {f.track for f in results[9].faces} == {1, 2}
+
+
+def test_a_tracked_face_a_detection_misses_is_found_by_a_second_look_where_its_track_expects_it() -> None:
+    frames, boxes = walk([(HAPPY, SAD)], 20)
+    truth = boxes[8][1]
+    boxes[8] = boxes[8][:1]  # frame 9 misses the second face; a look around where it should be finds it
+    far_off = replace(truth, x=truth.x + 2.5 * truth.h)
+    for near, config, found in (
+        ({8: [truth]}, PipelineConfig(**UNGATED), True),
+        ({8: [far_off]}, PipelineConfig(**UNGATED), False),  # a face found too far from the track is not it
+        ({8: [truth]}, PipelineConfig(track_look_px=0, **UNGATED), False),
+    ):
+        detector = LookingDetector(boxes, [f.image for f in frames], near)
+        results = list(iter_results(frames, FrameAnalyzer(config, detector, BrightnessClassifier()), batch=4))
+        assert len(results[8].faces) == (2 if found else 1)
+        assert [f.label for f in results[8].faces] == (["happy", "sad"] if found else ["happy"])
+        assert {f.track for r in results for f in r.faces} == {1, 2}  # one track each, missed or not
+        if config.track_look_px:
+            assert [i for i, _ in detector.asked] == [8]  # only where a tracked face went missing
+            expected = detector.asked[0][1]
+            assert np.hypot(expected.x - truth.x, expected.y - truth.y) < 0.2 * truth.h
+            assert abs(expected.h - truth.h) < 0.2 * truth.h
+        else:
+            assert detector.asked == []
 
 
 def test_faces_without_a_track_are_read_on_every_frame() -> None:

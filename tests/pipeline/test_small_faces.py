@@ -10,6 +10,7 @@ import pytest
 
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
+from app.pipeline.types import FaceBox
 from tests.conftest import VIDEOS
 
 GROUP_PHOTO_FACE_PX = 118  # median face height in multi_face.jpg (five people)
@@ -48,3 +49,27 @@ def test_the_far_face_search_only_adds_faces(shared: Path, face_px: int) -> None
     assert len(searched) >= len(plain), (face_px, len(plain), len(searched))
     assert all(any(b == s for s in searched) for b in plain)  # the first pass's faces are all kept
     assert len(searched) <= 5 and all(b.h < 2 * face_px for b in searched)  # five people, no big false face
+
+
+@pytest.mark.parametrize("face_px", [24, 40, 60])
+def test_a_second_look_finds_each_face_where_it_is_expected_in_frame_coordinates(shared: Path, face_px: int) -> None:
+    photo = cv2.imread(str(VIDEOS / "multi_face.jpg"))
+    assert photo is not None
+    scale = face_px / GROUP_PHOTO_FACE_PX
+    small = cv2.resize(photo, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    frame = np.full((480, 640, 3), 120, np.uint8)
+    h, w = small.shape[:2]
+    frame[60 : 60 + h, 30 : 30 + w] = small  # a face may sit near the frame's edge
+    detector = make_detector(PipelineConfig())
+    faces = detector.detect(frame)
+    assert len(faces) >= 4
+    for face in faces:
+        expected = FaceBox(face.x + 0.2 * face.w, face.y - 0.1 * face.h, face.w, face.h, 1.0)  # a track's guess, off
+        again = [b for b in detector.detect_near(frame, expected) if b.same_face(face)]
+        assert len(again) == 1, (face, again)
+        b = again[0]
+        assert abs(b.x - face.x) < 0.15 * face.h and abs(b.y - face.y) < 0.15 * face.h, (b, face)
+        assert abs(b.h - face.h) < 0.15 * face.h, (b, face)
+    empty = FaceBox(560.0, 400.0, face_px, face_px, 1.0)  # plain background: nothing there
+    assert detector.detect_near(frame, empty) == []
+    assert make_detector(PipelineConfig(track_look_px=0)).detect_near(frame, faces[0]) == []
