@@ -12,6 +12,10 @@ from app.pipeline.types import FaceBox, Image
 
 
 class FaceDetector(Protocol):
+    """What the engine needs of a detector. Two methods are optional, used when a detector has
+    them (YuNet does): ``detect_far(image)``, the frame searched for small far faces at once, and
+    ``detect_near(image, expected)``, faces around a box where a tracked face is expected."""
+
     name: str
 
     def detect(self, image: Image) -> list[FaceBox]:
