@@ -418,6 +418,9 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "far-face search at 2x": replace(default, far_search_scale=2.0),
         "far-face search below 30 px": replace(default, far_search_below_px=30),
         "no second look for missed tracked faces": replace(default, track_look_px=0),
+        "weak untracked faces kept at any size": replace(default, untracked_weak_max_px=0),
+        "weak untracked faces dropped at any size": replace(default, untracked_weak_max_px=1),
+        "scene blocks by their biggest face (max)": replace(default, scene_block_stat="max"),
         "second look at 64 px": replace(default, track_look_px=64),
         "second look at 128 px": replace(default, track_look_px=128),
     }
@@ -467,7 +470,8 @@ def main() -> None:
             runs[name] = r
             print(
                 f"  {name:<48} per-frame {r['frame_valence_acc']:.1%}  no emotion {r['frames_no_emotion']:>4}  "
-                f"scenes {r['scenes_right']}  videos {r['videos_right']}  tracks/person {r['tracks_per_person']}  "
+                f"scenes {r['scenes_right']} (cut {r['scenes_found']})  videos {r['videos_right']}  "
+                f"tracks/person {r['tracks_per_person']}  "
                 f"change {r['change_median_s']} s ({r['changes_shown']})  by height {r['face_valence_acc_by_height']}",
                 flush=True,
             )

@@ -40,6 +40,9 @@ class PipelineConfig:
     beta: int = 10
     #: Fraction the biggest face must shrink between blocks to cut a scene (0 = the paper's rule).
     scene_min_drop: float = 0.25
+    #: Blocks are compared by the median of their frames' biggest face ("median"; robust to one
+    #: frame's spike) or by their biggest face ("max", the paper's).
+    scene_block_stat: str = "median"
     #: Weight of a positive or negative face against a neutral one in predominant fusion.
     polar_weight: float = 1.5
     #: Scene and video emotion: each frame weighs its fused confidence (False: every frame with a
@@ -66,6 +69,9 @@ class PipelineConfig:
     #: ``track_centre_dist_per_s`` per second unseen) and heights within ``track_max_scale_change``x.
     tracking: bool = True
     track_high_score: float = 0.6
+    #: A weaker detection that continues no track is read on its own (far faces score low) only if
+    #: under this many pixels tall: a bigger one is more often background texture (0: always read).
+    untracked_weak_max_px: int = 40
     track_max_age_s: float = 1.5
     track_max_centre_dist: float = 0.9
     track_centre_dist_per_s: float = 1.5
@@ -118,6 +124,7 @@ class PipelineConfig:
                 score_threshold=0.6,
                 frame_crop_margin=0.2,
                 scene_min_drop=0.0,
+                scene_block_stat="max",
                 far_search_scale=0.0,
                 track_look_px=0,
                 weigh_frames_by_confidence=False,
@@ -140,6 +147,8 @@ class PipelineConfig:
             raise ValueError(f"max_detects_per_s must be 0 (every frame) or more, got {self.max_detects_per_s}")
         if self.default_fps <= 0:
             raise ValueError(f"default_fps must be positive, got {self.default_fps}")
+        if self.scene_block_stat not in ("max", "median"):
+            raise ValueError(f"scene_block_stat must be max or median, got {self.scene_block_stat!r}")
         if not 0.0 <= self.scene_min_drop < 1.0:
             raise ValueError(f"scene_min_drop must be in [0, 1), got {self.scene_min_drop}")
         if self.min_face_px < 0:

@@ -122,6 +122,10 @@ class FrameAnalyzer:
                     kept.append((box, crop))
             boxes = [box for box, _ in kept]
             tracks = self.tracker.update(frame.number, boxes, now) if self.tracker is not None else []
+            limit = self.config.untracked_weak_max_px
+            if tracks and limit > 0:  # weak, no track, and big: more often background than a face
+                keep = [i for i, (b, t) in enumerate(zip(boxes, tracks, strict=True)) if t is not None or b.h < limit]
+                kept, boxes, tracks = [kept[i] for i in keep], [boxes[i] for i in keep], [tracks[i] for i in keep]
             found = DetectedFrame(boxes, [], [], list(tracks))
             for i, (box, crop) in enumerate(kept):
                 track = tracks[i] if tracks else None
@@ -456,7 +460,9 @@ def summarise(
     info: SourceInfo, config: PipelineConfig, frames: Sequence[FrameResult], timings: dict[str, float] | None = None
 ) -> Analysis:
     """Scenes (Algorithm 1), scene and video emotions for analysed frames."""
-    spans = segment_scenes([f.biggest_face_area for f in frames], config.beta, config.scene_min_drop)
+    spans = segment_scenes(
+        [f.biggest_face_area for f in frames], config.beta, config.scene_min_drop, config.scene_block_stat
+    )
     by_confidence = config.weigh_frames_by_confidence
     scenes = build_scenes(frames, spans, config.polar_weight, by_confidence=by_confidence)
     video = scene_emotion(frames, config.polar_weight, by_confidence=by_confidence)

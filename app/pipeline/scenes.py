@@ -18,11 +18,17 @@ Rules the paper leaves open, fixed here:
 
 Beyond the paper, ``min_drop`` asks the biggest face to shrink by that fraction before a scene is
 cut (``bf[j+1] < (1 - min_drop) * bf[j]``), so that the jitter of one group's face size does not
-cut it into many scenes. ``min_drop = 0`` is the paper's rule exactly.
+cut it into many scenes. ``min_drop = 0`` is the paper's rule exactly. And ``stat="median"``
+compares blocks by the median over their frames (those with a face) of each frame's biggest face
+instead of the block's maximum: one frame's spike (a box that jumps for a frame, a weak false face
+in background texture) then moves nothing. The cut falls on the frame holding the biggest face
+of the two blocks compared (the paper's rule gives the earlier block's, the bigger under its
+maximum).
 """
 
 from __future__ import annotations
 
+import statistics
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -34,8 +40,9 @@ class Block:
     index: int  # 1-based
     start: int  # first frame number
     end: int  # last frame number
-    biggest_area: float  # 0 when the block has no face
-    biggest_frame: int | None  # frame number holding biggest_area; None when no face
+    biggest_area: float  # 0 when the block has no face (with the median statistic: the median)
+    biggest_frame: int | None  # frame number holding the block's biggest face; None when no face
+    peak_area: float = 0.0  # the block's biggest face (= biggest_area with the paper's maximum)
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,20 +52,42 @@ class SceneSpan:
     end_frame: int
 
 
-def biggest_face_per_block(areas: Sequence[float], beta: int) -> list[Block]:
-    """``areas[i]`` is the biggest face area of frame i+1 (0 for no face)."""
-    blocks = []
-    for b, start in enumerate(range(0, len(areas), beta), start=1):
-        chunk = areas[start : start + beta]
-        best = max(chunk)
-        frame = start + list(chunk).index(best) + 1 if best > 0 else None
-        blocks.append(Block(b, start + 1, start + len(chunk), float(best), frame))
-    return blocks
+#: how a block's frames are summed up for the comparison: the paper's maximum, or their median
+BLOCK_STATS = ("max", "median")
+
+
+def _block(index: int, start: int, chunk: Sequence[float], stat: str) -> Block:
+    """Block ``index`` of the frames ``start``.. (``chunk``: their biggest face areas)."""
+    best = max(chunk)
+    frame = start + list(chunk).index(best) if best > 0 else None
+    value = best
+    if stat == "median" and best > 0:
+        value = statistics.median(a for a in chunk if a > 0)
+    return Block(index, start, start + len(chunk) - 1, float(value), frame, float(best))
+
+
+def biggest_face_per_block(areas: Sequence[float], beta: int, stat: str = "max") -> list[Block]:
+    """``areas[i]`` is the biggest face area of frame i+1 (0 for no face); ``stat`` one of
+    :data:`BLOCK_STATS` (``biggest_area`` is then that block's median)."""
+    if stat not in BLOCK_STATS:
+        raise ValueError(f"unknown block statistic {stat!r}; use one of {BLOCK_STATS}")
+    return [
+        _block(b, start + 1, areas[start : start + beta], stat)
+        for b, start in enumerate(range(0, len(areas), beta), start=1)
+    ]
 
 
 def is_cut(previous: Block, block: Block, min_drop: float) -> bool:
     """Did the biggest face shrink from ``previous`` to ``block`` (both with faces)?"""
     return previous.biggest_area * (1.0 - min_drop) > block.biggest_area
+
+
+def cut_frame(previous: Block, block: Block) -> int:
+    """Where the scene ends when the faces shrank from ``previous`` to ``block``: at the biggest
+    face of the two blocks (the paper: ``previous``'s, which is the bigger under its maximum; with
+    the median, a group left in the middle of ``block`` has its closest face there)."""
+    assert previous.biggest_frame is not None and block.biggest_frame is not None
+    return block.biggest_frame if block.peak_area > previous.peak_area else previous.biggest_frame
 
 
 def scene_cuts(blocks: Iterable[Block], min_drop: float = 0.0) -> list[int]:
@@ -69,8 +98,9 @@ def scene_cuts(blocks: Iterable[Block], min_drop: float = 0.0) -> list[int]:
         if block.biggest_frame is None:
             continue
         if previous is not None and is_cut(previous, block, min_drop):
-            assert previous.biggest_frame is not None
-            cuts.append(previous.biggest_frame)
+            end = cut_frame(previous, block)
+            if not cuts or end > cuts[-1]:  # (the median's cut may fall where the last one did)
+                cuts.append(end)
         previous = block
     return cuts
 
@@ -84,11 +114,11 @@ def spans_from_cuts(cuts: Sequence[int], n_frames: int) -> list[SceneSpan]:
     return spans
 
 
-def segment_scenes(areas: Sequence[float], beta: int, min_drop: float = 0.0) -> list[SceneSpan]:
+def segment_scenes(areas: Sequence[float], beta: int, min_drop: float = 0.0, stat: str = "max") -> list[SceneSpan]:
     """Offline Algorithm 1 over the biggest face area of every frame."""
     if not areas:
         return []
-    return spans_from_cuts(scene_cuts(biggest_face_per_block(areas, beta), min_drop), len(areas))
+    return spans_from_cuts(scene_cuts(biggest_face_per_block(areas, beta, stat), min_drop), len(areas))
 
 
 class OnlineSegmenter:
@@ -99,14 +129,16 @@ class OnlineSegmenter:
     The spans produced are identical to :func:`segment_scenes` on the same input.
     """
 
-    def __init__(self, beta: int, min_drop: float = 0.0) -> None:
+    def __init__(self, beta: int, min_drop: float = 0.0, stat: str = "max") -> None:
+        if stat not in BLOCK_STATS:
+            raise ValueError(f"unknown block statistic {stat!r}; use one of {BLOCK_STATS}")
         self.beta = beta
         self.min_drop = min_drop
+        self.stat = stat
         self.frames = 0
         self._scene_start = 1
         self._scene_number = 1
-        self._block_best = 0.0
-        self._block_frame: int | None = None
+        self._block_areas: list[float] = []
         self._block_start = 1
         self._previous: Block | None = None
 
@@ -120,9 +152,8 @@ class OnlineSegmenter:
 
     def push(self, area: float) -> list[SceneSpan]:
         self.frames += 1
-        if area > self._block_best:
-            self._block_best, self._block_frame = area, self.frames
-        if self.frames - self._block_start + 1 < self.beta:
+        self._block_areas.append(area)
+        if len(self._block_areas) < self.beta:
             return []
         return self._close_block()
 
@@ -138,15 +169,17 @@ class OnlineSegmenter:
 
     def _close_block(self) -> list[SceneSpan]:
         index = (self._block_start - 1) // self.beta + 1
-        block = Block(index, self._block_start, self.frames, self._block_best, self._block_frame)
-        self._block_start, self._block_best, self._block_frame = self.frames + 1, 0.0, None
+        block = _block(index, self._block_start, self._block_areas, self.stat)
+        self._block_start, self._block_areas = self.frames + 1, []
         closed = []
         if block.biggest_frame is not None:
             prev = self._previous
             if prev is not None and prev.biggest_frame is not None and is_cut(prev, block, self.min_drop):
-                closed.append(SceneSpan(self._scene_number, self._scene_start, prev.biggest_frame))
-                self._scene_start = prev.biggest_frame + 1
-                self._scene_number += 1
+                end = cut_frame(prev, block)
+                if end >= self._scene_start:
+                    closed.append(SceneSpan(self._scene_number, self._scene_start, end))
+                    self._scene_start = end + 1
+                    self._scene_number += 1
             self._previous = block
         return closed
 

@@ -90,7 +90,7 @@ class LiveSession:
         )
         self.fps = hello.fps
         self.analyzer = FrameAnalyzer(self.config, make_detector(self.config), ctx.classifier(self.config.model))
-        self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop)
+        self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop, self.config.scene_block_stat)
         self.keyframes = KeyFrames()
         self.frames: list[FrameResult] = []
         self.scenes: list[Scene] = []

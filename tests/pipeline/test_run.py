@@ -266,6 +266,28 @@ def test_a_tracked_face_a_detection_misses_is_found_by_a_second_look_where_its_t
             assert detector.asked == []
 
 
+def test_a_weak_big_detection_no_track_knows_is_dropped_but_weak_far_faces_and_tracked_ones_stay() -> None:
+    strong = FaceBox(20, 40, 50, 50, 0.9)
+    later_weak = replace(strong, score=0.45)  # the same face, found weakly: it continues its track
+    ghost = FaceBox(200, 100, 80, 80, 0.45)  # big and weak, never strong: background texture
+    far = FaceBox(150, 20, 24, 24, 0.45)  # small and weak: a far face
+    boxes = [[strong], [later_weak, ghost, far], [later_weak, ghost, far]]
+    frames = [
+        painted([(b, HAPPY if b is strong or b is later_weak else SAD) for b in fb], i + 1)
+        for i, fb in enumerate(boxes)
+    ]
+    for limit, ghost_kept in ((40, False), (0, True)):
+        config = PipelineConfig(untracked_weak_max_px=limit, **UNGATED)
+        results = list(
+            iter_results(frames, FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier()), batch=4)
+        )
+        for r in results[1:]:
+            kept = {(f.box.x, f.box.h, f.track is not None) for f in r.faces}
+            assert (20, 50, True) in kept and (150, 24, False) in kept
+            assert ((200, 80, False) in kept) is ghost_kept
+            assert r.biggest_face_area == (80 * 80 if ghost_kept else 50 * 50)  # nor does it cut scenes
+
+
 def test_faces_without_a_track_are_read_on_every_frame() -> None:
     frames, boxes = walk([(HAPPY,)], 20)
     frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan, biggest_face_per_block, segment_scenes
 
 
-def online(areas: list[float], beta: int, min_drop: float = 0.0) -> list[SceneSpan]:
-    seg = OnlineSegmenter(beta, min_drop)
+def online(areas: list[float], beta: int, min_drop: float = 0.0, stat: str = "max") -> list[SceneSpan]:
+    seg = OnlineSegmenter(beta, min_drop, stat)
     spans = [s for a in areas for s in seg.push(a)]
     return spans + seg.finish()
 
@@ -67,11 +67,38 @@ def test_online_reports_a_scene_once_the_next_block_is_complete() -> None:
     areas=st.lists(st.one_of(st.just(0.0), st.floats(1, 1e5)), max_size=120),
     beta=st.integers(1, 15),
     min_drop=st.sampled_from([0.0, 0.25]),
+    stat=st.sampled_from(["max", "median"]),
 )
-def test_online_equals_offline(areas: list[float], beta: int, min_drop: float) -> None:
-    offline = segment_scenes(areas, beta, min_drop)
-    assert online(areas, beta, min_drop) == offline
+def test_online_equals_offline(areas: list[float], beta: int, min_drop: float, stat: str) -> None:
+    offline = segment_scenes(areas, beta, min_drop, stat)
+    assert online(areas, beta, min_drop, stat) == offline
     if areas:  # contiguous, non-overlapping, covering 1..n
         assert offline[0].start_frame == 1 and offline[-1].end_frame == len(areas)
         assert all(a.end_frame + 1 == b.start_frame for a, b in zip(offline, offline[1:], strict=False))
         assert all(s.start_frame <= s.end_frame for s in offline)
+
+
+def test_blocks_compared_by_their_median_ignore_one_frames_spike_and_still_cut_at_the_biggest_face() -> None:
+    areas = figure2_areas()
+    areas[14] = 5000.0  # frame 15: a box that jumps for one frame (or a false face in the background)
+    assert [(s.start_frame, s.end_frame) for s in segment_scenes(areas, 10, 0.25, "max")] == [
+        (1, 15),
+        (16, 32),
+        (33, 60),
+    ]
+    median = segment_scenes(areas, 10, 0.25, "median")
+    assert [(s.start_frame, s.end_frame) for s in median] == [(1, 32), (33, 60)]  # the true groups
+    assert online(areas, 10, 0.25, "median") == median
+    blocks = biggest_face_per_block(areas, 10, "median")
+    assert (
+        blocks[1].biggest_frame == 15 and blocks[1].biggest_area == 265.0 and blocks[1].peak_area == 5000.0
+    )  # 250 is the spike
+    with pytest.raises(ValueError, match="block statistic"):
+        segment_scenes(areas, 10, 0.25, "mean")
+
+
+def test_two_drops_in_a_row_under_the_median_cut_once_where_they_meet() -> None:
+    areas = [100.0, 100.0, 100.0, 10.0, 10.0, 500.0, 1.0, 1.0, 1.0]  # block 2 peaks, then falls again
+    spans = segment_scenes(areas, 3, 0.25, "median")
+    assert [(s.start_frame, s.end_frame) for s in spans] == [(1, 6), (7, 9)]
+    assert online(areas, 3, 0.25, "median") == spans
