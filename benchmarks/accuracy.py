@@ -16,7 +16,10 @@ a face but no emotion.
 Photos: ~1,000 held-out photos (faces-dev, plus faces-extra when present) analysed as a folder
 (`analyze DIR`, which takes them as photos) and one by one; both 7-class and valence.
 
-Everything goes to --out (default benchmarks/out/): accuracy.json, the videos and their truth.
+The default method reads with the default ensemble's held-out twin (benchmarks/models: the same
+recipe trained without these people; the shipped weights were trained on everyone, these people
+included). Everything goes to --out (default benchmarks/out/): accuracy.json, the videos and their
+truth.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from app.pipeline.sources import ImageSource, open_source
 from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Image, Valence
 from app.training.data import Sample, split
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
-from benchmarks.shared import faces_dev
+from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
 from benchmarks.synth import FaceTruth, Person, Walkthrough, load_people, make_walkthrough
 
 OUT = Path(__file__).resolve().parent / "out"
@@ -430,7 +433,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--faces", type=Path, default=DEFAULT_FACES, help="faces-dev folder (labels.csv, images/)")
     parser.add_argument("--videos", type=int, default=8, help="walkthroughs of 3 groups each (default 8: 24 scenes)")
-    parser.add_argument("--model", default=None, help="emotion model of the default method (default: its default)")
+    parser.add_argument(
+        "--model",
+        default=HELDOUT_DEFAULT,
+        help="emotion model of the default method (default: the default's held-out twin, benchmarks/models)",
+    )
     parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
     parser.add_argument("--fps", type=float, default=15.0, help="frame rate of the walkthroughs (default 15)")
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
@@ -450,6 +457,7 @@ def main() -> None:
     if not (args.faces / "labels.csv").is_file():
         parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
+    use_heldout_models()
     default = PipelineConfig.for_method("default", model=args.model)
     configs = {"default": default}
     if not args.no_paper:

@@ -40,11 +40,12 @@ from app.pipeline.types import EMOTIONS, FaceBox, Image
 from app.training.data import read_image, read_labels_csv, split
 from app.training.metrics import score
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
+from benchmarks.shared import faces_dev, use_heldout_models
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
-FACES = ROOT.parent / "shared" / "data" / "faces-dev"
-MODELS = ("minixception", "minixception-ft", "faceapi")
+FACES = faces_dev()
+MODELS = ("minixception", "minixception-ft-heldout", "faceapi")
 BINS = ((20, 39), (40, 59), (60, 79), (80, 99), (100, 10_000))
 #: LFW-style file names (``George_W_Bush_0503``); the others are film stills (``Dwarakish_53``)
 LFW_NAME = re.compile(r"_\d{4}$")
@@ -257,6 +258,7 @@ def main() -> None:
     if not (args.faces / "labels.csv").is_file():
         raise SystemExit(f"{args.faces}: no labels.csv; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
+    use_heldout_models()
     t0 = time.monotonic()
     report: dict[str, Any] = {"models": args.models}
     if args.photos:

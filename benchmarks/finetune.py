@@ -3,6 +3,8 @@
     python -m benchmarks.finetune [--epochs 20] [--full]                  # mini-Xception, head only
     python -m benchmarks.finetune --backbone faceapi [--full --lr 1e-4]   # the face-api.js network
     python -m benchmarks.finetune --backbone faceapi --extra none         # faces-dev only
+    python -m benchmarks.finetune ... --everyone                          # the shipped models
+
 
 faces-dev is split by person: 30% of the people are held out and never seen by training (nor by
 its early stopping, which uses 18% of the rest). faces-extra (same source, neutral and happiness
@@ -10,6 +12,10 @@ only) is split by the same rule, so a held-out person's extra photos are left ou
 training side is added to the training folder. Both models are scored on the held-out faces-dev
 faces, 7-class, valence and macro-F1. Time and peak memory of the training are reported (goal:
 < 15 min, < 4 GB).
+
+``--everyone`` trains the same recipe on every person (nothing held out, so nothing is scored):
+that is how the shipped ``faceapi-ft`` and ``minixception-ft`` are made, once the recipe has been
+measured on held-out people; the held-out twins the benchmarks read with are in benchmarks/models.
 """
 
 from __future__ import annotations
@@ -51,6 +57,18 @@ def held_out_folders(faces: Path, work: Path, extra: Path | None = None) -> tupl
     return work / "train", work / "test", (work / "test-extra" if extra is not None else None)
 
 
+def everyone_folder(faces: Path, work: Path, extra: Path | None = None) -> Path:
+    """faces-dev (and ``extra``) imported together into work/train, nobody held out."""
+    for i, source in enumerate([faces] + ([extra] if extra is not None else [])):
+        all_dir = work / f"all{i}"
+        import_labels(source / "labels.csv", source / "images", all_dir)
+        for s in read_folder(all_dir).samples:
+            (work / "train" / s.label).mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(s.path, work / "train" / s.label / s.path.name)
+        shutil.rmtree(all_dir)
+    return work / "train"
+
+
 def main() -> None:
     from app.cli import evaluate_model_on_faces
 
@@ -66,12 +84,16 @@ def main() -> None:
         "--extra", default="auto", help="faces-extra folder; 'auto': faces-extra beside --faces if there; 'none'"
     )
     parser.add_argument("--out", type=Path, default=OUT / "finetuned.pt")
+    parser.add_argument(
+        "--everyone", action="store_true", help="train on every person, none held out (the shipped models); no scores"
+    )
     args = parser.parse_args()
     extra = None if args.extra == "none" else Path(args.extra)
     if args.extra == "auto":
         extra = args.faces.parent / "faces-extra"
         extra = extra if (extra / "labels.csv").is_file() else None
-    print(f"training on faces-dev{f' + {extra}' if extra else ' only'} (held-out people left out)", flush=True)
+    who = "every person" if args.everyone else "held-out people left out"
+    print(f"training on faces-dev{f' + {extra}' if extra else ' only'} ({who})", flush=True)
     config = TrainConfig(
         backbone=args.backbone,
         epochs=args.epochs,
@@ -80,6 +102,16 @@ def main() -> None:
         class_weights=args.class_weights,
         max_minutes=args.max_minutes,
     )
+    if args.everyone:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.monotonic()
+            report = train(everyone_folder(args.faces, Path(tmp), extra), args.out, config)
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(
+            f"training on everyone: {report.epochs_run} epochs (best {report.best_epoch}) in "
+            f"{time.monotonic() - t0:.0f} s, peak RSS {rss:.0f} MB -> {args.out}"
+        )
+        return
     with tempfile.TemporaryDirectory() as tmp:
         train_dir, test_dir, test_extra = held_out_folders(args.faces, Path(tmp), extra)
         t0 = time.monotonic()

@@ -1,11 +1,13 @@
 """Models scored on the held-out people of benchmarks/finetune.py's split, by kind of photo.
 
     python -m benchmarks.heldout                                  # the bundled models
-    python -m benchmarks.heldout faceapi-ft+minixception-ft my.pt # any names, files or ensembles
+    python -m benchmarks.heldout faceapi+minixception my.pt       # any names, files or ensembles
 
 The held-out side (HELD_OUT of the people, SPLIT_SEED) of faces-dev, and of faces-extra when it
 is beside it; each photo's biggest YuNet face, cropped as training does. Parts: faces-dev,
-its LFW-style photos, its film stills, faces-extra, all. 7-class and valence accuracy.
+its LFW-style photos, its film stills, faces-extra, all. 7-class and valence accuracy. The
+fine-tuned models are scored by their held-out twins (benchmarks/models): the shipped
+``faceapi-ft`` and ``minixception-ft`` were trained on everyone, these people included.
 """
 
 from __future__ import annotations
@@ -17,9 +19,9 @@ from pathlib import Path
 from app.training.data import Sample, read_folder
 from benchmarks.faces import LFW_NAME
 from benchmarks.finetune import held_out_folders
-from benchmarks.shared import faces_dev
+from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
 
-MODELS = ("minixception", "minixception-ft", "faceapi", "faceapi-ft", "faceapi-ft+minixception-ft")
+MODELS = ("minixception", "minixception-ft-heldout", "faceapi", "faceapi-ft-heldout", HELDOUT_DEFAULT)
 
 
 def parts(dev: list[Sample], extra: list[Sample]) -> dict[str, list[Sample]]:
@@ -41,6 +43,7 @@ def main() -> None:
     parser.add_argument("models", nargs="*", default=list(MODELS))
     parser.add_argument("--faces", type=Path, default=faces_dev())
     args = parser.parse_args()
+    use_heldout_models()
     extra_dir = args.faces.parent / "faces-extra"
     with tempfile.TemporaryDirectory() as tmp:
         _, test, test_extra = held_out_folders(

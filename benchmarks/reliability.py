@@ -32,6 +32,7 @@ from app.pipeline.run import DetectedFrame, FrameAnalyzer, iter_results
 from app.pipeline.sources import open_source
 from app.pipeline.types import EMOTIONS, VALENCE_OF
 from benchmarks.accuracy import DEFAULT_FACES, OUT, held_out, match, walkthroughs
+from benchmarks.shared import use_heldout_models
 from benchmarks.synth import Walkthrough, load_people
 
 
@@ -111,6 +112,7 @@ def main() -> None:
     if not (args.faces / "labels.csv").is_file():
         parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
+    use_heldout_models()  # the held-out twins by name too (--model faceapi-ft-heldout --assets benchmarks/models)
     base = PipelineConfig.for_method("default", model=args.model)
     # every face the detector finds is read, each on its own: the raw readings the smoother weighs
     config = replace(base, min_judge_px=0, min_sharpness=0.0, tracking=False, smooth_tau_s=0.0)

@@ -21,3 +21,17 @@ def shared_dir() -> Path:
 def faces_dev() -> Path:
     """The labelled faces-dev photos (``labels.csv`` + ``images/``) the benchmarks make their data from."""
     return shared_dir() / "data" / "faces-dev"
+
+
+#: the shipped models' held-out twins: the same recipes trained without the held-out people of
+#: benchmarks/finetune.py's split (the shipped ones are trained on everyone), read by name once
+#: use_heldout_models() has registered this folder
+HELDOUT_MODELS = ROOT / "benchmarks" / "models"
+#: the default ensemble's held-out twin, what the accuracy benchmarks read held-out people with
+HELDOUT_DEFAULT = "faceapi-ft-heldout+minixception-ft-heldout"
+
+
+def use_heldout_models() -> None:
+    """Make the held-out twins (``faceapi-ft-heldout``, ``minixception-ft-heldout``) loadable by name,
+    with their reliability fits, for this process and its children."""
+    os.environ["GROUPMOOD_MODELS_DIR"] = str(HELDOUT_MODELS)

@@ -135,3 +135,22 @@ def test_heldout_benchmark_scores_each_part(tmp_path: Path) -> None:
     header, row = out.strip().splitlines()[-2:]
     assert "faces-dev" in header and "film-stills" in header and "faces-extra" not in header
     assert row.startswith("minixception") and row.count("%") == 8
+
+
+def test_the_benchmarks_read_held_out_people_with_the_held_out_twins(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The shipped fine-tuned weights saw every person; the benchmarks' held-out scores come from
+    twins trained without the held-out side, each with its reliability fit, loadable by name."""
+    from app.pipeline.assets import FACEAPI_FT, MINIXCEPTION_FT
+    from app.pipeline.models import resolve_model
+    from app.pipeline.reliability import load_reliability
+    from benchmarks.shared import HELDOUT_DEFAULT, HELDOUT_MODELS, use_heldout_models
+
+    monkeypatch.setenv("GROUPMOOD_MODELS_DIR", "no-such-folder")  # restored after the test
+    use_heldout_models()
+    twins = HELDOUT_DEFAULT.split("+")
+    assert [resolve_model(name) for name in twins] == [HELDOUT_MODELS / f"{name}.pt" for name in twins]
+    for twin, shipped in zip(twins, (FACEAPI_FT, MINIXCEPTION_FT), strict=True):
+        assert (HELDOUT_MODELS / f"{twin}.pt").read_bytes() != shipped.read_bytes()
+    assert load_reliability(HELDOUT_DEFAULT).model == HELDOUT_DEFAULT
+    assert load_reliability("minixception-ft-heldout").model == "minixception-ft-heldout"
+    assert "Apache License" in (HELDOUT_MODELS / "LICENSE").read_text()

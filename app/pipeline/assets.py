@@ -9,10 +9,11 @@ from app.resources import assets_dir
 ASSETS = assets_dir()
 YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
-#: mini-Xception with its head fine-tuned on faces-dev (benchmarks/finetune.py); half the default ensemble
+#: mini-Xception with its head fine-tuned on all of faces-dev (benchmarks/finetune.py --everyone);
+#: half the default ensemble
 MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
-#: the face-api.js expression network, the whole of it fine-tuned on faces-dev + faces-extra
-#: (benchmarks/finetune.py --backbone faceapi --full)
+#: the face-api.js expression network, the whole of it fine-tuned on all of faces-dev + faces-extra
+#: (benchmarks/finetune.py --backbone faceapi --full --everyone)
 FACEAPI_FT = ASSETS / "models" / "faceapi_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"

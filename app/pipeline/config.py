@@ -30,10 +30,11 @@ class PipelineConfig:
 
     method: Method = Method.DEFAULT
     detector: DetectorName = DetectorName.YUNET
-    #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole and the
-    #: FER2013 mini-Xception with its head fine-tuned (both on faces-dev + faces-extra, people of
-    #: the benchmarks held out); chosen by measurement on held-out photos and walkthroughs (README).
-    #: The paper's method keeps the original FER2013 weights.
+    #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole (on
+    #: faces-dev + faces-extra) and the FER2013 mini-Xception with its head fine-tuned (faces-dev);
+    #: the recipe chosen by measurement on held-out people's photos and walkthroughs (README, with
+    #: twins trained without them), then trained on every person. The paper's method keeps the
+    #: original FER2013 weights.
     model: str = "faceapi-ft+minixception-ft"
     fusion: Fusion = Fusion.PREDOMINANT
     #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).

@@ -3,9 +3,10 @@
 The model is a logistic regression on a few features of the reading: the face's height, the crop's
 sharpness, the detector's score and the classifier's confidence (top probability, margin to the
 second, entropy, top valence mass). Its coefficients are fitted per emotion model on labelled
-walkthroughs of people the model never trained on (``python -m benchmarks.reliability --model
-NAME``) and shipped as ``app/assets/models/reliability-NAME.json``; a model without its own file
-uses ``reliability-default.json``.
+walkthroughs (``python -m benchmarks.reliability --model NAME``) and shipped as
+``app/assets/models/reliability-NAME.json``; a registered model (``$GROUPMOOD_MODELS_DIR/NAME.pt``)
+may have its fit beside it (``reliability-NAME.json`` there); a model without one uses
+``reliability-default.json``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.pipeline.assets import ASSETS
+from app.pipeline.models import models_dir
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
 FEATURES: tuple[str, ...] = ("log2_height", "log_sharpness", "score", "p_max", "margin", "entropy", "valence_max")
@@ -101,12 +103,16 @@ def reliability_path(model: str, folder: Path = ASSETS / "models") -> Path:
     return folder / f"reliability-{stem}.json"
 
 
-@lru_cache(maxsize=8)
 def load_reliability(model: str) -> ReliabilityModel:
-    """The model's own reliability fit, else the default one."""
-    path = reliability_path(model)
-    if not path.is_file():
-        path = reliability_path("default")
+    """The model's own reliability fit (beside the registered models, else shipped), else the default one."""
+    for path in (reliability_path(model, models_dir()), reliability_path(model), reliability_path("default")):
+        if path.is_file():
+            return _read_reliability(path)
+    raise FileNotFoundError(reliability_path("default"))
+
+
+@lru_cache(maxsize=8)
+def _read_reliability(path: Path) -> ReliabilityModel:
     return ReliabilityModel.from_json(path.read_text(encoding="utf-8"))
 
 

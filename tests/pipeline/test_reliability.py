@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
-import numpy as np
+from pathlib import Path
 
-from app.pipeline.reliability import FEATURES, fit_logistic, load_reliability, reading_features, reliability_path
+import numpy as np
+import pytest
+
+from app.pipeline.reliability import (
+    FEATURES,
+    ReliabilityModel,
+    fit_logistic,
+    load_reliability,
+    reading_features,
+    reliability_path,
+)
 from app.pipeline.types import EMOTIONS
 from tests.fakes import one_hot
 
@@ -54,3 +64,13 @@ def test_the_default_model_ships_its_own_fit() -> None:
     model = PipelineConfig().model
     assert reliability_path(model).is_file(), f"{model} has no reliability fit of its own"
     assert load_reliability(model).model == model
+
+
+def test_a_registered_model_s_own_fit_beside_it_comes_first(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GROUPMOOD_MODELS_DIR", str(tmp_path))
+    shipped = load_reliability("minixception-ft")
+    assert load_reliability("mine") == load_reliability("default")  # no fit of its own yet
+    own = ReliabilityModel("mine", shipped.mean, shipped.scale, tuple(-c for c in shipped.coef), shipped.intercept)
+    (tmp_path / "reliability-mine.json").write_text(own.to_json())
+    assert load_reliability("mine") == own
+    assert load_reliability("minixception-ft") == shipped  # a shipped model without one there keeps its own
