@@ -154,3 +154,27 @@ def test_the_benchmarks_read_held_out_people_with_the_held_out_twins(monkeypatch
     assert load_reliability(HELDOUT_DEFAULT).model == HELDOUT_DEFAULT
     assert load_reliability("minixception-ft-heldout").model == "minixception-ft-heldout"
     assert "Apache License" in (HELDOUT_MODELS / "LICENSE").read_text()
+
+
+@pytest.mark.slow
+def test_everyone_benchmark_scores_the_twin_against_the_recipe_with_more_people(tmp_path: Path) -> None:
+    import shutil
+
+    shutil.copytree(FACES, tmp_path / "faces-dev")
+    out = run(
+        "benchmarks.everyone", "--backbone", "minixception", "--epochs", "1", "--videos", "0",
+        "--faces", str(tmp_path / "faces-dev"), "--out", str(tmp_path / "out"),
+    )  # fmt: skip
+    assert "trained on the training side + A: 1 epochs" in out
+    report = json.loads((tmp_path / "out" / "everyone.json").read_text())
+    rows = report["photos"]
+    assert set(rows) == {f"faces-dev B, {k}, {m}" for k in ("alone", "ensemble") for m in ("twin", "plus A")}
+    assert len({r["n"] for r in rows.values()}) == 1 and rows["faces-dev B, alone, twin"]["n"] > 0
+    # the new ensemble reads with the twin ensemble's reliability fit
+    models = tmp_path / "out" / "models"
+    fits = [
+        models / f"reliability-{n}.json"
+        for n in ("faceapi-ft-heldout_minixception-plus-a", "faceapi-ft-heldout_minixception-ft-heldout")
+    ]
+    assert fits[0].read_text() == fits[1].read_text()
+    assert (models / "minixception-plus-a.pt").is_file()
