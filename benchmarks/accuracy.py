@@ -418,7 +418,7 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "scene and video: every frame weighs the same": replace(default, weigh_frames_by_confidence=False),
         "no tracking gate floor": replace(default, track_min_gate_px=0.0),
         "tracking gate floor 48 px": replace(default, track_min_gate_px=48.0),
-        "far-face search at 2x": replace(default, far_search_scale=2.0),
+        "far-face search at 1.5x (what a live stream gets)": replace(default, far_search_scale=1.5),
         "far-face search below 30 px": replace(default, far_search_below_px=30),
         "no second look for missed tracked faces": replace(default, track_look_px=0),
         "weak untracked faces kept at any size": replace(default, untracked_weak_max_px=0),

@@ -85,6 +85,7 @@ def child(mode: str, video: Path, method: str, model: str | None = None, overrid
             n += 1
         result["faces_per_frame"] = faces / n
     elif mode.startswith("live"):  # frame by frame, as a live stream is analysed, the video `passes` times
+        config = config.for_live()
         analyzer = FrameAnalyzer(config, make_detector(config), make_classifier(config.model))
         n = 0
         for k in range(int(mode.removeprefix("live"))):

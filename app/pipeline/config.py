@@ -56,8 +56,11 @@ class PipelineConfig:
     detect_max_side: int = 640
     #: Far-face search (YuNet): when no face found is ``far_search_below_px`` tall or more, the
     #: frame is searched again scaled up ``far_search_scale`` times (0: never), where faces of
-    #: 20-30 px are found that YuNet misses at their own size (README: the ablation).
-    far_search_scale: float = 1.5
+    #: 20-30 px are found that YuNet misses at their own size (README: the ablation). A live
+    #: stream, which must keep up with its camera, searches at most ``live_far_search_scale``
+    #: times (the 2x search reads better and costs a quarter more on footage of far groups).
+    far_search_scale: float = 2.0
+    live_far_search_scale: float = 1.5
     far_search_below_px: int = 40
     #: Relative margin added around a face box before it is cropped for the classifier: on still
     #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
@@ -177,6 +180,10 @@ class PipelineConfig:
             max_scale_change=self.track_max_scale_change,
             min_gate_px=self.track_min_gate_px,
         )
+
+    def for_live(self) -> PipelineConfig:
+        """A live stream: the far-face search no wider than ``live_far_search_scale``."""
+        return replace(self, far_search_scale=min(self.far_search_scale, self.live_far_search_scale))
 
     def for_photos(self) -> PipelineConfig:
         """Unrelated photos: each one on its own (no tracks, so no smoothing across photos)."""

@@ -73,3 +73,11 @@ def test_a_second_look_finds_each_face_where_it_is_expected_in_frame_coordinates
     empty = FaceBox(560.0, 400.0, face_px, face_px, 1.0)  # plain background: nothing there
     assert detector.detect_near(frame, empty) == []
     assert make_detector(PipelineConfig(track_look_px=0)).detect_near(frame, faces[0]) == []
+
+
+def test_recordings_search_far_faces_wider_than_a_live_stream_and_the_paper_not_at_all() -> None:
+    default = PipelineConfig.for_method("default")
+    assert default.far_search_scale == 2.0 and default.for_live().far_search_scale == 1.5
+    assert PipelineConfig.for_method("default", far_search_scale=1.2).for_live().far_search_scale == 1.2
+    assert PipelineConfig.for_method("paper").for_live().far_search_scale == 0.0
+    assert default.for_live().for_live() == default.for_live()
