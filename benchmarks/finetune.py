@@ -83,6 +83,10 @@ def main() -> None:
     parser.add_argument(
         "--extra", default="auto", help="faces-extra folder; 'auto': faces-extra beside --faces if there; 'none'"
     )
+    parser.add_argument("--seed", type=int, default=0, help="training seed (its validation split and order)")
+    parser.add_argument(
+        "--scene-p", type=float, default=0.0, help="share of crops augmented as cut from a video frame (0-1)"
+    )
     parser.add_argument("--out", type=Path, default=OUT / "finetuned.pt")
     parser.add_argument(
         "--everyone", action="store_true", help="train on every person, none held out (the shipped models); no scores"
@@ -101,6 +105,8 @@ def main() -> None:
         lr=args.lr,
         class_weights=args.class_weights,
         max_minutes=args.max_minutes,
+        scene_p=args.scene_p,
+        seed=args.seed,
     )
     if args.everyone:
         with tempfile.TemporaryDirectory() as tmp:

@@ -88,7 +88,7 @@ def make_groups(people: list[Person], n_groups: int, rng: np.random.Generator) -
     return groups
 
 
-def _background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+def scene_background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
     """A muted, cluttered hall: soft colour patches, then frames, shelves and signs with edges."""
     base = rng.integers(40, 200, (height // 40 + 1, width // 40 + 1, 3)).astype(np.uint8)
     bg = cv2.GaussianBlur(cv2.resize(base, (width, height), interpolation=cv2.INTER_CUBIC), (0, 0), 6)
@@ -103,7 +103,7 @@ def _background(width: int, height: int, rng: np.random.Generator) -> np.ndarray
     return cv2.GaussianBlur(bg, (3, 3), 0)
 
 
-def _paste(frame: np.ndarray, face: np.ndarray, cx: int, cy: int, angle: float) -> None:
+def paste_face(frame: np.ndarray, face: np.ndarray, cx: int, cy: int, angle: float) -> None:
     """Paste a square face photo centred at (cx, cy), rotated by ``angle`` degrees (a head tilt)."""
     side = face.shape[0]
     canvas = int(side * 1.42) + 2
@@ -146,7 +146,7 @@ def walk_frames(
     width, height = size
     number = 0
     for gi, group in enumerate(groups, start=1):
-        bg = _background(width, height, rng)
+        bg = scene_background(width, height, rng)
         n = len(group.people)
         slots = [(k + 0.5) / n for k in range(n)]
         heights = [0.45 + 0.08 * float(rng.standard_normal()) for _ in range(n)]
@@ -162,13 +162,13 @@ def walk_frames(
                 cx = int(width / 2 + (sx - 0.5) * min(width - side, side * n * 1.3) + shake[0])
                 cy = int(height * sy + shake[1])
                 wobble = float(rng.normal(0, 2.0)) if degrade else 0.0
-                _paste(frame, face, cx, cy, tilt + wobble)
+                paste_face(frame, face, cx, cy, tilt + wobble)
             if degrade:
-                frame = _degrade(frame, rng)
+                frame = degrade_frame(frame, rng)
             yield frame, TruthFrame(number, gi, group.valence)
 
 
-def _degrade(frame: np.ndarray, rng: np.random.Generator, noise: float = 6.0, light: float = 1.0) -> np.ndarray:
+def degrade_frame(frame: np.ndarray, rng: np.random.Generator, noise: float = 6.0, light: float = 1.0) -> np.ndarray:
     gain = float(rng.uniform(1 - 0.25 * light, 1 + 0.2 * light))
     out = cv2.convertScaleAbs(frame, alpha=gain, beta=float(rng.uniform(-15, 15)) * light)
     if rng.random() < 0.15 * light:  # motion blur when the robot turns its head
@@ -321,7 +321,7 @@ def walkthrough_frames(
     n_frames = int(round(seconds_per_group * fps))
     number = 0
     for gi, group in enumerate(groups, start=1):
-        bg = _background(width, height, rng)
+        bg = scene_background(width, height, rng)
         n = len(group.people)
         shown = list(group.people)
         heights = [0.42 + 0.07 * float(rng.standard_normal()) for _ in range(n)]
@@ -356,7 +356,7 @@ def walkthrough_frames(
                 if not occluded:
                     s = max(2, int(round(side)))
                     face = cv2.resize(person.image, (s, s), interpolation=cv2.INTER_AREA)
-                    _paste(frame, face, int(cx), int(cy), tilt + float(rng.normal(0, 1.5)))
+                    paste_face(frame, face, int(cx), int(cy), tilt + float(rng.normal(0, 1.5)))
                 truth.append(
                     FaceTruth(
                         f"g{gi}p{k + 1}", identity(person.file), person.label, *box, bool(inside and not occluded)
@@ -365,7 +365,11 @@ def walkthrough_frames(
             if hide_from <= i < hide_to:  # the passer-by who hides the person
                 x = int(width / 2 + (hidden - (n - 1) / 2) * side * 1.5 + pan)
                 cv2.rectangle(frame, (x - int(side), 0), (x + int(side), height), (60, 60, 70), -1)
-            yield _degrade(frame, rng, noise, light), WalkFrame(number, (number - 1) / fps, gi, tuple(truth)), changes
+            yield (
+                degrade_frame(frame, rng, noise, light),
+                WalkFrame(number, (number - 1) / fps, gi, tuple(truth)),
+                changes,
+            )
 
 
 def make_walkthrough(

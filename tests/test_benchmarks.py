@@ -56,6 +56,22 @@ def test_accuracy_benchmark_writes_its_report(tmp_path: Path, shared: Path) -> N
 
 
 @pytest.mark.slow
+def test_camera_benchmark_reads_photos_in_frames_with_each_effect(tmp_path: Path, shared: Path) -> None:
+    out = run("benchmarks.camera", "--limit", "12", "--faces", str(FACES_DEV), "--out", str(tmp_path))
+    report = json.loads((tmp_path / "camera.json").read_text())
+    assert report["photos"] == 12
+    runs = report["runs"]
+    assert {"photo", "  + head tilt", "  + MPEG-4", "frame, photo side 80, all effects"} <= set(runs)
+    for r in runs.values():
+        assert 0 < r["found"] <= 12 and r["of"] == 12
+        assert 0.0 <= r["margin 0"]["valence_acc"] <= 1.0 and 0.0 <= r["margin 0.2"]["valence_acc"] <= 1.0
+    # faces shrink with the side they are set in at, and the MPEG-4 pass keeps every frame
+    assert runs["frame, photo side 250"]["median_face_px"] > runs["frame, photo side 80"]["median_face_px"]
+    assert runs["  + MPEG-4"]["found"] >= runs["frame, photo side 250"]["found"] - 2
+    assert "bare box" in out
+
+
+@pytest.mark.slow
 def test_finetune_benchmark_trains_and_scores_both_models(tmp_path: Path, shared: Path) -> None:
     out = run("benchmarks.finetune", "--epochs", "1", "--faces", str(FACES_DEV), "--out", str(tmp_path / "ft.pt"))
     report = json.loads((tmp_path / "finetune.json").read_text())

@@ -30,6 +30,7 @@ from app.pipeline.classify import (
 )
 from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS, Image
+from app.training.augment import augment
 from app.training.data import DatasetError, Folder, read_folder, split
 from app.training.faces import FaceCropper
 from app.training.metrics import confusion_png, curves_png, score
@@ -54,6 +55,9 @@ class TrainConfig:
     augmented_copies: int = 2
     #: stop after this many minutes (the best epoch so far is kept); None: no limit
     max_minutes: float | None = None
+    #: share of training crops shown as the engine cuts faces from video frames (a tilted, tight
+    #: window that may reach past the photo into a scene: app/training/augment.py)
+    scene_p: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -66,31 +70,6 @@ class TrainReport:
     val_accuracy: float
     val_valence_accuracy: float
     seconds: float
-
-
-def augment(crop: Image, rng: np.random.Generator) -> Image:
-    """What a robot's camera does to faces: crop jitter (scale and shift), tilt, mirror, distance
-    (down to 14-60 px and back up), blur, JPEG artefacts, light."""
-    h, w = crop.shape[:2]
-    scale = rng.uniform(0.85, 1.1)
-    angle = rng.uniform(-12, 12)
-    m = cv2.getRotationMatrix2D(
-        (w / 2 + rng.uniform(-0.06, 0.06) * w, h / 2 + rng.uniform(-0.06, 0.06) * h), angle, scale
-    )
-    out = cv2.warpAffine(crop, m, (w, h), borderMode=cv2.BORDER_REFLECT)
-    if rng.random() < 0.5:
-        out = cv2.flip(out, 1)
-    if rng.random() < 0.5:
-        side = int(rng.uniform(14, 60))
-        small = cv2.resize(out, (side, max(1, side * h // w)), interpolation=cv2.INTER_AREA)
-        out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    if rng.random() < 0.3:
-        out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.5, 1.8))
-    if rng.random() < 0.4:
-        ok, jpeg = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.uniform(15, 70))])
-        if ok:
-            out = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)
-    return cv2.convertScaleAbs(out, alpha=rng.uniform(0.7, 1.3), beta=rng.uniform(-25, 25))
 
 
 def _mirror(crop: Image) -> Image:
@@ -274,7 +253,7 @@ def fit(
         feats_t = torch.cat(
             [_features(net, train_crops, preprocess, quiet), _features(net, train_crops, preprocess, quiet, _mirror)]
             + [
-                _features(net, train_crops, preprocess, quiet, lambda c: augment(c, rng))
+                _features(net, train_crops, preprocess, quiet, lambda c: augment(c, rng, config.scene_p))
                 for _ in range(config.augmented_copies)
             ]
         )
@@ -300,7 +279,7 @@ def fit(
                 logits = net.head(feats_t[idx])
                 y = torch.tensor([train_y2[i] for i in idx])
             else:
-                batch = _prepare([augment(train_crops[i], rng) for i in idx], preprocess)
+                batch = _prepare([augment(train_crops[i], rng, config.scene_p) for i in idx], preprocess)
                 logits = net(batch)
                 y = torch.tensor([train_y[i] for i in idx])
             loss = loss_fn(logits, y)

@@ -204,15 +204,32 @@ def test_faceapi_head_and_full_training_write_loadable_models(tmp_path: Path, sh
 
 
 def test_augment_keeps_the_crop_shape_and_class_weights_are_bounded() -> None:
-    from app.training.train import _class_weights, augment
+    from app.training.augment import augment
+    from app.training.train import _class_weights
 
     rng = np.random.default_rng(0)
     crop = np.random.default_rng(1).integers(0, 256, (90, 70, 3), dtype=np.uint8)
-    for _ in range(20):
-        out = augment(crop, rng)
-        assert out.shape == crop.shape and out.dtype == np.uint8
+    for scene_p in (0.0, 1.0):
+        for _ in range(20):
+            out = augment(crop, rng, scene_p)
+            assert out.shape == crop.shape and out.dtype == np.uint8
     balanced = _class_weights([0] * 90 + [1] * 10, 3)
     sqrt = _class_weights([0] * 90 + [1] * 10, 3, "sqrt")
     assert balanced is not None and sqrt is not None
     assert float(balanced[1] / balanced[0]) == pytest.approx(9.0) and float(sqrt[1] / sqrt[0]) == pytest.approx(3.0)
     assert _class_weights([0, 1], 2, "none") is None
+
+
+def test_scene_crop_keeps_the_face_centred_and_shows_the_scene_past_the_photo() -> None:
+    """A video frame's crop: the photo's centre stays in the middle, and windows that reach past
+    the (tilted) photo show something that is not the photo."""
+    from app.training.augment import scene_crop
+
+    rng = np.random.default_rng(3)
+    photo = np.full((80, 64, 3), 128, np.uint8)
+    outs = [scene_crop(photo, rng) for _ in range(40)]
+    assert all(o.shape == photo.shape and o.dtype == np.uint8 for o in outs)
+    assert all((o[36:44, 28:36] == 128).all() for o in outs)
+    assert sum(bool((o != 128).any()) for o in outs) >= 30
+    gray = scene_crop(photo[:, :, 0], rng)
+    assert gray.shape == (80, 64)
