@@ -87,6 +87,7 @@ def main() -> None:
     parser.add_argument(
         "--scene-p", type=float, default=0.0, help="share of crops augmented as cut from a video frame (0-1)"
     )
+    parser.add_argument("--noise-p", type=float, default=0.0, help="share of crops given sensor noise (0-1)")
     parser.add_argument("--out", type=Path, default=OUT / "finetuned.pt")
     parser.add_argument(
         "--everyone", action="store_true", help="train on every person, none held out (the shipped models); no scores"
@@ -106,6 +107,7 @@ def main() -> None:
         class_weights=args.class_weights,
         max_minutes=args.max_minutes,
         scene_p=args.scene_p,
+        noise_p=args.noise_p,
         seed=args.seed,
     )
     if args.everyone:

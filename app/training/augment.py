@@ -14,12 +14,13 @@ import numpy as np
 from app.pipeline.types import Image
 
 
-def augment(crop: Image, rng: np.random.Generator, scene_p: float = 0.0) -> Image:
+def augment(crop: Image, rng: np.random.Generator, scene_p: float = 0.0, noise_p: float = 0.0) -> Image:
     """What a robot's camera does to faces: with probability ``scene_p`` the crop as cut from a
     video frame (:func:`scene_crop`), else crop jitter (scale and shift) and tilt; then mirror,
-    distance (down to 14-60 px and back up), blur, JPEG artefacts, light. The shape is kept."""
+    distance (down to 14-60 px and back up), blur, sensor noise (probability ``noise_p``), JPEG
+    artefacts, light. The shape is kept."""
     h, w = crop.shape[:2]
-    if rng.random() < scene_p:
+    if scene_p and rng.random() < scene_p:
         out = scene_crop(crop, rng)
     else:
         scale = rng.uniform(0.85, 1.1)
@@ -36,7 +37,7 @@ def augment(crop: Image, rng: np.random.Generator, scene_p: float = 0.0) -> Imag
         out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     if rng.random() < 0.3:
         out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.5, 1.8))
-    if rng.random() < 0.3:
+    if noise_p and rng.random() < noise_p:
         noise = rng.normal(0, rng.uniform(2, 8), out.shape)
         out = np.clip(out + noise, 0, 255).astype(np.uint8)
     if rng.random() < 0.4:

@@ -58,6 +58,8 @@ class TrainConfig:
     #: share of training crops shown as the engine cuts faces from video frames (a tilted, tight
     #: window that may reach past the photo into a scene: app/training/augment.py)
     scene_p: float = 0.0
+    #: share of training crops given sensor noise (Gaussian, sigma 2-8 grey levels)
+    noise_p: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -253,7 +255,9 @@ def fit(
         feats_t = torch.cat(
             [_features(net, train_crops, preprocess, quiet), _features(net, train_crops, preprocess, quiet, _mirror)]
             + [
-                _features(net, train_crops, preprocess, quiet, lambda c: augment(c, rng, config.scene_p))
+                _features(
+                    net, train_crops, preprocess, quiet, lambda c: augment(c, rng, config.scene_p, config.noise_p)
+                )
                 for _ in range(config.augmented_copies)
             ]
         )
@@ -279,7 +283,9 @@ def fit(
                 logits = net.head(feats_t[idx])
                 y = torch.tensor([train_y2[i] for i in idx])
             else:
-                batch = _prepare([augment(train_crops[i], rng, config.scene_p) for i in idx], preprocess)
+                batch = _prepare(
+                    [augment(train_crops[i], rng, config.scene_p, config.noise_p) for i in idx], preprocess
+                )
                 logits = net(batch)
                 y = torch.tensor([train_y[i] for i in idx])
             loss = loss_fn(logits, y)

@@ -211,7 +211,7 @@ def test_augment_keeps_the_crop_shape_and_class_weights_are_bounded() -> None:
     crop = np.random.default_rng(1).integers(0, 256, (90, 70, 3), dtype=np.uint8)
     for scene_p in (0.0, 1.0):
         for _ in range(20):
-            out = augment(crop, rng, scene_p)
+            out = augment(crop, rng, scene_p, noise_p=0.5)
             assert out.shape == crop.shape and out.dtype == np.uint8
     balanced = _class_weights([0] * 90 + [1] * 10, 3)
     sqrt = _class_weights([0] * 90 + [1] * 10, 3, "sqrt")
