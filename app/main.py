@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
@@ -29,17 +31,27 @@ def create_app(
 ) -> FastAPI:
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     settings.uploads_dir.mkdir(parents=True, exist_ok=True)
+    engine = None  # the app's own engine, closed at shutdown (one passed in is the caller's)
     if sessions is None:
         engine = make_engine(settings.db_url)
         upgrade(engine)
         sessions = make_sessionmaker(engine)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        if engine is not None:
+            engine.dispose()  # PostgreSQL: the pooled connections closed, not left to the GC
+
     app = FastAPI(
         title="groupmood",
         version=__version__,
         description="How groups felt in front of a social robot, and when: recordings, frames, scenes.",
+        lifespan=lifespan,
     )
     app.state.settings = settings
     app.state.sessions = sessions
+    app.state.engine = engine
     app.state.queue = queue or make_queue(settings)
     app.state.hub = LiveHub()
     api = [Depends(require_token)]

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Iterator
 
 import uvicorn
+from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import repository as repo
 from app.db.migrate import upgrade
@@ -80,7 +81,8 @@ class WorkerSupervisor:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._watch, name="worker-supervisor", daemon=True)
-        self._sessions = make_sessionmaker(make_engine(settings.db_url))
+        self._engine = make_engine(settings.db_url)
+        self._sessions = make_sessionmaker(self._engine)
         self._queue = make_queue(settings)
         self.proc: subprocess.Popen[bytes] | None = None
         self.restarts = 0
@@ -128,6 +130,7 @@ class WorkerSupervisor:
             self._stop.set()
         if self._thread.is_alive():
             self._thread.join(5)
+        self._engine.dispose()
         if self.proc is None:
             return None
         return stop_process(self.proc, self.settings.shutdown_grace_s + 5)
@@ -153,10 +156,22 @@ class _Server(uvicorn.Server):
 
 def load_demo(settings: Settings) -> None:
     """At first start (no recording yet) queue the bundled sample video, so the timeline fills."""
-    sessions = make_sessionmaker(make_engine(settings.db_url))
+    engine = make_engine(settings.db_url)
+    try:
+        job_id = _queue_demo(make_sessionmaker(engine), settings)
+    finally:
+        engine.dispose()
+    if job_id is None:
+        return
+    make_queue(settings).enqueue(job_id)
+    print(f"groupmood: queued the demo recording ({DEMO_VIDEO.name})", flush=True)
+
+
+def _queue_demo(sessions: sessionmaker[Session], settings: Settings) -> int | None:
+    """The demo recording and its job, unless there is a recording already (then None)."""
     with session_scope(sessions) as session:
         if repo.list_recordings(session, limit=1)[1]:
-            return
+            return None
         settings.uploads_dir.mkdir(parents=True, exist_ok=True)
         target = settings.uploads_dir / f"demo-{DEMO_VIDEO.name}"
         shutil.copyfile(DEMO_VIDEO, target)
@@ -172,9 +187,7 @@ def load_demo(settings: Settings) -> None:
             settings={"method": "default"},
         )
         job = repo.create_job(session, recording=rec, settings={"method": "default"})
-        job_id = job.id
-    make_queue(settings).enqueue(job_id)
-    print(f"groupmood: queued the demo recording ({DEMO_VIDEO.name})", flush=True)
+        return int(job.id)
 
 
 def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool = True, **_: object) -> int:
@@ -185,7 +198,9 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
     new_token = settings.ensure_token()
     if new_token:
         print(f"groupmood: API token (shown once, also in {settings.data_dir / 'api_token'}): {new_token}", flush=True)
-    upgrade(make_engine(settings.db_url))
+    engine = make_engine(settings.db_url)
+    upgrade(engine)
+    engine.dispose()
     if demo:
         load_demo(settings)
     supervisor = WorkerSupervisor(settings).start() if start_worker_process else None

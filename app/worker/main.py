@@ -132,5 +132,6 @@ def run_worker(settings: Settings) -> None:
         except Exception:
             log.exception("could not unregister worker %s", ctx.worker_id)
         ctx.writer.close()
+        ctx.sessions.kw["bind"].dispose()  # the database connections closed, not left to exit
         log.info("worker %s stopped", ctx.worker_id)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a late repeat must not kill the exiting process

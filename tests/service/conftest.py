@@ -106,19 +106,9 @@ def worker(data_dir: Path) -> Iterator[WorkerProcess]:
     w.stop()
 
 
-class _Client(TestClient):
-    """Closes the app's database connections on exit (PostgreSQL warns about ones left open)."""
-
-    def __exit__(self, *exc: object) -> None:
-        try:
-            super().__exit__(*exc)  # type: ignore[arg-type]
-        finally:
-            self.app.state.sessions.kw["bind"].dispose()  # type: ignore[attr-defined]
-
-
 def make_client(data_dir: Path, **settings: object) -> TestClient:
     app = create_app(Settings(data_dir=data_dir, **settings))  # type: ignore[arg-type]
-    return _Client(app)
+    return TestClient(app)  # its exit runs the app's shutdown, which closes the app's connections
 
 
 @pytest.fixture

@@ -3,9 +3,11 @@ recording in its database, finds no server error and no response that breaks the
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from schemathesis import checks
@@ -51,17 +53,25 @@ def _seed(app: Any) -> None:
         session.commit()
 
 
-def _operations(tmp_path: Path) -> list[Any]:
+@pytest.fixture
+def app(tmp_path: Path) -> Iterator[Any]:
+    """An app on its own database, its connections closed after the test (schemathesis calls it
+    without running its shutdown)."""
     app = create_app(Settings(data_dir=tmp_path / "data"))
+    yield app
+    app.state.engine.dispose()
+
+
+def _operations(app: Any) -> list[Any]:
     _seed(app)
     schema = schemathesis.openapi.from_asgi("/openapi.json", app).include(path_regex="^/api/v1/")
     return [result.ok() for result in schema.get_all_operations()]
 
 
-def test_every_answer_matches_the_document(tmp_path: Path) -> None:
+def test_every_answer_matches_the_document(app: Any) -> None:
     """Each operation of /api/v1 with EXAMPLES generated requests (derandomized: the same every run)."""
     failures: dict[str, str] = {}
-    operations = _operations(tmp_path)
+    operations = _operations(app)
     assert len(operations) >= 14
     for operation in operations:
 
@@ -77,8 +87,8 @@ def test_every_answer_matches_the_document(tmp_path: Path) -> None:
     assert failures == {}
 
 
-def test_the_document_describes_the_upload_body_and_the_real_error_schema(tmp_path: Path) -> None:
-    doc = create_app(Settings(data_dir=tmp_path / "data")).openapi()
+def test_the_document_describes_the_upload_body_and_the_real_error_schema(app: Any) -> None:
+    doc = app.openapi()
     upload = doc["paths"]["/api/v1/recordings"]["post"]
     form = upload["requestBody"]["content"]["multipart/form-data"]["schema"]
     assert form["required"] == ["file"] and form["properties"]["file"]["format"] == "binary"
