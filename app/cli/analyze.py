@@ -10,10 +10,12 @@ from app.cli.common import add_engine_options, add_images_option, engine_config,
 
 ANALYZE_EPILOG = """\
 methods:
-  default  YuNet faces, Kalman face tracks, each reading weighted by its reliability and
-           smoothed both ways along its track (1 s time constant), faces weighted by
-           reliability in fusion, the mini-Xception fine-tuned on faces-dev, scenes cut on a
-           25% face-size drop
+  default  YuNet faces (small ones looked for again on the frame scaled up 2x), Kalman face
+           tracks, each face read by two networks fine-tuned on faces-dev + faces-extra
+           (face-api.js's and the FER2013 mini-Xception), each reading weighted by its
+           reliability and smoothed both ways along its track (1 s time constant), faces
+           weighted by reliability in fusion, a scene cut where the median biggest face
+           of a block of frames shrinks by 25%
   paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
            fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
 

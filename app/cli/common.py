@@ -57,6 +57,14 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         "(default 15: every other frame of 30 fps video; 0: every frame, slower, a little more accurate)",
     )
     p.add_argument(
+        "--far-search",
+        type=float,
+        default=None,
+        metavar="X",
+        help="when a frame shows no face of 40 px or more, look again on the frame scaled up X times, where "
+        "faces of 10-20 px become findable (default 2; a live stream at most 1.5; 0: never, faster)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -81,6 +89,7 @@ OPTION_OF = {
     "score_threshold": "--min-score",
     "min_face_px": "--min-face",
     "max_detects_per_s": "--detect-fps",
+    "far_search_scale": "--far-search",
     "beta": "--beta",
 }
 
@@ -105,6 +114,7 @@ def _engine_config(args: argparse.Namespace) -> PipelineConfig:
         min_face_px=args.min_face,
         score_threshold=args.min_score,
         max_detects_per_s=args.detect_fps,
+        far_search_scale=args.far_search,
     )
 
 

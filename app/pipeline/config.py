@@ -159,6 +159,8 @@ class PipelineConfig:
             raise ValueError(f"min_face_px must be 0 or more, got {self.min_face_px}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"score_threshold must be in [0, 1], got {self.score_threshold}")
+        if not (self.far_search_scale == 0 or self.far_search_scale > 1):
+            raise ValueError(f"far_search_scale must be 0 (off) or more than 1, got {self.far_search_scale}")
         if self.track_look_px < 0:
             raise ValueError(f"track_look_px must be 0 (off) or more pixels, got {self.track_look_px}")
         if self.polar_weight <= 0:
