@@ -186,6 +186,11 @@ def scenes(session: Session, *, recording_id: int) -> list[SceneRow]:
     )
 
 
+def count_scenes(session: Session, *, recording_id: int) -> int:
+    query = select(func.count()).select_from(SceneRow).where(SceneRow.recording_id == recording_id)
+    return session.scalar(query) or 0
+
+
 def scene(session: Session, *, recording_id: int, number: int) -> SceneRow | None:
     return session.get(SceneRow, (recording_id, number))
 

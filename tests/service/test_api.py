@@ -27,6 +27,7 @@ def test_upload_analyse_read_export_delete(client: TestClient, worker: WorkerPro
     assert [f["number"] for f in frames["data"]] == list(range(10, 20))
     scenes = client.get(f"/api/v1/recordings/{rid}/scenes").json()["data"]
     assert scenes[0]["start_frame"] == 1 and scenes[-1]["end_frame"] == 72
+    assert client.get(f"/api/v1/recordings/{rid}").json()["scenes"] == len(scenes)
     jpeg = client.get(scenes[0]["keyframe_url"])
     assert jpeg.status_code == 200 and jpeg.content[:2] == b"\xff\xd8"
 

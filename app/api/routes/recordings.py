@@ -90,7 +90,7 @@ def _get(session: Any, recording_id: int) -> Recording:
 
 def _public(session: Any, rec: Recording) -> RecordingPublic:
     return recording_public(
-        rec, repo.latest_job(session, recording_id=rec.id), len(repo.scenes(session, recording_id=rec.id))
+        rec, repo.latest_job(session, recording_id=rec.id), repo.count_scenes(session, recording_id=rec.id)
     )
 
 
