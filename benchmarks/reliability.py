@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from app.pipeline.analyzer import DetectedFrame, FrameAnalyzer
 from app.pipeline.classify import make_classifier
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.reliability import FEATURES, ReliabilityModel, fit_logistic, reliability_path
-from app.pipeline.run import DetectedFrame, FrameAnalyzer, iter_results
+from app.pipeline.run import iter_results
 from app.pipeline.sources import open_source
 from app.pipeline.types import EMOTIONS, VALENCE_OF
 from benchmarks.accuracy import DEFAULT_FACES, OUT, held_out, match, walkthroughs

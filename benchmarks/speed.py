@@ -64,10 +64,11 @@ def settings(pairs: list[str]) -> dict[str, object]:
 
 def child(mode: str, video: Path, method: str, model: str | None = None, overrides: list[str] = ()) -> dict[str, float]:
     """One measurement, in this process."""
+    from app.pipeline.analyzer import FrameAnalyzer
     from app.pipeline.classify import make_classifier
     from app.pipeline.config import PipelineConfig
     from app.pipeline.detect import make_detector
-    from app.pipeline.run import FrameAnalyzer, analyze
+    from app.pipeline.run import analyze
     from app.pipeline.sources import open_source
     from app.pipeline.types import Frame
 

@@ -15,10 +15,11 @@ from sqlalchemy import update
 from sqlalchemy.orm import Session
 
 from app.db.models import Job, JobStatus, utcnow
+from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
-from app.pipeline.run import FrameAnalyzer, iter_results, smooth_recording, summarise
+from app.pipeline.run import iter_results, smooth_recording, summarise
 from app.pipeline.sources import SourceError, open_source
 from app.pipeline.store import FrameStore
 from app.pipeline.types import FrameResult

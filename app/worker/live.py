@@ -26,11 +26,12 @@ import numpy as np
 
 from app.db import repository as repo
 from app.db.models import RecordingStatus
+from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.export import face_document
 from app.pipeline.render import annotate
-from app.pipeline.run import FrameAnalyzer, build_scenes, scene_emotion, summarise
+from app.pipeline.run import build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
 from app.pipeline.sources import SourceError, decode_image
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo, Valence

@@ -6,8 +6,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import Fusion, PipelineConfig
-from app.pipeline.run import FrameAnalyzer, analyze, iter_results
+from app.pipeline.run import analyze, iter_results
 from app.pipeline.store import FrameStore
 from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector

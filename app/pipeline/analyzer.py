@@ -1,0 +1,320 @@
+"""Frame by frame: faces found (and looked for again), tracked, read, smoothed forward and fused.
+
+``FrameAnalyzer`` is the one per-frame engine the recording path (app/pipeline/run.py), the worker
+and the live websocket all drive."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.pipeline.config import PipelineConfig
+from app.pipeline.crops import crop_face
+from app.pipeline.fuse import frame_confidence, fuse_faces
+from app.pipeline.protocols import EmotionClassifier, FaceDetector
+from app.pipeline.quality import sharpness
+from app.pipeline.reliability import load_reliability, reading_features
+from app.pipeline.smooth import ForwardSmoother, reading_weight
+from app.pipeline.track import KalmanTracker
+from app.pipeline.types import EMOTIONS, Face, FaceBox, Frame, FrameResult, Image
+
+
+@dataclass(slots=True)
+class StageTimes:
+    detect: float = 0.0
+    classify: float = 0.0
+    fuse: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class FrameStamp:
+    """What fusion needs of a frame once its faces are cropped (the image is let go)."""
+
+    number: int
+    time_s: float | None
+    file: str | None
+
+
+@dataclass(slots=True)
+class DetectedFrame:
+    boxes: list[FaceBox]
+    judged: list[bool]  # whether each box goes to the classifier
+    sharpness: list[float]  # of each judged box's crop (quality.sharpness); 0 for the others
+    tracks: list[int | None] = field(default_factory=list)  # each box's track (empty: no tracking)
+
+
+@dataclass(slots=True)
+class DetectedBatch:
+    frames: tuple[FrameStamp, ...]
+    per_frame: list[DetectedFrame]
+    crops: list[Image]  # the judged faces' crops, in order
+
+
+class FrameAnalyzer:
+    """Per-frame analysis with the state a stream needs (tracks, smoothing). One per recording.
+
+    Live streams and the worker get each frame's final answer at once: readings are smoothed
+    forward (causally) per track. With ``two_sided`` (a whole recording, see :func:`analyze`) the
+    frames carry each face's raw reading and reliability instead (0 for a face not read), for
+    :func:`smooth_recording` to smooth both ways once the recording is read.
+    """
+
+    def __init__(
+        self,
+        config: PipelineConfig,
+        detector: FaceDetector,
+        classifier: EmotionClassifier,
+        *,
+        fps: float | None = None,
+        two_sided: bool = False,
+    ) -> None:
+        self.config = config
+        self.detector = detector
+        self.classifier = classifier
+        self.fps = fps or config.default_fps
+        self.tracker = KalmanTracker(config.tracker_settings(), fps=self.fps) if config.tracking else None
+        self.reliability = load_reliability(config.model) if config.reliability else None
+        self.raw = two_sided and config.smoothing
+        self.smoother = (
+            ForwardSmoother(config.smooth_tau_s, config.reliability_power)
+            if config.smoothing and not self.raw
+            else None
+        )
+        self.times = StageTimes()
+        self._read_at: dict[int, float] = {}  # track -> when a face of it was last read
+        self._detected_at: float | None = None  # when faces were last detected
+
+    def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
+        """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
+        return self.classify_and_fuse(self.detect(frames))
+
+    def detect(self, frames: Sequence[Frame]) -> DetectedBatch:
+        """Stage 1 (thread-safe with respect to stage 2 of an earlier batch): faces, their tracks,
+        and the crops to read: a face is read if it is judgeable and its track was not read in the
+        last ``1 / max_reads_per_s`` seconds (between reads it takes its track's smoothed reading).
+        Faces are detected at most ``max_detects_per_s`` times a second; between, the tracks coast."""
+        t0 = time.perf_counter()
+        per_frame: list[DetectedFrame] = []
+        crops = []
+        for frame in frames:
+            now = self._now(frame.number, frame.time_s)
+            if self.tracker is not None and not self._detect_due(now):
+                coasted = self.tracker.coast(now)
+                boxes = [box for _, box in coasted]
+                n = len(boxes)
+                per_frame.append(DetectedFrame(boxes, [False] * n, [0.0] * n, [t for t, _ in coasted]))
+                continue
+            self._detected_at = now
+            kept = []
+            for box in self._find_faces(frame.image, now):
+                crop = crop_face(frame.image, box, self.config.frame_crop_margin)
+                if crop.size:
+                    kept.append((box, crop))
+            boxes = [box for box, _ in kept]
+            tracks = self.tracker.update(frame.number, boxes, now) if self.tracker is not None else []
+            limit = self.config.untracked_weak_max_px
+            if tracks and limit > 0:  # weak, no track, and big: more often background than a face
+                keep = [i for i, (b, t) in enumerate(zip(boxes, tracks, strict=True)) if t is not None or b.h < limit]
+                kept, boxes, tracks = [kept[i] for i in keep], [boxes[i] for i in keep], [tracks[i] for i in keep]
+            found = DetectedFrame(boxes, [], [], list(tracks))
+            for i, (box, crop) in enumerate(kept):
+                track = tracks[i] if tracks else None
+                due = self._due(track, now)
+                sharp = sharpness(crop) if due else 0.0
+                ok = due and self._judgeable(box, sharp)
+                if ok:
+                    if track is not None:
+                        self._read_at[track] = now
+                    crops.append(crop)
+                found.judged.append(ok)
+                found.sharpness.append(sharp)
+            per_frame.append(found)
+        self.times.detect += time.perf_counter() - t0
+        stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
+        return DetectedBatch(stamps, per_frame, crops)
+
+    def _now(self, number: int, time_s: float | None) -> float:
+        return time_s if time_s is not None else (number - 1) / self.fps
+
+    def _find_faces(self, image: Image, now: float) -> list[FaceBox]:
+        """The detector's faces; while a tracked face smaller than ``far_search_below_px`` is about,
+        straight from its far-face search (the scale a group's faces were found at stays the same
+        until they are all near, rather than switching back and forth as the nearest one crosses).
+        Then each face tracked a moment ago that none of them covers is looked for again around
+        where its track expects it (:meth:`_look_again`)."""
+        cfg = self.config
+        far = getattr(self.detector, "detect_far", None)
+        boxes: list[FaceBox] | None = None
+        if far is not None and cfg.far_search_scale > 1.0 and self.tracker is not None:
+            smallest = self.tracker.smallest_recent()
+            if smallest is not None and smallest < cfg.far_search_below_px:
+                boxes = list(far(image))
+        if boxes is None:
+            boxes = list(self.detector.detect(image))
+        return self._look_again(image, now, boxes)
+
+    def _look_again(self, image: Image, now: float, boxes: list[FaceBox]) -> list[FaceBox]:
+        """``boxes`` plus, for each recently tracked face they miss, the face the detector's
+        ``detect_near`` finds closest to where the track expects it (within a face height of it
+        and of a size the tracker would match), if any."""
+        near = getattr(self.detector, "detect_near", None)
+        if near is None or self.tracker is None or self.config.track_look_px <= 0:
+            return boxes
+        limit = self.config.track_max_scale_change
+        for _, expected in self.tracker.expected(now):
+            if any(b.same_face(expected) for b in boxes):
+                continue
+            best: tuple[float, FaceBox] | None = None
+            for b in near(image, expected):
+                ratio = max(b.h, expected.h) / max(min(b.h, expected.h), 1e-6)
+                dist = math.dist(b.centre, expected.centre) / max(expected.h, 1.0)
+                fits = ratio <= limit and dist <= 1.0 and not any(o.same_face(b) for o in boxes)
+                if fits and (best is None or dist < best[0]):
+                    best = (dist, b)
+            if best is not None:
+                boxes.append(best[1])
+        return boxes
+
+    def _detect_due(self, now: float) -> bool:
+        """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most
+        ``max_detects_per_s`` times a second, but on the next frame whenever the last detections
+        missed a face tracked a moment before (a face lost is looked for again at once)."""
+        rate = self.config.max_detects_per_s
+        last = self._detected_at
+        if rate <= 0 or last is None or not 0 <= now - last < 1.0 / rate - 1e-3:
+            return True
+        return self.tracker is not None and not self.tracker.steady()
+
+    def _due(self, track: int | None, now: float) -> bool:
+        """Whether a face of ``track`` is to be read now (untracked faces always are)."""
+        rate = self.config.max_reads_per_s
+        if track is None or rate <= 0:
+            return True
+        last = self._read_at.get(track)
+        if len(self._read_at) > 512:  # forget tracks that ended long ago
+            self._read_at = {k: v for k, v in self._read_at.items() if now - v < 60.0}
+        return last is None or now - last >= 1.0 / rate - 1e-3
+
+    def classify_and_fuse(self, batch: DetectedBatch) -> list[FrameResult]:
+        """Stage 2 for one batch (live streams): classify its crops at once, then track, smooth, fuse."""
+        probs = self._classify(batch.crops)
+        t = time.perf_counter()
+        results = []
+        row = 0
+        for stamp, found in zip(batch.frames, batch.per_frame, strict=True):
+            n = sum(found.judged)
+            results.append(self._fuse_frame(stamp, found, probs[row : row + n]))
+            row += n
+        self.times.fuse += time.perf_counter() - t
+        return results
+
+    def classify_stream(self, batches: Iterable[DetectedBatch]) -> Iterator[FrameResult]:
+        """Stage 2 for a recording: crops go to the classifier in batches of exactly
+        ``classifier.batch_size``, carried across frames (one shape, so memory stays flat and no
+        work is spent on padding); each frame is fused, in order, once all its crops are read."""
+        size = max(1, self.classifier.batch_size)
+        waiting: deque[tuple[FrameStamp, DetectedFrame]] = deque()
+        crops: list[Image] = []  # not yet classified, in order
+        read: deque[np.ndarray] = deque()  # probability rows of classified crops not yet fused
+
+        def ready() -> Iterator[FrameResult]:
+            while waiting and (n := sum(waiting[0][1].judged)) <= len(read):
+                stamp, found = waiting.popleft()
+                t = time.perf_counter()
+                probs = np.stack([read.popleft() for _ in range(n)]) if n else np.empty((0, len(EMOTIONS)))
+                result = self._fuse_frame(stamp, found, probs)
+                self.times.fuse += time.perf_counter() - t
+                yield result
+
+        for batch in batches:
+            waiting.extend(zip(batch.frames, batch.per_frame, strict=True))
+            crops.extend(batch.crops)
+            while len(crops) >= size:
+                read.extend(self._classify(crops[:size]))
+                del crops[:size]
+            yield from ready()
+        if crops:
+            read.extend(self._classify(crops))
+        yield from ready()
+        assert not waiting and not read, "every frame is fused, every reading used"
+
+    def _classify(self, crops: Sequence[Image]) -> np.ndarray:
+        t = time.perf_counter()
+        probs = self.classifier.predict(crops).astype(np.float64)
+        self.times.classify += time.perf_counter() - t
+        return probs
+
+    def _judgeable(self, box: FaceBox, sharp: float) -> bool:
+        """Big and sharp enough for its expression to be read (always, with the paper's method)."""
+        cfg = self.config
+        if min(box.w, box.h) < cfg.min_judge_px:
+            return False
+        return not (cfg.min_sharpness > 0 and sharp < cfg.min_sharpness)
+
+    def _reliabilities(self, found: DetectedFrame, probs: np.ndarray) -> list[float | None]:
+        """Reliability of each judged face's reading (None: the method computes none)."""
+        if self.reliability is None or not len(probs):
+            return [None] * len(probs)
+        judged = [i for i, ok in enumerate(found.judged) if ok]
+        features = reading_features(
+            np.asarray([found.boxes[i].h for i in judged]),
+            np.asarray([found.sharpness[i] for i in judged]),
+            np.asarray([found.boxes[i].score for i in judged]),
+            probs,
+        )
+        return [float(r) for r in self.reliability.predict(features)]
+
+    def _fuse_frame(self, frame: FrameStamp, found: DetectedFrame, probs: np.ndarray) -> FrameResult:
+        """Smooth and fuse. A face not read (too small or blurred to judge, or its track read a moment
+        ago) takes its track's smoothed reading; one with no reading near it is left out of the
+        frame's faces (not of its face size)."""
+        cfg = self.config
+        boxes = found.boxes
+        now = self._now(frame.number, frame.time_s)
+        ids: list[int | None] = found.tracks or [None] * len(boxes)
+        readings = iter(probs)
+        reliabilities = iter(self._reliabilities(found, probs))
+        faces = []
+        for box, ok, track in zip(boxes, found.judged, ids, strict=True):
+            p: np.ndarray | None = next(readings) if ok else None
+            r: float | None = next(reliabilities) if ok else None
+            if self.raw:  # kept for smooth_recording: unread faces of a track as weight 0
+                if p is None and track is None:
+                    continue
+                p, r = (np.zeros(len(EMOTIONS)), 0.0) if p is None else (p, 1.0 if r is None else r)
+            elif self.smoother is not None and track is not None:
+                weight = 0.0 if p is None else reading_weight(1.0 if r is None else r, cfg.reliability_power)
+                vector = None if p is None else np.append(p, 1.0 if r is None else r)
+                smoothed = self.smoother.update(track, now, vector, weight)
+                if smoothed is None:
+                    continue
+                p = smoothed[: len(EMOTIONS)]
+                r = None if self.reliability is None else float(smoothed[-1])
+            if p is None:
+                continue
+            faces.append(make_face(box, p, track, r))
+        return fused_result(frame, faces, max((b.area for b in boxes), default=0.0), cfg, read_only=self.raw)
+
+
+def make_face(box: FaceBox, probs: np.ndarray, track: int | None, reliability: float | None) -> Face:
+    return Face(
+        box, tuple(round(float(v), 5) for v in probs), track, None if reliability is None else round(reliability, 4)
+    )
+
+
+def fused_result(
+    frame: FrameStamp | FrameResult, faces: list[Face], area: float, config: PipelineConfig, *, read_only: bool = False
+) -> FrameResult:
+    """The frame's emotion and confidence from its faces. ``area``: the biggest detected face,
+    judged or not (faces too small to judge still tell how near the group is: Algorithm 1 sees
+    every detection). ``read_only``: fuse only the faces actually read (raw frames)."""
+    voters = [f for f in faces if f.reliability != 0.0] if read_only else faces
+    emotion, mass = fuse_faces(voters, fusion=config.fusion, polar_weight=config.polar_weight)
+    confidence = frame_confidence(voters, emotion)
+    return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area, confidence)
