@@ -73,9 +73,19 @@ def test_camera_benchmark_reads_photos_in_frames_with_each_effect(tmp_path: Path
 
 @pytest.mark.slow
 def test_finetune_benchmark_trains_and_scores_both_models(tmp_path: Path, shared: Path) -> None:
-    out = run("benchmarks.finetune", "--epochs", "1", "--faces", str(FACES_DEV), "--out", str(tmp_path / "ft.pt"))
+    import shutil
+
+    extra = tmp_path / "faces-extra"  # the first 300 of faces-extra: its path through, in a minute
+    (extra / "images").mkdir(parents=True)
+    rows = (FACES_DEV.parent / "faces-extra" / "labels.csv").read_text().splitlines()[:301]
+    (extra / "labels.csv").write_text("\n".join(rows) + "\n")
+    for row in rows[1:]:
+        shutil.copy(FACES_DEV.parent / "faces-extra" / "images" / row.split(",")[0], extra / "images")
+    args = ["--epochs", "1", "--faces", str(FACES_DEV), "--extra", str(extra), "--out", str(tmp_path / "ft.pt")]
+    out = run("benchmarks.finetune", *args)
     report = json.loads((tmp_path / "finetune.json").read_text())
     assert set(report["results"]) == {"minixception", str(tmp_path / "ft.pt")}
+    assert set(report["results"]["minixception"]) == {"faces-dev", "faces-extra", "both"}
     assert report["epochs"] == 1 and report["peak_rss_mb"] > 0
     assert "training: 1 epochs" in out
 
