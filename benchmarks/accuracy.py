@@ -399,7 +399,17 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
     return {
         "no smoothing": replace(default, smooth_tau_s=0.0),
         "smoothing 0.5 s": replace(default, smooth_tau_s=0.5),
-        "smoothing 2 s": replace(default, smooth_tau_s=2.0),
+        "smoothing 1 s": replace(default, smooth_tau_s=1.0),
+        "smoothing 3 s": replace(default, smooth_tau_s=3.0),
+        "no change cuts (the kernel runs across changes)": replace(default, smooth_change_penalty=0.0),
+        "no change cuts, smoothing 1 s (the default before)": replace(
+            default, smooth_change_penalty=0.0, smooth_tau_s=1.0
+        ),
+        "change penalty 3": replace(default, smooth_change_penalty=3.0),
+        "change penalty 12": replace(default, smooth_change_penalty=12.0),
+        "forward smoothing only, no change cuts (live before)": replace(
+            default, smooth_two_sided=False, smooth_change_penalty=0.0, smooth_tau_s=1.0
+        ),
         "forward smoothing only (live)": replace(default, smooth_two_sided=False),
         "no reliability (equal weights)": replace(default, reliability=False),
         "reliability power 1": replace(default, reliability_power=1.0),

@@ -150,7 +150,15 @@ def test_invalid_beta_is_a_usage_error(capsys) -> None:  # type: ignore[no-untyp
 
 
 @pytest.mark.parametrize(
-    ("option", "value"), [("--detect-fps", "-1"), ("--min-score", "2"), ("--min-face", "-3"), ("--far-search", "0.5")]
+    ("option", "value"),
+    [
+        ("--detect-fps", "-1"),
+        ("--min-score", "2"),
+        ("--min-face", "-3"),
+        ("--far-search", "0.5"),
+        ("--smooth", "-2"),
+        ("--change-penalty", "-1"),
+    ],
 )
 def test_an_out_of_range_option_is_named_in_its_error(capsys, option: str, value: str) -> None:  # type: ignore[no-untyped-def]
     assert main(["analyze", str(VIDEOS / "multi_face.jpg"), option, value, "--quiet"]) == 2

@@ -13,9 +13,10 @@ methods:
   default  YuNet faces (small ones looked for again on the frame scaled up 2x), Kalman face
            tracks, each face read by two networks fine-tuned on faces-dev + faces-extra
            (face-api.js's and the FER2013 mini-Xception), each reading weighted by its
-           reliability and smoothed both ways along its track (1 s time constant), faces
-           weighted by reliability in fusion, a scene cut where the median biggest face
-           of a block of frames shrinks by 25%
+           reliability and smoothed both ways along its track (2 s time constant, never
+           across a change of valence: --smooth, --change-penalty), faces weighted by
+           reliability in fusion, a scene cut where the median biggest face of a block of
+           frames shrinks by 25%
   paper    Viola-Jones faces, FER2013 mini-Xception, no tracking or smoothing, predominant
            fusion, scenes cut on any face-size drop (Quiroz et al. 2022, Algorithm 1)
 

@@ -11,6 +11,7 @@ from app.pipeline.config import DetectorName, Fusion, Method, PipelineConfig
 from app.pipeline.types import Analysis
 
 EXIT_USAGE = 2
+DEFAULTS = PipelineConfig()  # the default method's settings, for the help texts
 
 
 def add_engine_options(p: argparse.ArgumentParser) -> None:
@@ -65,6 +66,24 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         "faces of 10-20 px become findable (default 2; a live stream at most 1.5; 0: never, faster)",
     )
     p.add_argument(
+        "--smooth",
+        type=float,
+        default=None,
+        metavar="S",
+        help="time constant, in seconds, of each face track's smoothing: far, unsure readings borrow the "
+        f"close-up ones within about S seconds (default {DEFAULTS.smooth_tau_s:g}; 0: every reading "
+        "on its own)",
+    )
+    p.add_argument(
+        "--change-penalty",
+        type=float,
+        default=None,
+        metavar="E",
+        help="evidence a track's readings need before its valence is taken to have changed; the smoothing "
+        f"never reaches across a change (default {DEFAULTS.smooth_change_penalty:g}: a few sure readings "
+        "or many unsure ones; higher: fewer, later changes; 0: the smoothing runs across changes)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -90,6 +109,8 @@ OPTION_OF = {
     "min_face_px": "--min-face",
     "max_detects_per_s": "--detect-fps",
     "far_search_scale": "--far-search",
+    "smooth_tau_s": "--smooth",
+    "smooth_change_penalty": "--change-penalty",
     "beta": "--beta",
 }
 
@@ -115,6 +136,8 @@ def _engine_config(args: argparse.Namespace) -> PipelineConfig:
         score_threshold=args.min_score,
         max_detects_per_s=args.detect_fps,
         far_search_scale=args.far_search,
+        smooth_tau_s=args.smooth,
+        smooth_change_penalty=args.change_penalty,
     )
 
 

@@ -19,9 +19,9 @@ from app.pipeline.fuse import frame_confidence, fuse_faces
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.reliability import load_reliability, reading_features
-from app.pipeline.smooth import ForwardSmoother, reading_weight
+from app.pipeline.smooth import ChangeModel, ForwardSmoother, reading_weight
 from app.pipeline.track import KalmanTracker
-from app.pipeline.types import EMOTIONS, Face, FaceBox, Frame, FrameResult, Image
+from app.pipeline.types import EMOTIONS, VALENCE_SUM, Face, FaceBox, Frame, FrameResult, Image
 
 
 @dataclass(slots=True)
@@ -82,7 +82,7 @@ class FrameAnalyzer:
         self.reliability = load_reliability(config.model) if config.reliability else None
         self.raw = two_sided and config.smoothing
         self.smoother = (
-            ForwardSmoother(config.smooth_tau_s, config.reliability_power)
+            ForwardSmoother(config.smooth_tau_s, config.reliability_power, valence_changes(config))
             if config.smoothing and not self.raw
             else None
         )
@@ -300,6 +300,11 @@ class FrameAnalyzer:
                 continue
             faces.append(make_face(box, p, track, r))
         return fused_result(frame, faces, max((b.area for b in boxes), default=0.0), cfg, read_only=self.raw)
+
+
+def valence_changes(config: PipelineConfig) -> ChangeModel | None:
+    """Where a track's valence changes (None: the smoother runs across changes)."""
+    return ChangeModel(VALENCE_SUM, config.smooth_change_penalty) if config.smooth_change_penalty > 0 else None
 
 
 def make_face(box: FaceBox, probs: np.ndarray, track: int | None, reliability: float | None) -> Face:

@@ -83,8 +83,13 @@ class PipelineConfig:
     track_min_gate_px: float = 32.0
     #: Smoothing of each track's readings: time constant in seconds (0 = off), two-sided over a
     #: recording (live streams: the forward half), each reading weighted by reliability ** power.
-    smooth_tau_s: float = 1.0
+    smooth_tau_s: float = 2.0
     smooth_two_sided: bool = True
+    #: Where a track's valence changes, the smoother restarts (app/pipeline/smooth.py: a Viterbi path
+    #: over the three valences): the evidence (reliability-weighted log-likelihood) a switch needs.
+    #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
+    #: longer kernel pays (README: accuracy): 8 and 2 s, chosen on three sets of walkthroughs.
+    smooth_change_penalty: float = 8.0
     reliability_power: float = 4.0
     #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
     reliability: bool = True
@@ -143,6 +148,8 @@ class PipelineConfig:
             raise ValueError(f"beta must be at least 1, got {self.beta}")
         if self.smooth_tau_s < 0:
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
+        if self.smooth_change_penalty < 0:
+            raise ValueError(f"smooth_change_penalty must be 0 (off) or more, got {self.smooth_change_penalty}")
         if self.track_max_age_s < 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:

@@ -98,6 +98,12 @@ class Face:
         return valence_mass(self.probs)
 
 
+#: (7, 3): probabilities in :data:`EMOTIONS` order @ this = mass in :data:`VALENCES` order.
+VALENCE_SUM: npt.NDArray[np.float64] = np.array(
+    [[float(VALENCE_OF[label] is v) for v in VALENCES] for label in EMOTIONS], dtype=np.float64
+)
+
+
 def valence_mass(probs: tuple[float, ...] | npt.NDArray[np.float64]) -> tuple[float, float, float]:
     """Sum a 7-label probability vector into (positive, neutral, negative)."""
     mass = dict.fromkeys(VALENCES, 0.0)

@@ -10,7 +10,7 @@ from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import Fusion, PipelineConfig
 from app.pipeline.run import analyze, iter_results
 from app.pipeline.store import FrameStore
-from app.pipeline.types import FaceBox, Frame, SourceInfo, Valence
+from app.pipeline.types import EMOTIONS, FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector
 
 HAPPY, SAD, NEUTRAL = 230, 30, 128
@@ -91,6 +91,23 @@ def test_smoothing_carries_a_track_through_a_one_frame_flicker() -> None:
     )
     assert raw.frames[5].emotion is Valence.NEGATIVE
     assert smooth.frames[5].emotion is Valence.POSITIVE
+
+
+def test_a_change_of_expression_is_cut_cleanly_and_the_long_kernel_stays_on_each_side() -> None:
+    box = FaceBox(100, 60, 60, 60, 0.9)
+    frames = [painted([(box, HAPPY if n <= 20 else SAD)], n) for n in range(1, 41)]  # 2 s each, 10 fps
+    boxes = [[box]] * 40
+    happy = EMOTIONS.index("happy")
+
+    def happiness(penalty: float) -> np.ndarray:
+        config = PipelineConfig(smooth_tau_s=3.0, smooth_change_penalty=penalty, **UNGATED)
+        analysis = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+        return np.array([f.faces[0].probs[happy] for f in analysis.frames])
+
+    cut, smeared = happiness(6.0), happiness(0.0)
+    assert (cut[:20] > 0.85).all() and (cut[20:] < 0.1).all()  # the fake reads its label at 0.9
+    # a 3 s kernel across the change: the last happy second already half sad, the first sad one half happy
+    assert (smeared[15:20] < 0.75).all() and (smeared[20:25] > 0.25).all()
 
 
 def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None:

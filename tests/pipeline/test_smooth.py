@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.pipeline.smooth import ForwardSmoother, reading_weight, two_sided
+from app.pipeline.smooth import ChangeModel, ForwardSmoother, reading_weight, two_sided, viterbi
 
 FPS = 15.0
 HAPPY, SAD = np.array([1.0, 0.0]), np.array([0.0, 1.0])
@@ -81,3 +81,60 @@ def test_forward_has_nothing_before_the_first_reading_and_keeps_tracks_apart() -
 @pytest.mark.parametrize(("reliability", "power", "weight"), [(0.5, 1.0, 0.5), (0.5, 2.0, 0.25), (0.0, 2.0, 0.0)])
 def test_reading_weight(reliability: float, power: float, weight: float) -> None:
     assert reading_weight(reliability, power) == pytest.approx(weight)
+
+
+# --- where a track's expression changes ------------------------------------------------------
+
+TWO_STATES = ChangeModel(np.eye(2), penalty=6.0)
+
+
+def change(n: int, at: int, weight: float = 0.9**4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A track that reads happy, then from frame ``at`` sad, every reading as sure (0.95)."""
+    times = np.arange(n) / FPS
+    readings = np.array([[0.95, 0.05] if i < at else [0.05, 0.95] for i in range(n)])
+    return times, readings, np.full(n, weight)
+
+
+def test_viterbi_pays_the_penalty_only_for_a_change_worth_it() -> None:
+    evidence = np.log(np.array([[0.9, 0.1]] * 5 + [[0.1, 0.9]] * 5))
+    np.testing.assert_array_equal(viterbi(evidence, penalty=1.0), [0] * 5 + [1] * 5)
+    np.testing.assert_array_equal(viterbi(evidence, penalty=100.0), [0] * 10)  # not worth a switch
+    blip = np.log(np.array([[0.9, 0.1]] * 4 + [[0.1, 0.9]] + [[0.9, 0.1]] * 4))
+    np.testing.assert_array_equal(viterbi(blip, penalty=3.0), [0] * 9)  # one odd reading is not a change
+    assert len(viterbi(np.zeros((0, 2)), 1.0)) == 0
+
+
+def test_a_long_kernel_cut_at_the_change_keeps_both_sides_clean() -> None:
+    n, at, tau = 90, 45, 3.0
+    times, readings, weights = change(n, at)
+    smeared, _ = two_sided(times, readings, weights, tau_s=tau)
+    assert (smeared[at - 5 : at, 1] > 0.3).all()  # without the cut, sadness leaks seconds early
+    cut, mass = two_sided(times, readings, weights, tau_s=tau, changes=TWO_STATES)
+    assert (cut[:at, 0] > 0.9).all() and (cut[at:, 1] > 0.9).all()
+    assert (mass > 0).all()
+
+
+def test_far_flicker_is_no_change_and_still_borrows_the_close_up_reading() -> None:
+    times, _, reliability = approach(60, SAD, HAPPY)
+    rng = np.random.default_rng(1)
+    far = np.where(rng.random(30)[:, None] < 0.5, [[0.3, 0.7]], [[0.6, 0.4]])  # unsure, flickering
+    readings = np.vstack([far, np.tile([0.9, 0.1], (30, 1))])
+    smoothed, _ = two_sided(times, readings, reliability**4, tau_s=3.0, changes=TWO_STATES)
+    np.testing.assert_array_equal(TWO_STATES.cuts(readings, reliability**4), [])
+    assert (smoothed[:, 0] > smoothed[:, 1]).all()
+
+
+def test_live_smoother_restarts_at_a_change_and_not_at_a_blip() -> None:
+    n, at, tau = 90, 45, 3.0
+    times, readings, weights = change(n, at)
+    plain, restarting = ForwardSmoother(tau), ForwardSmoother(tau, changes=TWO_STATES)
+    out_plain = [plain.update(1, float(t), r, float(w)) for t, r, w in zip(times, readings, weights, strict=True)]
+    out = [restarting.update(1, float(t), r, float(w)) for t, r, w in zip(times, readings, weights, strict=True)]
+    shows = next(i for i in range(n) if out[i] is not None and out[i][1] > out[i][0])
+    shows_plain = next(i for i in range(n) if out_plain[i] is not None and out_plain[i][1] > out_plain[i][0])
+    assert at <= shows <= at + 5 < shows_plain  # within a third of a second, not seconds
+    assert all(o is not None and o[1] > 0.9 for o in out[shows:])
+    blip = ForwardSmoother(tau, changes=TWO_STATES)
+    for i in range(30):
+        last = blip.update(1, i / FPS, np.array([0.05, 0.95] if i == 20 else [0.95, 0.05]), weights[0])
+    assert last is not None and last[0] > 0.9  # one odd reading did not restart the filter
