@@ -184,16 +184,18 @@ class FrameAnalyzer:
     def _detect_due(self, now: float) -> bool:
         """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most
         ``max_detects_per_s`` times a second, but on the next frame whenever the last detections
-        missed a face tracked a moment before (a face lost is looked for again at once)."""
-        rate = self.config.max_detects_per_s
+        missed a face tracked a moment before (a face lost is looked for again at once). Without
+        smoothing a coasted face would have no reading to show: then every frame is detected."""
+        rate = self.config.max_detects_per_s if self.config.smoothing else 0.0
         last = self._detected_at
         if rate <= 0 or last is None or not 0 <= now - last < 1.0 / rate - 1e-3:
             return True
         return self.tracker is not None and not self.tracker.steady()
 
     def _due(self, track: int | None, now: float) -> bool:
-        """Whether a face of ``track`` is to be read now (untracked faces always are)."""
-        rate = self.config.max_reads_per_s
+        """Whether a face of ``track`` is to be read now (untracked faces always are; without
+        smoothing there is no reading to carry to the frames between, so every face is)."""
+        rate = self.config.max_reads_per_s if self.config.smoothing else 0.0
         if track is None or rate <= 0:
             return True
         last = self._read_at.get(track)

@@ -106,7 +106,8 @@ class PipelineConfig:
     max_reads_per_s: float = 15.0
     #: Faces are detected at most this many times a second (0: on every frame); on the frames
     #: between, each track seen at the last detection is shown where its Kalman filter predicts it,
-    #: with its smoothed reading (as Frigate's detect fps). Needs tracking (else every frame).
+    #: with its smoothed reading (as Frigate's detect fps). Needs tracking and smoothing (else
+    #: every frame; likewise ``max_reads_per_s``).
     #: At 15 a second a 30 fps recording is detected every other frame (README: speed and accuracy).
     max_detects_per_s: float = 15.0
     #: A face tracked a moment ago that a detection misses is looked for again around where its

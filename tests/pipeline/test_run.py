@@ -313,3 +313,13 @@ def test_faces_without_a_track_are_read_on_every_frame() -> None:
     config = PipelineConfig(tracking=False, smooth_tau_s=0.0, max_reads_per_s=5.0, **UNGATED)
     results = list(iter_results(frames, FrameAnalyzer(config, ScriptedDetector(boxes), classifier), batch=4))
     assert sum(classifier.batches) == 20 and all(len(r.faces) == 1 for r in results)
+
+
+def test_without_smoothing_every_tracked_face_is_detected_and_read_on_every_frame() -> None:
+    frames, boxes = walk([(HAPPY,)], 20)
+    frames = [Frame(f.number, f.image, (f.number - 1) / 30) for f in frames]  # 30 fps
+    classifier = BrightnessClassifier()
+    config = PipelineConfig(smooth_tau_s=0.0, max_reads_per_s=5.0, max_detects_per_s=5.0, **UNGATED)
+    results = list(iter_results(frames, FrameAnalyzer(config, ScriptedDetector(boxes), classifier), batch=4))
+    # no reading to carry to the frames between: none is skipped, none left without an emotion
+    assert sum(classifier.batches) == 20 and all(r.emotion is Valence.POSITIVE for r in results)
