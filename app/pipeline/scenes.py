@@ -106,9 +106,11 @@ def scene_cuts(blocks: Iterable[Block], min_drop: float = 0.0) -> list[int]:
 
 
 def spans_from_cuts(cuts: Sequence[int], n_frames: int) -> list[SceneSpan]:
+    """Scenes ending at each cut, the last at the last frame. A cut on the last frame (the median's
+    cut may fall on the last block's biggest face) starts no scene: there is no frame after it."""
     spans = []
     start = 1
-    for number, end in enumerate([*cuts, n_frames], start=1):
+    for number, end in enumerate([*(c for c in cuts if c < n_frames), n_frames], start=1):
         spans.append(SceneSpan(number, start, end))
         start = end + 1
     return spans

@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan, biggest_face_per_block, segment_scenes
@@ -69,6 +69,8 @@ def test_online_reports_a_scene_once_the_next_block_is_complete() -> None:
     min_drop=st.sampled_from([0.0, 0.25]),
     stat=st.sampled_from(["max", "median"]),
 )
+# the median's cut on the last frame once gave offline an empty last scene (frames 5-4)
+@example(areas=[0.0, 4.0, 1.0, 5.0], beta=2, min_drop=0.0, stat="median")
 def test_online_equals_offline(areas: list[float], beta: int, min_drop: float, stat: str) -> None:
     offline = segment_scenes(areas, beta, min_drop, stat)
     assert online(areas, beta, min_drop, stat) == offline
