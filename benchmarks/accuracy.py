@@ -70,12 +70,14 @@ def walkthroughs(
     prefix: str = "walk",
     seconds_per_group: float = 6.0,
     fps: float = 15.0,
+    first: int = 1,
 ) -> list[Walkthrough]:
-    """n videos of 3 groups each, made once and reused (delete them to remake them). The same
-    seeds at another ``fps``: the same people and walks, filmed at that rate."""
+    """n videos of 3 groups each (numbers ``first``.., each its own seed), made once and reused
+    (delete them to remake them). The same seeds at another ``fps``: the same people and walks,
+    filmed at that rate."""
     walks = []
     rate = "" if fps == 15.0 else f"_{fps:g}fps"
-    for v in range(1, n_videos + 1):
+    for v in range(first, first + n_videos):
         path = out / f"{prefix}_{v}_{seconds_per_group:g}s{rate}.mp4"
         walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
         walks.append(
@@ -448,6 +450,13 @@ def main() -> None:
         default=HELDOUT_DEFAULT,
         help="emotion model of the default method (default: the default's held-out twin, benchmarks/models)",
     )
+    parser.add_argument(
+        "--first-video",
+        type=int,
+        default=1,
+        metavar="K",
+        help="number the walkthroughs from K (each number its own seed: --first-video 9 --videos 8 is a new set)",
+    )
     parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
     parser.add_argument("--fps", type=float, default=15.0, help="frame rate of the walkthroughs (default 15)")
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
@@ -479,7 +488,14 @@ def main() -> None:
     runs: dict[str, object] = {}
     if args.videos:
         people = held_out(load_people(args.faces))
-        walks = walkthroughs(people, args.videos, args.out, seconds_per_group=args.seconds_per_group, fps=args.fps)
+        walks = walkthroughs(
+            people,
+            args.videos,
+            args.out,
+            seconds_per_group=args.seconds_per_group,
+            fps=args.fps,
+            first=args.first_video,
+        )
         frames = sum(len(w.frames) for w in walks)
         print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames at {args.fps:g} fps")
         engines = Engines()
