@@ -19,7 +19,15 @@ from tests.conftest import VIDEOS
 def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
     assert doc["schema"] == "groupmood.analysis/1"
     assert set(doc) == {"schema", "source", "settings", "frames", "scenes", "video"}
-    assert set(doc["settings"]) == {"beta", "detector", "model", "fusion", "method"}
+    assert set(doc["settings"]) == {
+        "beta",
+        "detector",
+        "model",
+        "fusion",
+        "method",
+        "smooth_tau_s",
+        "smooth_change_penalty",
+    }
     assert [f["number"] for f in doc["frames"]] == list(range(1, frames + 1))
     scenes = doc["scenes"]
     assert scenes[0]["start_frame"] == 1 and scenes[-1]["end_frame"] == frames
@@ -61,6 +69,8 @@ def test_analyze_one_face_video_writes_every_output(tmp_path: Path, capsys) -> N
     doc = json.loads(out.read_text())
     check_contract(doc, 72)
     assert doc["settings"]["method"] == "default" and doc["settings"]["detector"] == "yunet"
+    assert doc["settings"]["smooth_tau_s"] == 2.0 and doc["settings"]["smooth_change_penalty"] == 8.0
+    assert "smoothing 2 s" in printed
     with_face = [f for f in doc["frames"] if f["faces"]]
     assert len(with_face) >= 60  # one clearly visible face through the clip
     assert all(face["track"] == with_face[0]["faces"][0]["track"] for f in with_face for face in f["faces"][:1])
@@ -84,6 +94,19 @@ def test_face_then_no_face(tmp_path: Path) -> None:
     assert emotions[0] is not None and emotions[-1] is None  # a face first, none at the end
 
 
+def test_the_smoothing_chosen_is_in_the_settings_block(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "s.json"
+    args = ["analyze", str(VIDEOS / "single_face.mp4"), "--json", str(out), "--quiet"]
+    assert main([*args, "--smooth", "0.5", "--change-penalty", "3"]) == 0
+    assert "smoothing 0.5 s" in capsys.readouterr().out
+    settings = json.loads(out.read_text())["settings"]
+    assert settings["smooth_tau_s"] == 0.5 and settings["smooth_change_penalty"] == 3.0
+    assert main([*args, "--smooth", "0"]) == 0
+    assert "no smoothing" in capsys.readouterr().out
+    settings = json.loads(out.read_text())["settings"]
+    assert settings["smooth_tau_s"] == 0.0 and settings["smooth_change_penalty"] == 0.0
+
+
 def test_no_face_video_has_no_emotion(tmp_path: Path) -> None:
     out = tmp_path / "c.json"
     assert main(["analyze", str(VIDEOS / "no_face.mp4"), "--json", str(out), "--quiet"]) == 0
@@ -97,6 +120,7 @@ def test_paper_method_uses_haar_and_no_tracks(tmp_path: Path) -> None:
     doc = json.loads(out.read_text())
     check_contract(doc, 1)
     assert doc["settings"]["detector"] == "haar"
+    assert doc["settings"]["smooth_tau_s"] == 0.0  # no tracks, so nothing smoothed
     assert len(doc["frames"][0]["faces"]) >= 2  # a group photo
     assert all(face["track"] is None for face in doc["frames"][0]["faces"])
 

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 
-from app.api.views import SETTINGS_KEYS
 from app.db.chunks import (
     BOX_SCALE,
     LABEL_VALENCE,
@@ -29,6 +28,7 @@ from app.db.chunks import (
     scene_numbers,
 )
 from app.db.models import Recording, SceneRow
+from app.pipeline.config import SUMMARY_KEYS
 from app.pipeline.export import CSV_COLUMNS, SCHEMA
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
@@ -189,7 +189,7 @@ def document_head(rec: Recording) -> dict[str, Any]:
             "width": rec.width,
             "height": rec.height,
         },
-        "settings": {k: rec.settings.get(k) for k in SETTINGS_KEYS},
+        "settings": {k: rec.settings.get(k) for k in SUMMARY_KEYS},
     }
 
 

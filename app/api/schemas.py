@@ -69,6 +69,20 @@ class AnalysisSettings(BaseModel):
         description="faceapi-ft+minixception-ft (default), faceapi-ft, minixception-ft, minixception, faceapi, "
         "a registered name, or names joined by + (an ensemble)",
     )
+    smooth_tau_s: float | None = Field(
+        None,
+        ge=0,
+        le=30,
+        description="seconds over which each person's readings are smoothed (default 2; 0: off; "
+        "the paper's method never smooths)",
+    )
+    smooth_change_penalty: float | None = Field(
+        None,
+        ge=0,
+        le=100,
+        description="evidence a change of a person's valence needs before the smoothing restarts there "
+        "(default 8; higher: fewer, later changes; 0: smooth across changes)",
+    )
 
 
 class JobPublic(BaseModel):

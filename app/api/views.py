@@ -6,8 +6,6 @@ from app.api.schemas import JobPublic, RecordingPublic, ScenePublic
 from app.db.models import Job, Recording, SceneRow
 from app.pipeline.types import decode_warning
 
-SETTINGS_KEYS = ("beta", "detector", "model", "fusion", "method")
-
 
 def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingPublic:
     progress = 1.0 if rec.status == "done" else (job.progress if job else 0.0)

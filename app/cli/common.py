@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -187,6 +188,11 @@ KIND_NOTES = {
 }
 
 
+def _smoothing(settings: Mapping[str, object]) -> str:
+    tau = settings.get("smooth_tau_s") or 0
+    return f"smoothing {tau:g} s" if tau else "no smoothing"
+
+
 def print_summary(analysis: Analysis) -> None:
     s, t = analysis.source, analysis.timings
     wall = t.get("wall_s", 0.0)
@@ -203,7 +209,8 @@ def print_summary(analysis: Analysis) -> None:
         print(KIND_NOTES[s.kind])
     print(
         f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
-        f"beta={st['beta']}; {_count(faces, 'face')} with an emotion, in {with_face} of {_count(s.frames, 'frame')}"
+        f"beta={st['beta']}, {_smoothing(st)}; {_count(faces, 'face')} with an emotion, "
+        f"in {with_face} of {_count(s.frames, 'frame')}"
     )
     if s.decode_warning:
         print(f"warning: {s.decode_warning}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 
+from app.pipeline.models import DEFAULT_MODEL
 from app.pipeline.track import TrackerSettings
 
 
@@ -17,6 +18,11 @@ class Fusion(StrEnum):
     PREDOMINANT = "predominant"
     AREA = "area"
     MEAN = "mean"
+
+
+#: the keys of :meth:`PipelineConfig.summary`, in the JSON contract's ``settings`` block; a job
+#: (the REST API, the dashboard's forms) may set each of them
+SUMMARY_KEYS = ("beta", "detector", "model", "fusion", "method", "smooth_tau_s", "smooth_change_penalty")
 
 
 class DetectorName(StrEnum):
@@ -35,7 +41,7 @@ class PipelineConfig:
     #: the recipe chosen by measurement on held-out people's photos and walkthroughs (README, with
     #: twins trained without them), then trained on every person. The paper's method keeps the
     #: original FER2013 weights.
-    model: str = "faceapi-ft+minixception-ft"
+    model: str = DEFAULT_MODEL
     fusion: Fusion = Fusion.PREDOMINANT
     #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).
     beta: int = 10
@@ -199,14 +205,17 @@ class PipelineConfig:
         """Unrelated photos: each one on its own (no tracks, so no smoothing across photos)."""
         return replace(self, tracking=False, smooth_tau_s=0.0, frame_crop_margin=self.crop_margin)
 
-    def summary(self) -> dict[str, str | int]:
-        """The settings block of the JSON contract."""
+    def summary(self) -> dict[str, str | int | float]:
+        """The settings block of the JSON contract: what a user chooses (``SUMMARY_KEYS``), with
+        the smoothing as it ran (0 where it did not: no tracks, as in the paper's method)."""
         return {
             "beta": self.beta,
             "detector": str(self.detector),
             "model": self.model,
             "fusion": str(self.fusion),
             "method": str(self.method),
+            "smooth_tau_s": self.smooth_tau_s if self.smoothing else 0.0,
+            "smooth_change_penalty": self.smooth_change_penalty if self.smoothing else 0.0,
         }
 
     def as_dict(self) -> dict[str, object]:

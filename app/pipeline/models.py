@@ -9,6 +9,16 @@ from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, MINIXCEPTION_FT
 
 #: names that need no file: the bundled models
 BUNDLED = ("minixception", "minixception-ft", "faceapi", "faceapi-ft")
+#: the default method's model (PipelineConfig.model; the paper's method reads with minixception)
+DEFAULT_MODEL = "faceapi-ft+minixception-ft"
+#: what a user picks from (the dashboard's lists), the default first: name -> what it is
+CHOICES: dict[str, str] = {
+    DEFAULT_MODEL: "both fine-tuned networks together (default)",
+    "faceapi-ft": "face-api.js network, fine-tuned",
+    "minixception-ft": "mini-Xception, fine-tuned",
+    "faceapi": "face-api.js network, as published",
+    "minixception": "mini-Xception, FER2013 (the paper's)",
+}
 
 
 class ModelError(Exception):
@@ -44,3 +54,13 @@ def resolve_model(model: str) -> Path | None:
     raise ModelError(
         f"unknown emotion model {model!r}: not {', '.join(BUNDLED)}, not a file, and not registered in {models_dir()}"
     )
+
+
+def available_models() -> dict[str, str]:
+    """The bundled choices, then each model registered in :func:`models_dir` (``train --register``)."""
+    found = dict(CHOICES)
+    directory = models_dir()
+    if directory.is_dir():
+        for path in sorted(directory.glob("*.pt")):
+            found.setdefault(path.stem, "registered (groupmood train --register)")
+    return found

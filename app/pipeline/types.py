@@ -189,7 +189,7 @@ class Analysis:
     """Everything the engine knows about one recording."""
 
     source: SourceInfo
-    settings: dict[str, str | int]
+    settings: dict[str, str | int | float]
     frames: Sequence[FrameResult]  # a FrameStore for long recordings: compact, rebuilt on access
     scenes: tuple[Scene, ...]
     emotion: Valence | None

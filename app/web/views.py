@@ -22,11 +22,15 @@ from app.api.auth import (
     session_key,
     token_matches,
 )
+from app.pipeline.config import PipelineConfig
+from app.pipeline.models import available_models
 from app.resources import templates_dir
 from app.settings import Settings
 
 templates = Jinja2Templates(directory=str(templates_dir()))
 router = APIRouter(include_in_schema=False)
+#: the defaults the analysis forms show
+DEFAULTS = PipelineConfig()
 
 
 def _page(request: Request, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
@@ -98,12 +102,19 @@ async def logout(request: Request) -> Response:
 
 @router.get("/", response_class=HTMLResponse)
 def recordings_page(request: Request) -> HTMLResponse:
-    return _page(request, "recordings.html", page="recordings")
+    return _page(request, "recordings.html", page="recordings", models=available_models(), defaults=DEFAULTS)
 
 
 @router.get("/recordings/{recording_id}", response_class=HTMLResponse)
 def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
-    return _page(request, "timeline.html", page="recordings", recording_id=recording_id)
+    return _page(
+        request,
+        "timeline.html",
+        page="recordings",
+        recording_id=recording_id,
+        models=available_models(),
+        defaults=DEFAULTS,
+    )
 
 
 @router.get("/history", response_class=HTMLResponse)

@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from app.db.models import Job, JobStatus, utcnow
 from app.pipeline.analyzer import FrameAnalyzer
-from app.pipeline.config import PipelineConfig
+from app.pipeline.config import SUMMARY_KEYS, PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
 from app.pipeline.run import iter_results, smooth_recording, summarise
@@ -28,8 +28,8 @@ from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.worker")
 
-#: engine settings a job may carry (the REST API validates them)
-JOB_SETTINGS = ("beta", "detector", "fusion", "method", "model")
+#: engine settings a job may carry (the REST API validates them): those the JSON reports
+JOB_SETTINGS = SUMMARY_KEYS
 
 
 class Interrupted(Exception):

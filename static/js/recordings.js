@@ -30,7 +30,7 @@
     if (!chosen) return;
     const data = new FormData();
     data.append("file", chosen, chosen.name);
-    for (const name of ["site", "topic", "method", "beta", "fusion", "model"]) {
+    for (const name of ["site", "topic", "method", "beta", "fusion", "model", "smooth_tau_s"]) {
       const value = document.getElementById(name).value.trim();
       if (value) data.append(name, value);
     }

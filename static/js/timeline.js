@@ -56,7 +56,7 @@
     $("video-emotion").replaceChildren(GM.badge(recording.emotion));
     const facts = [recording.site || "no site", GM.date(recording.created_at), `${recording.frames} frames`,
                    GM.duration(recording.duration_s), `${scenes.length} scene${scenes.length === 1 ? "" : "s"}`,
-                   `method ${recording.settings.method}, β=${recording.settings.beta}, ${recording.settings.fusion} fusion, ${recording.settings.model}`];
+                   `method ${settingsText(recording.settings)}`];
     if (recording.decode_errors) facts.push(`${recording.decode_errors} frames could not be decoded`);
     if (recording.decode_warning) {  // a truncated or damaged file: say so, not a silent "done"
       const warn = $("decode-warning"); warn.hidden = false;
@@ -73,9 +73,14 @@
     }
   }
 
+  function settingsText(s) {  // analyses made before smoothing was recorded have no smooth_tau_s
+    const smooth = s.smooth_tau_s === undefined || s.smooth_tau_s === null ? ""
+      : s.smooth_tau_s > 0 ? `, smoothing ${s.smooth_tau_s} s` : ", no smoothing";
+    return `${s.method}, β=${s.beta}, ${s.fusion} fusion, ${s.model}${smooth}`;
+  }
+
   function describe(a) {
-    const s = a.settings;
-    return `${s.method}, β=${s.beta}, ${s.fusion}, ${s.model} (${GM.date(a.created_at)})`;
+    return `${settingsText(a.settings)} (${GM.date(a.created_at)})`;
   }
 
   function setupCompare() {
@@ -350,6 +355,7 @@
       const body = { beta: Number($("re-beta").value), method: $("re-method").value };
       if ($("re-fusion").value) body.fusion = $("re-fusion").value;
       if ($("re-model").value) body.model = $("re-model").value;
+      if ($("re-smooth").value !== "") body.smooth_tau_s = Number($("re-smooth").value);
       try {
         await GM.api(`/api/v1/recordings/${id}/reanalyze`, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
         for (const s of ["summary", "timeline-section", "inspector-section", "scenes-section"]) $(s).hidden = true;

@@ -20,6 +20,7 @@ def test_upload_analyse_read_export_delete(client: TestClient, worker: WorkerPro
     assert done["status"] == "done", done
     assert done["frames"] == 72 and done["fps"] == 30.0 and done["progress"] == 1.0
     assert done["settings"]["beta"] == 12 and done["settings"]["detector"] == "yunet"
+    assert done["settings"]["smooth_tau_s"] == 2.0  # the defaults resolved, as the JSON reports them
     assert done["emotion"] in {"positive", "neutral", "negative"}
     rid = created["id"]
 
@@ -44,6 +45,7 @@ def test_upload_analyse_read_export_delete(client: TestClient, worker: WorkerPro
     history = client.get("/api/v1/scenes", params={"site": "Museum - Hall 2"}).json()
     assert history["count"] == len(scenes) and history["data"][0]["recording_title"] == "Morning tour"
 
+    assert doc["settings"] == {k: done["settings"][k] for k in doc["settings"]}
     again = client.post(f"/api/v1/recordings/{rid}/reanalyze", json={"beta": 5, "method": "paper"})
     assert again.status_code == 202, again.text
     redone = wait_for(client, rid, {"done", "failed"})
@@ -113,6 +115,10 @@ def test_bad_settings_and_missing_things(client: TestClient, data_dir: Path) -> 
     with (VIDEOS / "single_face.mp4").open("rb") as f:
         r = client.post("/api/v1/recordings", files={"file": ("a.mp4", f, "video/mp4")}, data={"fusion": "vote"})
     assert r.status_code == 422 and "fusion" in r.json()["detail"]
+    assert list((data_dir / "uploads").iterdir()) == []
+    with (VIDEOS / "single_face.mp4").open("rb") as f:
+        r = client.post("/api/v1/recordings", files={"file": ("a.mp4", f, "video/mp4")}, data={"smooth_tau_s": "-1"})
+    assert r.status_code == 422 and "smooth_tau_s" in r.json()["detail"]
     assert list((data_dir / "uploads").iterdir()) == []
     assert client.post("/api/v1/recordings", data={"site": "x"}).status_code in (415, 422)
     assert client.get("/api/v1/recordings/999/scenes").status_code == 404

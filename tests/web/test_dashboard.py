@@ -10,6 +10,7 @@ from pathlib import Path
 
 import cv2
 
+from app.pipeline.models import CHOICES
 from tests.conftest import VIDEOS
 from tests.web.conftest import Server, shot
 
@@ -31,6 +32,9 @@ def test_empty_state(server: Server, page) -> None:  # type: ignore[no-untyped-d
 
 def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  # type: ignore[no-untyped-def]
     page.goto(server.url + "/")
+    # the model list is the engine's, the default first (then any registered ones)
+    listed = page.locator("#model option").evaluate_all("os => os.map(o => o.value)")
+    assert listed[: len(CHOICES) + 1] == ["", *CHOICES]
     page.set_input_files("#file", str(VIDEOS / "WolfgangLanger_Pexels.mp4"))
     page.fill("#site", "Museum - Hall 2")
     page.fill("#beta", "10")
@@ -183,10 +187,12 @@ def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) 
     assert page.locator("#compare-box").is_hidden()  # one analysis: nothing to compare yet
     page.fill("#re-beta", "3")
     page.select_option("#re-model", "minixception")
+    page.fill("#re-smooth", "0")
     page.click("#reanalyze button[type=submit]")
     page.wait_for_selector("#compare-box:not([hidden])", timeout=90_000)
     options = page.locator("#compare option").all_inner_texts()
     assert len(options) == 2 and "β=10" in options[1] and "faceapi-ft+minixception-ft" in options[1]
+    assert "smoothing 2 s" in options[1] and "no smoothing" in page.locator("#facts").inner_text()
     page.select_option("#compare", index=1)
     page.wait_for_function("document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')")
     earlier = page.evaluate(
@@ -196,4 +202,5 @@ def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) 
     code = {"negative": 0, "neutral": 1, "positive": 2}
     assert earlier == [code.get(e) for e in analyses[1]["frame_emotions"]]
     assert analyses[0]["settings"]["beta"] == 3 and analyses[0]["settings"]["model"] == "minixception"
+    assert analyses[0]["settings"]["smooth_tau_s"] == 0.0
     shot(page, "timeline-compare")

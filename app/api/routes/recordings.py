@@ -72,6 +72,8 @@ UPLOAD_BODY = {
                     "fusion": {"type": "string", "enum": ["predominant", "area", "mean"]},
                     "method": {"type": "string", "enum": ["default", "paper"]},
                     "model": {"type": "string", "maxLength": 200},
+                    "smooth_tau_s": {"type": "number", "minimum": 0, "maximum": 30},
+                    "smooth_change_penalty": {"type": "number", "minimum": 0, "maximum": 100},
                 },
             }
         }
@@ -125,8 +127,8 @@ def _settings(fields: dict[str, str]) -> dict[str, Any]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=RecordingPublic,
-    summary="Upload a recording or a ROS bag (multipart: file; optional site, title, topic, beta, detector, "
-    "fusion, method)",
+    summary="Upload a recording or a ROS bag (multipart: file; optional site, robot, title, topic, and the "
+    "engine settings of a re-analysis: beta, detector, fusion, method, model, smooth_tau_s, smooth_change_penalty)",
     openapi_extra={"requestBody": UPLOAD_BODY},
     responses=error_responses(400, 408, 413, 415, 422),
 )
