@@ -395,6 +395,11 @@ def score_photos(
 # --- the runs ------------------------------------------------------------------------------------
 
 
+def photo_ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
+    """The defaults that change only how photos are read (a walkthrough never uses them)."""
+    return {"no flip TTA on photos": replace(default, photo_flip_tta=False)}
+
+
 def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
     """Each default, changed on its own (the README's ablation table); the runs that reuse the
     default's detections come first, the ones that detect again last."""
@@ -416,6 +421,7 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "no reliability (equal weights)": replace(default, reliability=False),
         "reliability power 1": replace(default, reliability_power=1.0),
         "reliability power 2": replace(default, reliability_power=2.0),
+        "flip TTA on video frames (each face read mirrored too)": replace(default, flip_tta=True),
         "hard quality gate (24 px, sharpness 60)": replace(default, min_judge_px=24, min_sharpness=60.0),
         "track age 0.5 s": replace(default, track_max_age_s=0.5),
         "detection on every frame": replace(default, max_detects_per_s=0.0),
@@ -521,9 +527,15 @@ def main() -> None:
             )
     if args.photos:
         photos = held_out_photos([args.faces, args.faces.parent / "faces-extra"], args.photos)
-        r = score_photos(photos, default, make_detector(default), make_classifier(default.model), args.out)
-        report["photos"] = r
-        print(f"held-out photos ({r['photos']}; the folder read as {r['folder_kind']}): {r}")
+        detector, classifier = make_detector(default), make_classifier(default.model)
+        photo_configs = {"default": default}
+        if args.ablation:
+            rows = photo_ablation(default)
+            photo_configs |= {k: v for k, v in rows.items() if not args.only or any(w in k for w in args.only)}
+        for name, config in photo_configs.items():
+            r = score_photos(photos, config, detector, classifier, args.out)
+            report["photos" if name == "default" else f"photos, {name}"] = r
+            print(f"held-out photos, {name} ({r['photos']}; the folder read as {r['folder_kind']}): {r}", flush=True)
     (args.out / "accuracy.json").write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out / 'accuracy.json'}")
 

@@ -249,6 +249,9 @@ class FrameAnalyzer:
     def _classify(self, crops: Sequence[Image]) -> np.ndarray:
         t = time.perf_counter()
         probs = self.classifier.predict(crops).astype(np.float64)
+        if self.config.flip_tta:  # the mirrored crops as a batch of their own: the same batch shapes
+            mirrored = [np.ascontiguousarray(c[:, ::-1]) for c in crops]
+            probs = (probs + self.classifier.predict(mirrored).astype(np.float64)) / 2
         self.times.classify += time.perf_counter() - t
         return probs
 

@@ -73,6 +73,12 @@ class PipelineConfig:
     #: (the bare box reads best there, a 0.2 margin best on photos: both measured, README).
     crop_margin: float = 0.2
     frame_crop_margin: float = 0.0
+    #: Read each face a second time mirrored and average the two readings (horizontal-flip
+    #: test-time augmentation): on still photos (``photo_flip_tta``), where time is no object, it
+    #: reads held-out people a point better; on video frames (``flip_tta``) it doubles the
+    #: classifier's work (README: accuracy).
+    photo_flip_tta: bool = True
+    flip_tta: bool = False
     #: Tracking (the Kalman tracker of track.py): detections at or above ``track_high_score`` are
     #: matched first and may start tracks; a track unseen for ``track_max_age_s`` seconds ends; a match
     #: needs the centre within ``track_max_centre_dist`` face heights of the prediction (plus
@@ -139,6 +145,7 @@ class PipelineConfig:
                 min_face_px=20,
                 score_threshold=0.6,
                 frame_crop_margin=0.2,
+                photo_flip_tta=False,
                 scene_min_drop=0.0,
                 scene_block_stat="max",
                 far_search_scale=0.0,
@@ -203,7 +210,9 @@ class PipelineConfig:
 
     def for_photos(self) -> PipelineConfig:
         """Unrelated photos: each one on its own (no tracks, so no smoothing across photos)."""
-        return replace(self, tracking=False, smooth_tau_s=0.0, frame_crop_margin=self.crop_margin)
+        return replace(
+            self, tracking=False, smooth_tau_s=0.0, frame_crop_margin=self.crop_margin, flip_tta=self.photo_flip_tta
+        )
 
     def summary(self) -> dict[str, str | int | float]:
         """The settings block of the JSON contract: what a user chooses (``SUMMARY_KEYS``), with

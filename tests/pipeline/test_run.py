@@ -5,13 +5,14 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import Fusion, PipelineConfig
 from app.pipeline.run import analyze, iter_results
 from app.pipeline.store import FrameStore
 from app.pipeline.types import EMOTIONS, FaceBox, Frame, SourceInfo, Valence
-from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector
+from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector, one_hot
 
 HAPPY, SAD, NEUTRAL = 230, 30, 128
 #: painted faces are flat (no texture) and start small: the quality gate would refuse them all
@@ -323,3 +324,38 @@ def test_without_smoothing_every_tracked_face_is_detected_and_read_on_every_fram
     results = list(iter_results(frames, FrameAnalyzer(config, ScriptedDetector(boxes), classifier), batch=4))
     # no reading to carry to the frames between: none is skipped, none left without an emotion
     assert sum(classifier.batches) == 20 and all(r.emotion is Valence.POSITIVE for r in results)
+
+
+class SideClassifier(BrightnessClassifier):
+    """Happy when the crop's left half is the brighter, sad otherwise: a mirror reads the other way."""
+
+    def predict(self, crops):  # type: ignore[no-untyped-def]
+        self.batches.append(len(crops))
+        w = crops[0].shape[1] // 2
+        return np.asarray(
+            [one_hot("happy" if c[:, :w].mean() > c[:, w:].mean() else "sad") for c in crops], np.float32
+        ).reshape(len(crops), len(EMOTIONS))
+
+
+def test_photos_are_read_mirrored_too_and_video_frames_are_not() -> None:
+    box = FaceBox(100, 60, 80, 80, 0.9)
+    image = np.full((240, 320, 3), NEUTRAL, np.uint8)
+    image[60:140, 100:140], image[60:140, 140:180] = HAPPY, SAD  # a face bright on its left
+    frames = [Frame(1, image, 0.0)]
+
+    def first_face(kind: str, config: PipelineConfig) -> tuple[dict[str, float], list[int]]:
+        source = ListSource(frames)
+        source.info = replace(source.info, kind=kind)
+        classifier = SideClassifier()
+        analysis = analyze(source, replace(config, crop_margin=0.0), ScriptedDetector([[box]]), classifier)
+        return dict(zip(EMOTIONS, analysis.frames[0].faces[0].probs, strict=True)), classifier.batches
+
+    probs, batches = first_face("photos", PipelineConfig(**UNGATED))
+    assert probs["happy"] == pytest.approx(probs["sad"], abs=1e-4)  # the crop and its mirror, averaged
+    assert batches == [1, 1]  # the mirror as a batch of its own
+    alone = pytest.approx(one_hot("happy")[EMOTIONS.index("happy")], abs=1e-4)
+    probs, batches = first_face("photos", PipelineConfig(photo_flip_tta=False, **UNGATED))
+    assert probs["happy"] == alone and batches == [1]
+    probs, batches = first_face("video", PipelineConfig(**UNGATED))
+    assert probs["happy"] == alone and batches == [1]
+    assert first_face("photos", PipelineConfig.for_method("paper"))[0]["happy"] == alone  # the paper reads once
