@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
 from app.cli import main
@@ -105,6 +106,21 @@ def test_the_smoothing_chosen_is_in_the_settings_block(tmp_path: Path, capsys) -
     assert "no smoothing" in capsys.readouterr().out
     settings = json.loads(out.read_text())["settings"]
     assert settings["smooth_tau_s"] == 0.0 and settings["smooth_change_penalty"] == 0.0
+
+
+def test_a_folder_of_photos_is_summed_up_photo_by_photo(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    folder = tmp_path / "visit"
+    folder.mkdir()
+    (folder / "group.jpg").write_bytes((VIDEOS / "multi_face.jpg").read_bytes())
+    cv2.imwrite(str(folder / "wall.png"), np.full((120, 160, 3), 90, np.uint8))  # no one in it
+    assert main(["analyze", str(folder), "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("visit: 2 photos") and "read as it is and mirrored" in lines[2]
+    group = next(line for line in lines if line.startswith("group.jpg"))
+    assert group.split()[1] == "5" and "happy" in group  # five faces, smiling
+    assert next(line for line in lines if line.startswith("wall.png")).split()[1:4] == ["0", "no", "face"]
+    assert "2 photos: 1 positive, 0 neutral, 0 negative, 1 without a face" in lines
+    assert not any(line.lstrip().startswith("scene") for line in lines)  # unrelated photos have no scenes
 
 
 def test_no_face_video_has_no_emotion(tmp_path: Path) -> None:

@@ -6,7 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.cli.common import add_engine_options, add_images_option, engine_config, print_summary, run_analysis
+from app.cli.common import add_engine_options, add_images_option, engine_config, run_analysis
+from app.cli.summary import print_summary
 
 ANALYZE_EPILOG = """\
 methods:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -170,60 +169,6 @@ def run_analysis(
         return analyze(source, config, detector, classifier, progress=progress)
     finally:
         bar.close()
-
-
-def _fmt_time(seconds: float | None) -> str:
-    return "" if seconds is None else f"{seconds:6.1f}s"
-
-
-def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
-
-
-KIND_NOTES = {
-    "photos": "images read as unrelated photos, each on its own (no tracks, no smoothing); "
-    "--images frames if they are a video's frames",
-    "frames": "images read as the frames of one video (faces tracked and smoothed across them); "
-    "--images photos if they are unrelated",
-}
-
-
-def _smoothing(settings: Mapping[str, object]) -> str:
-    tau = settings.get("smooth_tau_s") or 0
-    return f"smoothing {tau:g} s" if tau else "no smoothing"
-
-
-def print_summary(analysis: Analysis) -> None:
-    s, t = analysis.source, analysis.timings
-    wall = t.get("wall_s", 0.0)
-    fps = s.frames / wall if wall else 0.0
-    faces = sum(len(f.faces) for f in analysis.frames)
-    with_face = sum(1 for f in analysis.frames if f.faces)
-    st = analysis.settings
-    print(
-        f"{Path(s.path).name}: {_count(s.frames, 'frame')}, {s.width}x{s.height}"
-        + (f", {s.fps:.2f} fps" if s.fps else "")
-        + f" - analysed in {wall:.1f} s ({fps:.0f} frames/s)"
-    )
-    if s.kind in KIND_NOTES:
-        print(KIND_NOTES[s.kind])
-    print(
-        f"method {st['method']}: {st['detector']} faces, {st['model']} emotions, {st['fusion']} fusion, "
-        f"beta={st['beta']}, {_smoothing(st)}; {_count(faces, 'face')} with an emotion, "
-        f"in {with_face} of {_count(s.frames, 'frame')}"
-    )
-    if s.decode_warning:
-        print(f"warning: {s.decode_warning}")
-    print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
-    for sc in analysis.scenes:
-        faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))
-        per = faces_in / sc.frame_count
-        first, last = analysis.frames[sc.start_frame - 1], analysis.frames[sc.end_frame - 1]
-        print(
-            f"{sc.number:>5}  {sc.start_frame:>5}-{sc.end_frame:<5}  {_fmt_time(first.time_s):>7}  "
-            f"{_fmt_time(last.time_s):>7}  {per:>11.1f}  {sc.emotion or 'no face'}"
-        )
-    print(f"video emotion: {analysis.emotion or 'no face'}")
 
 
 def service_settings(args: argparse.Namespace) -> Any:
