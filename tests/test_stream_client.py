@@ -182,7 +182,11 @@ def test_stream_the_demo_video_fast_with_json_lines(serve: Serve) -> None:
 def test_stream_a_bag_paced_by_its_stamps(serve: Serve, tmp_path: Path) -> None:
     stamps = [i / 10 for i in range(10)] + [3.0 + i / 10 for i in range(10)]  # a 2-second gap
     bag = write_bag(tmp_path / "visit.bag", video_frames(limit=20), kind="jpeg", stamps_s=stamps)
-    proc = stream(str(bag), "--server", serve.url, "--max-side", "320", "--jpeg-quality", "70", "--fps", "10")
+    proc = stream(
+        str(bag),
+        *("--server", serve.url, "--max-side", "320", "--jpeg-quality", "70", "--fps", "10"),
+        *("--model", "minixception-ft", "--smooth", "0.5"),
+    )
     out, err = finish(proc)
     assert proc.returncode == 0, err
     assert out.splitlines()[0] == "scene 1 started at 0.0 s"
@@ -192,6 +196,7 @@ def test_stream_a_bag_paced_by_its_stamps(serve: Serve, tmp_path: Path) -> None:
     rid = int(summary.rsplit("recording ", 1)[1])
     rec = serve.get(f"/recordings/{rid}")
     assert rec["status"] == "done" and rec["width"] == 320 and rec["height"] == 180
+    assert rec["settings"]["model"] == "minixception-ft" and rec["settings"]["smooth_tau_s"] == 0.5
     answered = int(summary.split(" answered")[0].rsplit(" ", 1)[1])
     assert rec["frames"] == answered
 

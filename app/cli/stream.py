@@ -49,6 +49,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--beta", type=int, default=None, help="frames per block for scene detection (default 10)")
     p.add_argument("--method", choices=["default", "paper"], default=None, help="the server's method (default)")
+    p.add_argument(
+        "--model",
+        default=None,
+        help="the emotion model the server reads with (default: the method's; e.g. minixception-ft, "
+        "2 ms a face against about 10 for the default's two networks, for a server that cannot keep up)",
+    )
+    p.add_argument(
+        "--smooth",
+        type=float,
+        default=None,
+        metavar="S",
+        help="time constant in seconds of each face's smoothing on the server (default 2; lower: "
+        "changes show sooner, readings flicker more; 0: off)",
+    )
     p.add_argument("--topic", default=None, help="ROS bags: the image topic (when the bag has several)")
     p.add_argument("--fast", action="store_true", help="files and bags: send as fast as the server answers")
     p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="JPEG quality 1-100 (default 80)")
@@ -74,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--fps must be a positive number")
     if args.beta is not None and args.beta < 1:
         raise ValueError("--beta must be at least 1")
+    if args.smooth is not None and not 0 <= args.smooth <= 30:
+        raise ValueError("--smooth must be 0 (off) to 30 seconds")
     feed = FrameFeed(args.source, topic=args.topic, encoding=Encoding(args.jpeg_quality, args.max_side))
     human = sys.stderr if args.json_lines else sys.stdout
 
@@ -90,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
         "fps": args.fps,
         "beta": args.beta,
         "method": args.method,
+        "model": args.model,
+        "smooth_tau_s": args.smooth,
     }
     client = StreamClient(
         args.server,

@@ -15,7 +15,24 @@ MAX_BETA = 1000
 METHODS = ("default", "paper")
 DETECTORS = ("yunet", "haar")
 FUSIONS = ("predominant", "area", "mean")
-KEYS = ("site", "robot", "fps", "beta", "method", "title", "detector", "fusion", "resume")
+MAX_SMOOTH_S = 30.0
+KEYS = (
+    "site",
+    "robot",
+    "fps",
+    "beta",
+    "method",
+    "title",
+    "detector",
+    "fusion",
+    "model",
+    "smooth_tau_s",
+    "resume",
+)
+
+
+#: the hello's fields that set the engine (the others say where the stream comes from)
+ENGINE_KEYS = ("beta", "detector", "fusion", "model", "smooth_tau_s")
 
 
 class HelloError(ValueError):
@@ -32,11 +49,19 @@ class Hello:
     method: str = "default"
     detector: str | None = None
     fusion: str | None = None
+    #: an emotion model by name (as ``--model``: bundled, registered, or an ensemble a+b)
+    model: str | None = None
+    #: the forward smoothing's time constant in seconds (0: off)
+    smooth_tau_s: float | None = None
     #: the recording id of an earlier ``ready``: continue that recording after the stream broke
     resume: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def engine_settings(self) -> dict[str, Any]:
+        """The fields that are engine settings (PipelineConfig's names), as the hello set them."""
+        return {k: getattr(self, k) for k in ENGINE_KEYS}
 
 
 def _text(hello: dict[str, Any], key: str, limit: int) -> str | None:
@@ -76,6 +101,27 @@ def _beta(value: Any) -> int | None:
     return value
 
 
+def _model(hello: dict[str, Any]) -> str | None:
+    from app.pipeline.models import ModelError, resolve_model
+
+    name = _text(hello, "model", MAX_NAME_CHARS)
+    if name is None:
+        return None
+    try:
+        resolve_model(name)
+    except ModelError as exc:
+        raise HelloError(f"model: {exc}") from None
+    return name
+
+
+def _smooth(value: Any) -> float | None:
+    if value is None:
+        return None
+    if not _is_number(value) or not 0 <= value <= MAX_SMOOTH_S:
+        raise HelloError(f"smooth_tau_s must be a number of seconds from 0 (off) to {MAX_SMOOTH_S:g}")
+    return float(value)
+
+
 def _resume(value: Any) -> int | None:
     if value is None:
         return None
@@ -99,6 +145,8 @@ def check_hello(hello: Any) -> Hello:
         method=_choice(hello, "method", METHODS) or "default",
         detector=_choice(hello, "detector", DETECTORS),
         fusion=_choice(hello, "fusion", FUSIONS),
+        model=_model(hello),
+        smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
     )
 

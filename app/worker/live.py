@@ -86,9 +86,7 @@ class LiveSession:
 
     def __init__(self, ctx: WorkerContext, hello: Hello, resume: ResumePoint | None = None) -> None:
         self.ctx = ctx
-        self.config = PipelineConfig.for_method(
-            hello.method, beta=hello.beta, detector=hello.detector, fusion=hello.fusion
-        ).for_live()
+        self.config = PipelineConfig.for_method(hello.method, **hello.engine_settings()).for_live()
         self.fps = hello.fps
         self.analyzer = FrameAnalyzer(self.config, make_detector(self.config), ctx.classifier(self.config.model))
         self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop, self.config.scene_block_stat)
