@@ -418,6 +418,8 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
             default, smooth_two_sided=False, smooth_change_penalty=0.0, smooth_tau_s=1.0
         ),
         "forward smoothing only (live)": replace(default, smooth_two_sided=False),
+        "a live stream as answered (forward, far search at 1.5x)": replace(default.for_live(), smooth_two_sided=False),
+        "a live stream as stored once it ends (both ways, far search at 1.5x)": default.for_live(),
         "no reliability (equal weights)": replace(default, reliability=False),
         "reliability power 1": replace(default, reliability_power=1.0),
         "reliability power 2": replace(default, reliability_power=2.0),

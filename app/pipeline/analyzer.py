@@ -20,6 +20,7 @@ from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.reliability import load_reliability, reading_features
 from app.pipeline.smooth import ChangeModel, ForwardSmoother, reading_weight
+from app.pipeline.store import FrameStore
 from app.pipeline.track import KalmanTracker
 from app.pipeline.types import EMOTIONS, VALENCE_SUM, Face, FaceBox, Frame, FrameResult, Image
 
@@ -73,6 +74,7 @@ class FrameAnalyzer:
         *,
         fps: float | None = None,
         two_sided: bool = False,
+        record_raw: bool = False,
     ) -> None:
         self.config = config
         self.detector = detector
@@ -81,6 +83,9 @@ class FrameAnalyzer:
         self.tracker = KalmanTracker(config.tracker_settings(), fps=self.fps) if config.tracking else None
         self.reliability = load_reliability(config.model) if config.reliability else None
         self.raw = two_sided and config.smoothing
+        #: ``record_raw`` (a live stream that is stored): besides each frame's forward answer, the
+        #: frame as ``two_sided`` would have given it, kept here for one two-sided pass at the end
+        self.raw_frames: FrameStore | None = FrameStore() if record_raw and config.smoothing and not self.raw else None
         self.smoother = (
             ForwardSmoother(config.smooth_tau_s, config.reliability_power, valence_changes(config))
             if config.smoothing and not self.raw
@@ -285,15 +290,18 @@ class FrameAnalyzer:
         ids: list[int | None] = found.tracks or [None] * len(boxes)
         readings = iter(probs)
         reliabilities = iter(self._reliabilities(found, probs))
-        faces = []
+        faces, raw_faces = [], []
+        keep_raw = self.raw or self.raw_frames is not None
         for box, ok, track in zip(boxes, found.judged, ids, strict=True):
             p: np.ndarray | None = next(readings) if ok else None
             r: float | None = next(reliabilities) if ok else None
-            if self.raw:  # kept for smooth_recording: unread faces of a track as weight 0
-                if p is None and track is None:
-                    continue
-                p, r = (np.zeros(len(EMOTIONS)), 0.0) if p is None else (p, 1.0 if r is None else r)
-            elif self.smoother is not None and track is not None:
+            if keep_raw and not (p is None and track is None):
+                # for smooth_recording: unread faces of a track as weight 0
+                raw_p, raw_r = (np.zeros(len(EMOTIONS)), 0.0) if p is None else (p, 1.0 if r is None else r)
+                raw_faces.append(make_face(box, raw_p, track, raw_r))
+            if self.raw:
+                continue
+            if self.smoother is not None and track is not None:
                 weight = 0.0 if p is None else reading_weight(1.0 if r is None else r, cfg.reliability_power)
                 vector = None if p is None else np.append(p, 1.0 if r is None else r)
                 smoothed = self.smoother.update(track, now, vector, weight)
@@ -304,7 +312,14 @@ class FrameAnalyzer:
             if p is None:
                 continue
             faces.append(make_face(box, p, track, r))
-        return fused_result(frame, faces, max((b.area for b in boxes), default=0.0), cfg, read_only=self.raw)
+        area = max((b.area for b in boxes), default=0.0)
+        if keep_raw:
+            raw = fused_result(frame, raw_faces, area, cfg, read_only=True)
+            if self.raw:
+                return raw
+            assert self.raw_frames is not None
+            self.raw_frames.append(raw)
+        return fused_result(frame, faces, area, cfg)
 
 
 def valence_changes(config: PipelineConfig) -> ChangeModel | None:
@@ -313,9 +328,8 @@ def valence_changes(config: PipelineConfig) -> ChangeModel | None:
 
 
 def make_face(box: FaceBox, probs: np.ndarray, track: int | None, reliability: float | None) -> Face:
-    return Face(
-        box, tuple(round(float(v), 5) for v in probs), track, None if reliability is None else round(reliability, 4)
-    )
+    values = probs.tolist() if isinstance(probs, np.ndarray) else [float(v) for v in probs]  # Python floats: round fast
+    return Face(box, tuple(round(v, 5) for v in values), track, None if reliability is None else round(reliability, 4))
 
 
 def fused_result(

@@ -104,12 +104,17 @@ VALENCE_SUM: npt.NDArray[np.float64] = np.array(
 )
 
 
+#: the label indices of each valence, in VALENCES order
+_VALENCE_SLOTS = tuple(tuple(i for i, label in enumerate(EMOTIONS) if VALENCE_OF[label] is v) for v in VALENCES)
+
+
 def valence_mass(probs: tuple[float, ...] | npt.NDArray[np.float64]) -> tuple[float, float, float]:
     """Sum a 7-label probability vector into (positive, neutral, negative)."""
-    mass = dict.fromkeys(VALENCES, 0.0)
-    for label, p in zip(EMOTIONS, probs, strict=True):
-        mass[VALENCE_OF[label]] += float(p)
-    return (mass[Valence.POSITIVE], mass[Valence.NEUTRAL], mass[Valence.NEGATIVE])
+    p = probs.tolist() if isinstance(probs, np.ndarray) else probs
+    if len(p) != len(EMOTIONS):
+        raise ValueError(f"{len(p)} probabilities; one per label of {EMOTIONS}")
+    pos, neu, neg = (sum((float(p[i]) for i in slots), 0.0) for slots in _VALENCE_SLOTS)  # in label order
+    return (pos, neu, neg)
 
 
 @dataclass(frozen=True, slots=True)

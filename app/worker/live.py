@@ -14,15 +14,12 @@ import logging
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing import AuthenticationError
 from multiprocessing.connection import Connection, Listener, answer_challenge, deliver_challenge
 from pathlib import Path
 from typing import Any
-
-import cv2
-import numpy as np
 
 from app.db import repository as repo
 from app.db.models import RecordingStatus
@@ -30,7 +27,6 @@ from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.export import face_document
-from app.pipeline.render import annotate
 from app.pipeline.run import build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
 from app.pipeline.sources import SourceError, decode_image
@@ -39,6 +35,7 @@ from app.settings import LOOPBACK
 from app.worker import live_resume, persist
 from app.worker.hello import Hello, HelloError, check_hello
 from app.worker.live_client import ensure_key
+from app.worker.live_final import forget_sources, key_frame_path, redraw_key_frames, two_sided_pass, write_key_frame
 from app.worker.live_resume import ResumePoint
 from app.worker.runtime import WorkerContext
 
@@ -88,7 +85,15 @@ class LiveSession:
         self.ctx = ctx
         self.config = PipelineConfig.for_method(hello.method, **hello.engine_settings()).for_live()
         self.fps = hello.fps
-        self.analyzer = FrameAnalyzer(self.config, make_detector(self.config), ctx.classifier(self.config.model))
+        #: a stream that ends cleanly gets a recording's two-sided pass (app/worker/live_final.py);
+        #: a resumed one keeps its forward readings (the readings before the break are gone)
+        self.final_pass = resume is None and self.config.smoothing and self.config.smooth_two_sided
+        self.analyzer = FrameAnalyzer(
+            self.config,
+            make_detector(self.config),
+            ctx.classifier(self.config.model),
+            record_raw=self.final_pass,
+        )
         self.segmenter = OnlineSegmenter(self.config.beta, self.config.scene_min_drop, self.config.scene_block_stat)
         self.keyframes = KeyFrames()
         self.frames: list[FrameResult] = []
@@ -192,15 +197,8 @@ class LiveSession:
         best = self.keyframes.close(span.end_frame)
         path = None
         if best is not None:
-            image = cv2.imdecode(np.frombuffer(best.jpeg, np.uint8), cv2.IMREAD_COLOR)
-            out = self.ctx.settings.keyframes_dir / str(self.recording_id) / f"scene_{scene.number:03d}.jpg"
-            out.parent.mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(
-                str(out),
-                annotate(image, self.frames[best.number - 1], scene, blur=self.ctx.settings.blur_faces),
-                [cv2.IMWRITE_JPEG_QUALITY, 88],
-            )
-            path = str(out)
+            frame = self.frames[best.number - 1]
+            path = write_key_frame(self.ctx, self.recording_id, scene, frame, best.jpeg, keep_source=self.final_pass)
         self._flush()
         row = persist.scene_row(scene, self.frames, path)
         self.ctx.writer.submit(_add_scene, recording_id=self.recording_id, row=row)
@@ -232,11 +230,16 @@ class LiveSession:
             events += self._close(span)
         self._flush()
         info = SourceInfo(f"live:{self.recording_id}", len(self.frames), self.fps, *self.size)
-        analysis = summarise(info, self.config, self.frames)
-        keyframes = {
-            s.number: str(self.ctx.settings.keyframes_dir / str(self.recording_id) / f"scene_{s.number:03d}.jpg")
-            for s in analysis.scenes
-        }
+        frames: Sequence[FrameResult] = self.frames
+        raw = self.analyzer.raw_frames
+        if self.final_pass and not abrupt and raw is not None and len(raw) == len(self.frames):
+            frames = two_sided_pass(self.ctx, self.recording_id, raw, self.config, self.analyzer.fps)
+        analysis = summarise(info, self.config, frames)
+        if frames is not self.frames:
+            redraw_key_frames(self.ctx, self.recording_id, analysis)
+        else:
+            forget_sources(self.ctx, self.recording_id)
+        keyframes = {s.number: str(key_frame_path(self.ctx, self.recording_id, s.number)) for s in analysis.scenes}
         keyframes = {n: p for n, p in keyframes.items() if Path(p).exists()}
         self.ctx.writer.call(
             persist.write_analysis, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, job_id=None

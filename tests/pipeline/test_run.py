@@ -9,7 +9,7 @@ import pytest
 
 from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import Fusion, PipelineConfig
-from app.pipeline.run import analyze, iter_results
+from app.pipeline.run import analyze, iter_results, smooth_recording
 from app.pipeline.store import FrameStore
 from app.pipeline.types import EMOTIONS, FaceBox, Frame, SourceInfo, Valence
 from tests.fakes import BrightnessClassifier, LookingDetector, ScriptedDetector, one_hot
@@ -170,6 +170,24 @@ def test_a_recording_smoothed_forward_only_equals_the_live_path() -> None:
     for f in frames:
         stored.append(live.process([f])[0])
     assert list(offline.frames) == list(stored)
+
+
+def test_a_live_stream_keeps_what_a_recording_needs_for_its_two_sided_pass() -> None:
+    frames, boxes = walk([(HAPPY, SAD), (NEUTRAL, HAPPY, SAD)], 20)
+    frames[7] = painted([(boxes[7][0], SAD), (boxes[7][1], SAD)], 8)  # a flicker
+    config = PipelineConfig(**UNGATED)
+    recording = analyze(ListSource(frames), config, ScriptedDetector(boxes), BrightnessClassifier())
+    live = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier(), fps=10.0, record_raw=True)
+    forward = FrameAnalyzer(config, ScriptedDetector(boxes), BrightnessClassifier(), fps=10.0)
+    for f in frames:
+        assert live.process([f]) == forward.process([f])  # the answers are the forward ones
+    assert live.raw_frames is not None and len(live.raw_frames) == len(frames)
+    assert list(smooth_recording(live.raw_frames, config, 10.0)) == list(recording.frames)
+    assert recording.frames[7].faces[0].label == "happy"  # the flicker, smoothed both ways
+    unsmoothed = replace(config, smooth_tau_s=0.0)  # nothing to smooth later: nothing kept
+    assert (
+        FrameAnalyzer(unsmoothed, ScriptedDetector(boxes), BrightnessClassifier(), record_raw=True).raw_frames is None
+    )
 
 
 def test_every_face_has_a_reliability_and_every_frame_a_confidence_in_the_default_method() -> None:

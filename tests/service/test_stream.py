@@ -11,6 +11,13 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
+from app.pipeline.analyzer import FrameAnalyzer
+from app.pipeline.classify import make_classifier
+from app.pipeline.config import PipelineConfig
+from app.pipeline.detect import make_detector
+from app.pipeline.run import smooth_recording
+from app.pipeline.sources import decode_image
+from app.pipeline.types import Frame
 from tests.conftest import VIDEOS
 from tests.service.conftest import WorkerProcess, make_client
 
@@ -27,7 +34,7 @@ def jpeg_frames(path: Path, limit: int | None = None) -> list[bytes]:
     return frames
 
 
-def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess) -> None:
+def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, data_dir: Path) -> None:
     frames = jpeg_frames(VIDEOS / "face_noface.mov")
     answers = []
     with client.websocket_connect("/api/v1/stream") as ws:
@@ -58,12 +65,26 @@ def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess) 
     assert rec["frames"] == len(frames) and rec["robot"] == "pepper-1"
     stored = client.get(f"/api/v1/recordings/{rid}/frames").json()
     assert [f["number"] for f in stored["data"]] == list(range(1, len(frames) + 1))
-    assert [f["emotion"] for f in stored["data"]] == [a["emotion"] for a in answers]
+    # what the worker did, done again here: answers smoothed forward, the stored frames both ways
+    config = PipelineConfig.for_method("default", beta=10).for_live()
+    analyzer = FrameAnalyzer(config, make_detector(config), make_classifier(config.model), record_raw=True)
+    images = [decode_image(jpeg, 40_000_000, name=f"frame {i}") for i, jpeg in enumerate(frames, 1)]
+    forward = [analyzer.process([Frame(i, im, (i - 1) / 26)])[0] for i, im in enumerate(images, 1)]
+    assert [a["emotion"] for a in answers] == [None if f.emotion is None else str(f.emotion) for f in forward]
+    assert analyzer.raw_frames is not None
+    both_ways = smooth_recording(analyzer.raw_frames, config, 26.0)
+    assert [f["emotion"] for f in stored["data"]] == [None if f.emotion is None else str(f.emotion) for f in both_ways]
+    assert [[x["label"] for x in f["faces"]] for f in stored["data"]] == [[x.label for x in f.faces] for f in both_ways]
+    assert [[x["label"] for x in a["faces"]] for a in answers] != [
+        [x["label"] for x in f["faces"]] for f in stored["data"]
+    ]
     scenes = client.get(f"/api/v1/recordings/{rid}/scenes").json()["data"]
     assert [(s["number"], s["start_frame"], s["end_frame"]) for s in scenes] == [
         (e["scene"], e["start_frame"], e["end_frame"]) for e in ended
     ]
     assert client.get(scenes[0]["keyframe_url"]).content[:2] == b"\xff\xd8"
+    kept = sorted(p.name for p in (data_dir / "keyframes" / str(rid)).iterdir())
+    assert kept == [f"scene_{s['number']:03d}.jpg" for s in scenes]  # drawn again; their sources gone
     offline = client.get(f"/api/v1/recordings/{rid}/export.json").json()
     assert [s["end_frame"] for s in offline["scenes"]] == [e["end_frame"] for e in ended]
 
