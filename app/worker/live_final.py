@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from app.pipeline.config import PipelineConfig
+from app.pipeline.privacy import blur_faces
 from app.pipeline.render import annotate
 from app.pipeline.run import smooth_recording
 from app.pipeline.store import FrameStore
@@ -45,6 +46,13 @@ def write_key_frame(
     out.parent.mkdir(parents=True, exist_ok=True)
     _draw(ctx, out, jpeg, frame, scene)
     if keep_source:
+        if ctx.settings.blur_faces:  # privacy: no unblurred face on disk, not even for a while
+            image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            if image is None:
+                return str(out)
+            jpeg = cv2.imencode(
+                ".jpg", blur_faces(image, (f.box for f in frame.faces)), [cv2.IMWRITE_JPEG_QUALITY, 95]
+            )[1].tobytes()
         _source_path(out, frame.number).write_bytes(jpeg)
     return str(out)
 

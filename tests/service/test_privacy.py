@@ -172,3 +172,25 @@ def test_live_viewers_and_live_key_frames_see_no_face(data_dir: Path) -> None:
             assert stored and all(faces_in(p.read_bytes()) == 0 for p in stored)
     finally:
         worker.stop()
+
+
+def test_a_live_key_frame_kept_for_the_final_pass_is_blurred_too(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from app.pipeline.types import Face, FrameResult, Scene
+    from app.worker.live_final import redraw_key_frames, write_key_frame
+
+    image = cv2.imread(str(CLIP.with_name("multi_face.jpg")))
+    boxes = DETECTOR.detect(image)
+    assert len(boxes) >= 3  # a group of visitors
+    frame = FrameResult(1, 0.0, None, tuple(Face(b, (0, 0, 0, 1, 0, 0, 0)) for b in boxes), None)
+    scene = Scene(1, 1, 1, None, 1, len(boxes))
+    jpeg = cv2.imencode(".jpg", image)[1].tobytes()
+    for blur in (True, False):
+        ctx: Any = SimpleNamespace(settings=SimpleNamespace(keyframes_dir=tmp_path / str(blur), blur_faces=blur))
+        write_key_frame(ctx, 7, scene, frame, jpeg, keep_source=True)
+        (source,) = (tmp_path / str(blur) / "7").glob(".scene_001.*.source.jpg")
+        assert (faces_in(source.read_bytes()) == 0) is blur  # kept blurred only when faces are to be
+        analysis = SimpleNamespace(scenes=[scene], frames=[frame])
+        redraw_key_frames(ctx, 7, analysis)  # type: ignore[arg-type]
+        assert [p.name for p in (tmp_path / str(blur) / "7").iterdir()] == ["scene_001.jpg"]
