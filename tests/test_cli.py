@@ -197,7 +197,9 @@ def test_invalid_beta_is_a_usage_error(capsys) -> None:  # type: ignore[no-untyp
         ("--min-face", "-3"),
         ("--far-search", "0.5"),
         ("--smooth", "-2"),
+        ("--smooth", "nan"),  # argparse takes it as a float; it must not switch smoothing off silently
         ("--change-penalty", "-1"),
+        ("--change-penalty", "nan"),
     ],
 )
 def test_an_out_of_range_option_is_named_in_its_error(capsys, option: str, value: str) -> None:  # type: ignore[no-untyped-def]

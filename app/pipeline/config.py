@@ -160,17 +160,17 @@ class PipelineConfig:
     def __post_init__(self) -> None:
         if self.beta < 1:
             raise ValueError(f"beta must be at least 1, got {self.beta}")
-        if self.smooth_tau_s < 0:
+        if not self.smooth_tau_s >= 0:  # NaN too
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
-        if self.smooth_change_penalty < 0:
+        if not self.smooth_change_penalty >= 0:
             raise ValueError(f"smooth_change_penalty must be 0 (off) or more, got {self.smooth_change_penalty}")
-        if self.track_max_age_s < 0:
+        if not self.track_max_age_s >= 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:
             raise ValueError(f"max_reads_per_s must be 0 (every frame) or more, got {self.max_reads_per_s}")
         if not self.max_detects_per_s >= 0:
             raise ValueError(f"max_detects_per_s must be 0 (every frame) or more, got {self.max_detects_per_s}")
-        if self.default_fps <= 0:
+        if not self.default_fps > 0:
             raise ValueError(f"default_fps must be positive, got {self.default_fps}")
         if self.scene_block_stat not in ("max", "median"):
             raise ValueError(f"scene_block_stat must be max or median, got {self.scene_block_stat!r}")
@@ -184,7 +184,7 @@ class PipelineConfig:
             raise ValueError(f"far_search_scale must be 0 (off) or more than 1, got {self.far_search_scale}")
         if self.track_look_px < 0:
             raise ValueError(f"track_look_px must be 0 (off) or more pixels, got {self.track_look_px}")
-        if self.polar_weight <= 0:
+        if not self.polar_weight > 0:
             raise ValueError(f"polar_weight must be positive, got {self.polar_weight}")
         object.__setattr__(self, "method", Method(self.method))
         object.__setattr__(self, "detector", DetectorName(self.detector))
