@@ -341,3 +341,14 @@ def test_the_token_is_checked(tmp_path: Path) -> None:
         assert out.splitlines()[-1].startswith("5 frames sent, 5 answered, 0 dropped")
     finally:
         server.stop()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [("--fps", "nan", "--fps must be"), ("--fps", "0", "--fps must be"), ("--smooth", "-1", "--smooth must be")],
+)
+def test_a_bad_stream_option_is_a_usage_error(capsys, option: str, value: str, message: str) -> None:  # type: ignore[no-untyped-def]
+    from app.cli import main
+
+    assert main(["stream", str(DEMO_CLIP), "--server", "http://127.0.0.1:9", option, value]) == 2
+    assert message in capsys.readouterr().err

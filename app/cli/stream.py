@@ -84,8 +84,8 @@ def run(args: argparse.Namespace) -> int:
     from app.cli.common import EXIT_USAGE
     from app.client import Encoding, FrameFeed, StreamClient, StreamError, describe
 
-    if args.fps is not None and args.fps <= 0:
-        raise ValueError("--fps must be a positive number")
+    if args.fps is not None and not 0 < args.fps <= 1000:  # NaN too
+        raise ValueError("--fps must be a number above 0 and at most 1000")
     if args.beta is not None and args.beta < 1:
         raise ValueError("--beta must be at least 1")
     if args.smooth is not None and not 0 <= args.smooth <= 30:
