@@ -18,8 +18,8 @@ from tests.conftest import VIDEOS
 
 
 def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
-    assert doc["schema"] == "groupmood.analysis/1"
-    assert set(doc) == {"schema", "source", "settings", "frames", "scenes", "video"}
+    assert doc["schema"] == "groupmood.analysis/2"
+    assert set(doc) == {"schema", "source", "settings", "frames", "scenes", "video", "people"}
     assert set(doc["settings"]) == {
         "beta",
         "detector",
@@ -28,6 +28,7 @@ def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
         "method",
         "smooth_tau_s",
         "smooth_change_penalty",
+        "scene_rule",
     }
     assert [f["number"] for f in doc["frames"]] == list(range(1, frames + 1))
     scenes = doc["scenes"]
@@ -36,6 +37,17 @@ def check_contract(doc: dict, frames: int) -> None:  # type: ignore[type-arg]
         assert a["end_frame"] + 1 == b["start_frame"]
     for s in scenes:
         assert s["start_frame"] <= s["key_frame"] <= s["end_frame"]
+        shares = s["shares"]
+        assert shares["frames"] == s["end_frame"] - s["start_frame"] + 1
+        assert sum(shares["counts"].values()) == shares["with_face"] <= shares["frames"]
+    video = doc["video"]["shares"]
+    assert video["frames"] == frames
+    assert video["counts"] == {
+        v: sum(s["shares"]["counts"][v] for s in scenes) for v in ("positive", "neutral", "negative")
+    }
+    with_emotion = [f["emotion"] for f in doc["frames"] if f["emotion"]]
+    assert video["with_face"] == len(with_emotion)
+    assert video["faces"] == sum(len(f["faces"]) for f in doc["frames"])
     for f in doc["frames"]:
         assert set(f) == {"number", "time_s", "file", "emotion", "scene", "confidence", "faces"}
         scene = scenes[f["scene"] - 1]

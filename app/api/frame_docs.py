@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from app.api.views import scene_shares
 from app.db.chunks import (
     BOX_SCALE,
     LABEL_VALENCE,
@@ -29,7 +30,9 @@ from app.db.chunks import (
 )
 from app.db.models import Recording, SceneRow
 from app.pipeline.config import SUMMARY_KEYS
-from app.pipeline.export import CSV_COLUMNS, SCHEMA
+from app.pipeline.export import CSV_COLUMNS, SCHEMA, person_document, span_fields
+from app.pipeline.people import Person
+from app.pipeline.shares import combine
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
 _EMOTION = (*(str(v) for v in VALENCES),)
@@ -117,7 +120,7 @@ def api_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> Iterato
 
 
 def document_frames(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> Iterator[str]:
-    """Frames as the ``groupmood.analysis/1`` document writes them (``app.pipeline.export.frame_document``)."""
+    """Frames as the ``groupmood.analysis/2`` document writes them (``app.pipeline.export.frame_document``)."""
     f = packed.frames
     numbers, emotions = f["number"].tolist(), f["emotion"].tolist()
     times = ["null" if math.isnan(t) else repr(round(t, 4)) for t in f["time_s"].tolist()]
@@ -154,18 +157,32 @@ def csv_lines(packed: Packed, spans: Sequence[tuple[int, int, int]]) -> str:
     needs quoting: numbers and emotion names)."""
     f = packed.frames
     counts = np.zeros((len(f), 3), dtype=np.int64)
+    labels = np.zeros((len(f), len(EMOTIONS)), dtype=np.int64)
     if len(packed.faces):
         owner = np.repeat(np.arange(len(f)), f["faces"].astype(np.int64))
         np.add.at(counts, (owner, LABEL_VALENCE[packed.faces["label"]]), 1)
+        np.add.at(labels, (owner, packed.faces["label"].astype(np.int64)), 1)
     times = ["" if math.isnan(t) else f"{t:.4f}" for t in f["time_s"].tolist()]
     emotions = [_CSV_EMOTION[e] for e in f["emotion"].tolist()]
     scenes = scene_numbers(f["number"], spans).tolist()
-    rows = zip(f["number"].tolist(), times, scenes, emotions, f["faces"].tolist(), *counts.T.tolist(), strict=True)
+    confidence = ["" if math.isnan(c) else f"{round(c, SCORE_DECIMALS):.4f}" for c in f["confidence"].tolist()]
+    rows = zip(
+        f["number"].tolist(),
+        times,
+        scenes,
+        emotions,
+        f["faces"].tolist(),
+        *counts.T.tolist(),
+        *labels.T.tolist(),
+        confidence,
+        strict=True,
+    )
     return "".join([_CSV_LINE % row for row in rows])
 
 
 _CSV_EMOTION = {-1: "", **dict(enumerate(_EMOTION))}
-_CSV_LINE = "%d,%s,%d,%s,%d,%d,%d,%d\r\n"  # number, time_s, scene, emotion, faces, positive, neutral, negative
+#: number, time_s, scene, emotion, faces, positive, neutral, negative, the 7 labels' faces, confidence
+_CSV_LINE = "%d,%s,%d,%s,%d,%d,%d,%d," + "%d," * len(EMOTIONS) + "%s\r\n"
 
 
 def stream_csv(parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]) -> Iterator[bytes]:
@@ -177,7 +194,7 @@ def stream_csv(parts: Iterable[Packed], spans: Sequence[tuple[int, int, int]]) -
 
 
 def document_head(rec: Recording) -> dict[str, Any]:
-    """The ``groupmood.analysis/1`` document's fields before the frames, for a stored recording."""
+    """The ``groupmood.analysis/2`` document's fields before the frames, for a stored recording."""
     return {
         "schema": SCHEMA,
         "source": {
@@ -193,8 +210,8 @@ def document_head(rec: Recording) -> dict[str, Any]:
     }
 
 
-def document_tail(rec: Recording, scenes: Sequence[SceneRow]) -> dict[str, Any]:
-    """The document's fields after the frames."""
+def document_tail(rec: Recording, scenes: Sequence[SceneRow], people: Sequence[Person]) -> dict[str, Any]:
+    """The document's fields after the frames: scenes and video with their shares, the people."""
     return {
         "scenes": [
             {
@@ -204,8 +221,10 @@ def document_tail(rec: Recording, scenes: Sequence[SceneRow]) -> dict[str, Any]:
                 "emotion": s.emotion,
                 "key_frame": s.key_frame,
                 "people": s.people,
+                **span_fields(scene_shares(s), s.emotion),
             }
             for s in scenes
         ],
-        "video": {"emotion": rec.emotion},
+        "video": {"emotion": rec.emotion, **span_fields(combine(scene_shares(s) for s in scenes), rec.emotion)},
+        "people": [person_document(p) for p in people],
     }

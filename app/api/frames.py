@@ -45,6 +45,27 @@ def frame_jpeg(
     return data.tobytes() if ok else None
 
 
+#: margin around a person's key face crop, as a share of the box
+FACE_CROP_MARGIN = 0.25
+
+
+def face_jpeg(path: Path, number: int, box: FaceBox, *, blur: bool = False) -> bytes | None:
+    """A person's key face: frame ``number`` cropped to ``box`` (plus a margin), blurred with ``blur``."""
+    image = read_frame(path, number)
+    if image is None:
+        return None
+    if blur:
+        image = blur_faces(image, [box])
+    h, w = image.shape[:2]
+    mx, my = box.w * FACE_CROP_MARGIN, box.h * FACE_CROP_MARGIN
+    x0, y0 = max(0, int(box.x - mx)), max(0, int(box.y - my))
+    x1, y1 = min(w, int(box.x + box.w + mx) + 1), min(h, int(box.y + box.h + my) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    ok, data = cv2.imencode(".jpg", image[y0:y1, x0:x1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+    return data.tobytes() if ok else None
+
+
 def blurred_jpeg(jpeg: bytes, faces: list[dict[str, Any]]) -> bytes:
     """A live frame as the dashboard's viewers get it with ``blur_faces``: its faces blurred."""
     image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)

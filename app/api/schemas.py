@@ -83,6 +83,38 @@ class AnalysisSettings(BaseModel):
         description="evidence a change of a person's valence needs before the smoothing restarts there "
         "(default 8; higher: fewer, later changes; 0: smooth across changes)",
     )
+    scene_rule: Literal["frames", "weighted"] | None = Field(
+        None,
+        description="how a scene's and the recording's emotion is read: frames (default, the paper's rule: "
+        "each frame with a face once) or weighted (by confidence, polar frames 1.5x; the default before)",
+    )
+
+
+class IntervalPublic(BaseModel):
+    """A 95% Wilson interval of each valence share (percent), over the span's people (not its frames)."""
+
+    unit: Literal["people"] = "people"
+    n: int = Field(description="people the interval counts (a person's frames are one observation)")
+    level: float
+    positive: list[float]
+    neutral: list[float]
+    negative: list[float]
+
+
+class SharesPublic(BaseModel):
+    """What a span (scene, recording, person, site, day) felt: valence shares of its frames with a face
+    (each frame once), 7-label shares of its face readings, and whether it was mixed."""
+
+    frames: int = Field(description="frames in the span")
+    with_face: int = Field(description="frames with a face (an emotion): the valence shares count these")
+    counts: dict[str, int] = Field(description="frames per valence: positive, neutral, negative")
+    percent: dict[str, float] = Field(description="the counts as % of with_face (1 decimal)")
+    predominant: Emotion | None = Field(description="the valence of most frames (the paper's rule)")
+    mixed: bool = Field(description="top share under 50%, or within 10 points of the second")
+    interval: IntervalPublic | None = Field(None, description="None: no people known (e.g. a person's own span)")
+    faces: int = Field(description="face readings (a face in a frame): the label shares count these")
+    label_counts: dict[str, int] = Field(description="face readings per label (7 labels)")
+    label_percent: dict[str, float]
 
 
 class JobPublic(BaseModel):
@@ -119,6 +151,9 @@ class RecordingPublic(BaseModel):
     error: str | None
     progress: float
     scenes: int
+    shares: SharesPublic | None = Field(None, description="its scenes' shares together (None until done)")
+    confidence: float | None = Field(None, description="how likely its emotion is right, 0-1 (calibrated)")
+    low_confidence: bool = Field(False, description="confidence under 0.6: read with low confidence")
     created_at: UtcDatetime
     finished_at: UtcDatetime | None
     job: JobPublic | None
@@ -209,6 +244,9 @@ class ScenePublic(BaseModel):
     key_frame: int
     people: int
     mix: dict[str, int]
+    shares: SharesPublic | None = None
+    confidence: float | None = Field(None, description="how likely its emotion is right, 0-1 (calibrated)")
+    low_confidence: bool = Field(False, description="confidence under 0.6: read with low confidence")
     start_s: float | None
     end_s: float | None
     keyframe_url: str | None
@@ -216,6 +254,41 @@ class ScenePublic(BaseModel):
 
 class ScenesPublic(BaseModel):
     data: list[ScenePublic]
+    count: int
+
+
+class KeyFacePublic(BaseModel):
+    """Where a person's face was biggest: frame and box (px); ``url`` the crop as a JPEG (blurred
+    when the service blurs faces), None when the recording keeps no video."""
+
+    frame: int
+    x: float
+    y: float
+    w: float
+    h: float
+    url: str | None = None
+
+
+class PersonPublic(BaseModel):
+    """A face track that lasts (seen in 3 frames or more): one person."""
+
+    track: int
+    first_frame: int
+    last_frame: int
+    start_s: float | None
+    end_s: float | None
+    frames: int = Field(description="frames the person is seen in")
+    face_px: list[float] = Field(description="smallest and biggest face height (px)")
+    emotion: Emotion | None = Field(description="the valence of most of their frames")
+    mixed: bool
+    shares: SharesPublic
+    scenes: list[int]
+    key_face: KeyFacePublic
+    reliability: float | None = Field(None, description="mean reliability of their readings, 0-1")
+
+
+class PeoplePublic(BaseModel):
+    data: list[PersonPublic]
     count: int
 
 

@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
-from app.api.schemas import JobPublic, RecordingPublic, ScenePublic
+from collections.abc import Sequence
+from typing import Any
+
+from app.api.schemas import JobPublic, RecordingPublic, ScenePublic, SharesPublic
 from app.db.models import Job, Recording, SceneRow
+from app.pipeline.export import span_fields
+from app.pipeline.shares import Shares, combine, from_mix
 from app.pipeline.types import decode_warning
 
 
-def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingPublic:
+def scene_shares(row: SceneRow) -> Shares:
+    """A stored scene's shares (its label counts are kept in ``mix["labels"]``; none before they were)."""
+    mix: dict[str, Any] = row.mix or {}
+    labels = mix.get("labels")
+    return from_mix(mix, labels if isinstance(labels, dict) else None, row.people)
+
+
+def span_public(shares: Shares, emotion: str | None) -> dict[str, Any]:
+    """``shares``, ``confidence`` and ``low_confidence`` of a scene or recording answer."""
+    fields = span_fields(shares, emotion)
+    return {**fields, "shares": SharesPublic.model_validate(fields["shares"])}
+
+
+def recording_public(rec: Recording, job: Job | None, scenes: Sequence[SceneRow]) -> RecordingPublic:
+    """The recording with its shares: its scenes' together (None before it has scenes)."""
+    span = span_public(combine(scene_shares(r) for r in scenes), rec.emotion) if scenes else {}
     progress = 1.0 if rec.status == "done" else (job.progress if job else 0.0)
     return RecordingPublic(
         id=rec.id,
@@ -31,7 +51,8 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         emotion=rec.emotion,  # type: ignore[arg-type]
         error=rec.error,
         progress=progress,
-        scenes=scenes,
+        scenes=len(scenes),
+        **span,
         created_at=rec.created_at,
         finished_at=rec.finished_at,
         job=JobPublic.model_validate(job) if job else None,
@@ -47,7 +68,8 @@ def scene_public(row: SceneRow) -> ScenePublic:
         emotion=row.emotion,  # type: ignore[arg-type]
         key_frame=row.key_frame,
         people=row.people,
-        mix=row.mix,
+        mix={k: v for k, v in (row.mix or {}).items() if isinstance(v, int)},
+        **span_public(scene_shares(row), row.emotion),
         start_s=row.start_s,
         end_s=row.end_s,
         keyframe_url=url,

@@ -7,6 +7,7 @@ from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 
+from app.pipeline import shares as sh
 from app.pipeline.types import VALENCES, Analysis, FrameResult
 
 #: photos listed one per line at most; the rest are counted (the CSV and JSON list every one)
@@ -62,16 +63,37 @@ def print_summary(analysis: Analysis) -> None:
     if photos:
         _print_photos(analysis)
         return
-    print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'faces/frame':>11}  emotion")
+    rule = "each frame with a face once" if st.get("scene_rule", "frames") == "frames" else "frames weighted"
+    print(f"{'scene':>5}  {'frames':>11}  {'start':>7}  {'end':>7}  {'people':>6}  {'emotion':<8}  shares ({rule})")
     for sc in analysis.scenes:
-        faces_in = sum(len(analysis.frames[i].faces) for i in range(sc.start_frame - 1, sc.end_frame))
-        per = faces_in / sc.frame_count
         first, last = analysis.frames[sc.start_frame - 1], analysis.frames[sc.end_frame - 1]
+        shares = sh.text(sc.shares) if sc.shares is not None else ""
         print(
             f"{sc.number:>5}  {sc.start_frame:>5}-{sc.end_frame:<5}  {_fmt_time(first.time_s):>7}  "
-            f"{_fmt_time(last.time_s):>7}  {per:>11.1f}  {sc.emotion or 'no face'}"
+            f"{_fmt_time(last.time_s):>7}  {sc.people:>6}  {sc.emotion or 'no face':<8}  {shares}"
         )
-    print(f"video emotion: {analysis.emotion or 'no face'}")
+    video = f"video emotion: {analysis.emotion or 'no face'}"
+    if analysis.shares is not None and analysis.shares.with_face:
+        video += f" - {sh.text(analysis.shares)}{_interval(analysis.shares)}"
+    print(video)
+    if analysis.people:
+        people = ", ".join(
+            f"#{p.track} {p.emotion} {p.shares.share(p.emotion):.0%}{' mixed' if p.shares.mixed else ''}"
+            for p in analysis.people
+            if p.emotion is not None
+        )
+        n = len(analysis.people)
+        print(f"{n} {'person' if n == 1 else 'people'} (tracks): {people}")
+
+
+def _interval(s: sh.Shares) -> str:
+    """`` (95% over 3 people: positive 20-80%)`` for the top share; empty without people."""
+    top = s.predominant
+    bounds = s.interval(top) if top is not None else None
+    if bounds is None:
+        return ""
+    people = "person" if s.units == 1 else "people"
+    return f" ({sh.LEVEL:.0%} over {s.units} {people}: {top} {bounds[0]:.0%}-{bounds[1]:.0%})"
 
 
 def _faces_text(frame: FrameResult) -> str:

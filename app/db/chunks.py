@@ -251,27 +251,9 @@ def select(packed: Packed, start: int | None, end: int | None) -> Packed:
 
 def result_from_document(row: dict[str, Any]) -> FrameResult:
     """A frame in the JSON shape (the old frame table, ``groupmood.analysis/1``) -> FrameResult."""
-    from app.pipeline.types import Face, Valence
+    from app.pipeline.export import frame_from_document
 
-    faces = tuple(
-        Face(
-            FaceBox(f["x"], f["y"], f["w"], f["h"], f["score"]),
-            tuple(float(f["probs"][e]) for e in EMOTIONS),
-            f.get("track"),
-            f.get("reliability"),
-        )
-        for f in row.get("faces") or ()
-    )
-    emotion = row.get("emotion")
-    return FrameResult(
-        int(row["number"]),
-        row.get("time_s"),
-        row.get("file"),
-        faces,
-        Valence(emotion) if emotion else None,
-        detected_area=row.get("biggest_area"),
-        confidence=row.get("confidence"),
-    )
+    return frame_from_document(row)
 
 
 def scene_numbers(numbers: Array, spans: Sequence[tuple[int, int, int]]) -> Array:

@@ -25,6 +25,7 @@ from app.db.models import (
     Site,
     utcnow,
 )
+from app.pipeline.people import PeopleBuilder, Person
 from app.pipeline.types import FrameResult
 
 
@@ -156,6 +157,23 @@ def iter_frames(
             return
         after = rows[-1][0]
         yield chunks.select(chunks.concat(chunks.unpack(*row[1:]) for row in rows), start, end)
+
+
+def iter_results(session: Session, *, recording_id: int) -> Iterator[tuple[FrameResult, int]]:
+    """Every stored frame as the engine's FrameResult, with its scene number, in frame order."""
+    spans = scene_spans(session, recording_id=recording_id)
+    for packed in iter_frames(session, recording_id=recording_id):
+        scenes = chunks.scene_numbers(packed.frames["number"], spans).tolist()
+        for i in range(len(packed)):
+            yield chunks.frame_result(packed, i), scenes[i]
+
+
+def people(session: Session, *, recording_id: int) -> list[Person]:
+    """The recording's people, built from its stored frames as the engine builds them for the JSON."""
+    builder = PeopleBuilder()
+    for frame, scene_number in iter_results(session, recording_id=recording_id):
+        builder.add(frame, scene_number)
+    return builder.people()
 
 
 def frame_bins(session: Session, *, recording_id: int, start: int, end: int) -> list[tuple[int, bytes]]:

@@ -22,7 +22,26 @@ class Fusion(StrEnum):
 
 #: the keys of :meth:`PipelineConfig.summary`, in the JSON contract's ``settings`` block; a job
 #: (the REST API, the dashboard's forms) may set each of them
-SUMMARY_KEYS = ("beta", "detector", "model", "fusion", "method", "smooth_tau_s", "smooth_change_penalty")
+SUMMARY_KEYS = (
+    "beta",
+    "detector",
+    "model",
+    "fusion",
+    "method",
+    "smooth_tau_s",
+    "smooth_change_penalty",
+    "scene_rule",
+)
+
+
+class SceneRule(StrEnum):
+    """How a scene's and a recording's emotion is read from its frames."""
+
+    #: the paper's rule: the predominant valence of the frames with a face, each frame once
+    FRAMES = "frames"
+    #: each frame weighs its fused confidence and a polar frame 1.5x a neutral one (the default
+    #: before issue 25; it leans to the most confidently read class, happy)
+    WEIGHTED = "weighted"
 
 
 class DetectorName(StrEnum):
@@ -52,8 +71,18 @@ class PipelineConfig:
     scene_block_stat: str = "median"
     #: Weight of a positive or negative face against a neutral one in predominant fusion.
     polar_weight: float = 1.5
-    #: Scene and video emotion: each frame weighs its fused confidence (False: every frame with a
-    #: face counts the same, the paper's rule).
+    #: Scene and video emotion: "frames" (default) the predominant valence of the frames with a
+    #: face, each counting once (the paper's rule; a frame majority beat the weighting on held-out
+    #: walkthroughs, docs/benchmarks/group-emotion.md); "weighted" each frame weighs its fused
+    #: confidence (``weigh_frames_by_confidence``) and a polar frame ``polar_weight`` times a neutral.
+    scene_rule: SceneRule = SceneRule.FRAMES
+    #: A scene's and a recording's confidence (how likely its emotion is right) is the share of its
+    #: frames with a face that have that emotion, through a logistic map ``1 / (1 + exp(-(a *
+    #: share + b)))`` fitted on held-out walkthroughs (benchmarks/calibration.py); (0, 0): the raw
+    #: share. Spans under shares.LOW_CONFIDENCE are marked as read with low confidence.
+    span_calibration: tuple[float, float] = (0.0, 0.0)
+    #: With ``scene_rule="weighted"``: each frame weighs its fused confidence (False: every frame
+    #: with a face counts the same).
     weigh_frames_by_confidence: bool = True
     #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
     score_threshold: float = 0.4
@@ -189,6 +218,7 @@ class PipelineConfig:
         object.__setattr__(self, "method", Method(self.method))
         object.__setattr__(self, "detector", DetectorName(self.detector))
         object.__setattr__(self, "fusion", Fusion(self.fusion))
+        object.__setattr__(self, "scene_rule", SceneRule(self.scene_rule))
 
     @property
     def smoothing(self) -> bool:
@@ -225,6 +255,7 @@ class PipelineConfig:
             "method": str(self.method),
             "smooth_tau_s": self.smooth_tau_s if self.smoothing else 0.0,
             "smooth_change_penalty": self.smooth_change_penalty if self.smoothing else 0.0,
+            "scene_rule": str(self.scene_rule),
         }
 
     def as_dict(self) -> dict[str, object]:

@@ -11,10 +11,12 @@ from dataclasses import replace
 import numpy as np
 
 from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, fused_result, make_face, valence_changes
-from app.pipeline.config import PipelineConfig
+from app.pipeline.config import PipelineConfig, SceneRule
 from app.pipeline.fuse import predominant
+from app.pipeline.people import people_of
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.scenes import SceneSpan, count_people, segment_scenes
+from app.pipeline.shares import combine, frame_shares, span_confidence
 from app.pipeline.smooth import two_sided
 from app.pipeline.sources import FrameSource
 from app.pipeline.store import FrameStore
@@ -118,16 +120,27 @@ def iter_results(frames: Iterable[Frame], analyzer: FrameAnalyzer, *, batch: int
                 worker.join(0.05)
 
 
-def scene_emotion(frames: Iterable[FrameResult], polar_weight: float, *, by_confidence: bool = False) -> Valence | None:
-    """Predominant frame emotion, frames without a face left out (the paper's rule for scenes);
-    ``by_confidence``: each frame weighs its fused confidence (far, uncertain frames count less)."""
+def scene_emotion(
+    frames: Iterable[FrameResult],
+    polar_weight: float,
+    *,
+    by_confidence: bool = False,
+    rule: SceneRule = SceneRule.FRAMES,
+) -> Valence | None:
+    """Predominant frame emotion, frames without a face left out (the paper's rule for scenes).
+
+    ``rule`` FRAMES (default): each frame counts once (``polar_weight`` and ``by_confidence`` are
+    not used). WEIGHTED: a polar frame counts ``polar_weight`` times a neutral one and, with
+    ``by_confidence``, each frame weighs its fused confidence (far, uncertain frames count less).
+    Ties go to the frames' summed valence mass, then positive, negative, neutral."""
+    weighted = rule is SceneRule.WEIGHTED
     emotions, masses, weights = [], [], []
     for f in frames:
         if f.emotion is not None:
             emotions.append(f.emotion)
             masses.append(f.valence_probs)
-            weights.append(f.confidence if by_confidence and f.confidence is not None else 1.0)
-    return predominant(emotions, polar_weight=polar_weight, tiebreak=masses, weights=weights)
+            weights.append(f.confidence if weighted and by_confidence and f.confidence is not None else 1.0)
+    return predominant(emotions, polar_weight=polar_weight if weighted else 1.0, tiebreak=masses, weights=weights)
 
 
 def key_frame(frames: Iterable[FrameResult]) -> int:
@@ -148,15 +161,25 @@ def span_frames(frames: Sequence[FrameResult], start: int, end: int) -> Iterator
 
 
 def build_scenes(
-    frames: Sequence[FrameResult], spans: Sequence[SceneSpan], polar_weight: float, *, by_confidence: bool = False
+    frames: Sequence[FrameResult],
+    spans: Sequence[SceneSpan],
+    polar_weight: float,
+    *,
+    by_confidence: bool = False,
+    rule: SceneRule = SceneRule.FRAMES,
+    calibration: tuple[float, float] = (0.0, 0.0),
 ) -> list[Scene]:
+    """Each span's emotion (by ``rule``, see :func:`scene_emotion`), key frame, people, shares and
+    confidence (shares.span_confidence with ``calibration``)."""
     scenes = []
     for span in spans:
         members = span_frames(frames, span.start_frame, span.end_frame)
-        emotion = scene_emotion(members, polar_weight, by_confidence=by_confidence)
+        emotion = scene_emotion(members, polar_weight, by_confidence=by_confidence, rule=rule)
         key = key_frame(span_frames(frames, span.start_frame, span.end_frame))
         people = count_people(span_frames(frames, span.start_frame, span.end_frame))
-        scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key, people))
+        shares = frame_shares(span_frames(frames, span.start_frame, span.end_frame), units=people)
+        confidence = span_confidence(shares, emotion, calibration)
+        scenes.append(Scene(span.number, span.start_frame, span.end_frame, emotion, key, people, shares, confidence))
     return scenes
 
 
@@ -167,10 +190,19 @@ def summarise(
     spans = segment_scenes(
         [f.biggest_face_area for f in frames], config.beta, config.scene_min_drop, config.scene_block_stat
     )
-    by_confidence = config.weigh_frames_by_confidence
-    scenes = build_scenes(frames, spans, config.polar_weight, by_confidence=by_confidence)
-    video = scene_emotion(frames, config.polar_weight, by_confidence=by_confidence)
-    return Analysis(info, config.summary(), frames, tuple(scenes), video, timings or {})
+    by_confidence, rule = config.weigh_frames_by_confidence, config.scene_rule
+    calibration = config.span_calibration
+    scenes = build_scenes(
+        frames, spans, config.polar_weight, by_confidence=by_confidence, rule=rule, calibration=calibration
+    )
+    video = scene_emotion(frames, config.polar_weight, by_confidence=by_confidence, rule=rule)
+    shares = combine(s.shares for s in scenes if s.shares is not None)
+    scene_of = [0] * len(frames)
+    for sc in scenes:
+        scene_of[sc.start_frame - 1 : sc.end_frame] = [sc.number] * sc.frame_count
+    people = tuple(people_of(frames, scene_of))
+    confidence = span_confidence(shares, video, calibration)
+    return Analysis(info, config.summary(), frames, tuple(scenes), video, timings or {}, shares, people, confidence)
 
 
 def analyze(

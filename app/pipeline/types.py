@@ -5,10 +5,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from app.pipeline.people import Person
+    from app.pipeline.shares import Shares
 
 #: The classifier's seven labels, in the order of its output vector.
 EMOTIONS: tuple[str, ...] = ("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral")
@@ -149,6 +153,10 @@ class Scene:
     key_frame: int
     #: People seen in the scene: its distinct face tracks that last (see scenes.count_people).
     people: int = 0
+    #: Its valence and label shares (app/pipeline/shares.py); None where not computed.
+    shares: Shares | None = None
+    #: How likely ``emotion`` is right, 0-1 (shares.span_confidence); None without a face.
+    confidence: float | None = None
 
     @property
     def frame_count(self) -> int:
@@ -199,6 +207,12 @@ class Analysis:
     scenes: tuple[Scene, ...]
     emotion: Valence | None
     timings: dict[str, float] = field(default_factory=dict)
+    #: The recording's valence and label shares (its scenes' together); None where not computed.
+    shares: Shares | None = None
+    #: Each lasting face track, as a person (app/pipeline/people.py).
+    people: tuple[Person, ...] = ()
+    #: How likely ``emotion`` is right, 0-1 (shares.span_confidence); None without a face.
+    confidence: float | None = None
 
     def scene_of(self) -> list[int]:
         """Scene number of each frame, indexed by frame number - 1."""

@@ -10,14 +10,20 @@ from sqlalchemy.orm import Session
 from app.db import repository as repo
 from app.db.models import AnalysisRow, Job, JobStatus, Recording, RecordingStatus, utcnow
 from app.pipeline.scenes import count_people
-from app.pipeline.types import VALENCES, Analysis, FrameResult, Scene
+from app.pipeline.types import EMOTIONS, VALENCES, Analysis, FrameResult, Scene
 
 
 def scene_row(scene: Scene, frames: Sequence[FrameResult], keyframe_path: str | None) -> dict[str, Any]:
-    mix = dict.fromkeys([*(str(v) for v in VALENCES), "none"], 0)
+    """The scene's row; ``mix`` holds its frames per valence (and ``none``) and, under ``labels``,
+    its face readings per label: the counts its shares are derived from (app/pipeline/shares.py)."""
+    mix: dict[str, Any] = dict.fromkeys([*(str(v) for v in VALENCES), "none"], 0)
+    labels = dict.fromkeys(EMOTIONS, 0)
     for i in range(scene.start_frame - 1, scene.end_frame):
         f = frames[i]
         mix["none" if f.emotion is None else str(f.emotion)] += 1
+        for face in f.faces:
+            labels[face.label] += 1
+    mix["labels"] = labels
     people = count_people(frames[i] for i in range(scene.start_frame - 1, scene.end_frame))
     first, last = frames[scene.start_frame - 1], frames[scene.end_frame - 1]
     return {

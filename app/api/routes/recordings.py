@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
@@ -25,13 +28,15 @@ from app.api.deps import (
     Until,
 )
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
-from app.api.frames import blurred_jpeg, frame_jpeg
+from app.api.frames import blurred_jpeg, face_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
     AnalysisSettings,
     FramePublic,
     FramesPublic,
+    PeoplePublic,
+    PersonPublic,
     RecordingPublic,
     RecordingsPublic,
     ScenesPublic,
@@ -44,6 +49,7 @@ from app.api.views import recording_public, scene_public
 from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
+from app.pipeline.export import FACES_CSV_COLUMNS, face_rows, faces_csv_name, person_document, recording_fields
 from app.pipeline.models import ModelError, resolve_model
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
@@ -74,11 +80,14 @@ UPLOAD_BODY = {
                     "model": {"type": "string", "maxLength": 200},
                     "smooth_tau_s": {"type": "number", "minimum": 0, "maximum": 30},
                     "smooth_change_penalty": {"type": "number", "minimum": 0, "maximum": 100},
+                    "scene_rule": {"type": "string", "enum": ["frames", "weighted"]},
                 },
             }
         }
     },
 }
+#: a person: their face track's number
+TrackNumber = Annotated[int, PathParam(ge=0, le=MAX_INT, description="the person's track (GET .../people)")]
 #: longest site or robot name (the title is cut at 300 characters)
 MAX_NAME_CHARS = 200
 
@@ -92,7 +101,7 @@ def _get(session: Any, recording_id: int) -> Recording:
 
 def _public(session: Any, rec: Recording) -> RecordingPublic:
     return recording_public(
-        rec, repo.latest_job(session, recording_id=rec.id), repo.count_scenes(session, recording_id=rec.id)
+        rec, repo.latest_job(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id)
     )
 
 
@@ -293,7 +302,7 @@ def _attachment(rec: Recording, ext: str) -> dict[str, str]:
 
 @router.get(
     "/{recording_id}/export.json",
-    summary="The analysis as the engine's groupmood.analysis/1 document (streamed)",
+    summary="The analysis as the engine's groupmood.analysis/2 document (streamed)",
     response_class=StreamingResponse,
     responses=error_responses(404, 409, 422),
 )
@@ -302,9 +311,8 @@ def export_json(recording_id: RecordingId, request: Request, session: SessionDep
     _finished(rec)
     scenes = repo.scenes(session, recording_id=rec.id)
     spans = [(s.number, s.start_frame, s.end_frame) for s in scenes]
-    body = stream_document(
-        document_head(rec), document_tail(rec, scenes), _stream_frames(request, rec.id, None, None), spans
-    )
+    tail = document_tail(rec, scenes, repo.people(session, recording_id=rec.id))
+    body = stream_document(document_head(rec), tail, _stream_frames(request, rec.id, None, None), spans)
     return StreamingResponse(body, media_type="application/json", headers=_attachment(rec, "json"))
 
 
@@ -320,6 +328,83 @@ def export_csv(recording_id: RecordingId, request: Request, session: SessionDep)
     spans = repo.scene_spans(session, recording_id=rec.id)
     body = stream_csv(_stream_frames(request, rec.id, None, None), spans)
     return StreamingResponse(body, media_type="text/csv", headers=_attachment(rec, "csv"))
+
+
+@router.get(
+    "/{recording_id}/people",
+    response_model=PeoplePublic,
+    summary="Each face track that lasts, as a person: time span, face sizes, shares, emotion, key face",
+    responses=ONE,
+)
+def get_people(recording_id: RecordingId, session: SessionDep) -> Any:
+    rec = _get(session, recording_id)
+    has_video = rec.kind == "upload" and bool(rec.source_path) and Path(rec.source_path).is_file()
+    data = []
+    for p in repo.people(session, recording_id=rec.id):
+        doc = person_document(p)
+        url = f"/api/v1/recordings/{rec.id}/people/{p.track}/face.jpg" if has_video else None
+        doc["key_face"] = {**doc["key_face"], "url": url}
+        data.append(PersonPublic.model_validate(doc))
+    return PeoplePublic(data=data, count=len(data))
+
+
+@router.get(
+    "/{recording_id}/people/{track}/face.jpg",
+    response_class=Response,
+    summary="A person's key face (their biggest), cropped from the video; blurred when the service blurs faces",
+    responses={200: {"content": {"image/jpeg": {}}}, **ONE},
+)
+def person_face(recording_id: RecordingId, track: TrackNumber, session: SessionDep, settings: SettingsDep) -> Response:
+    rec = _get(session, recording_id)
+    found = [p for p in repo.people(session, recording_id=rec.id) if p.track == track]
+    if not found:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no person {track} (GET .../people)")
+    if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} keeps no video to crop a face from")
+    data = face_jpeg(Path(rec.source_path), found[0].key_frame, found[0].key_box, blur=settings.blur_faces)
+    if data is None:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"frame {found[0].key_frame} could not be decoded from the video"
+        )
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+
+
+@router.get(
+    "/{recording_id}/faces.csv",
+    summary="One row per face per frame: frame, time, scene, person, box, label, the 7 probabilities, "
+    "reliability, and the recording's title, site, robot, method and model (streamed)",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/csv": {}}}, **error_responses(404, 409, 422)},
+)
+def export_faces_csv(recording_id: RecordingId, request: Request, session: SessionDep) -> StreamingResponse:
+    rec = _get(session, recording_id)
+    _finished(rec)
+    fields = recording_fields(
+        title=rec.title,
+        method=rec.settings.get("method") or "default",
+        model=rec.settings.get("model"),
+        site=rec.site.name if rec.site else None,
+        robot=rec.robot.name if rec.robot else None,
+    )
+    headers = {"Content-Disposition": f'attachment; filename="{faces_csv_name(fields)}"'}
+    return StreamingResponse(_faces_csv(request, rec.id, fields), media_type="text/csv", headers=headers)
+
+
+def _faces_csv(request: Request, recording_id: int, fields: dict[str, str]) -> Iterator[bytes]:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(FACES_CSV_COLUMNS)
+    with request.app.state.sessions() as session:
+        pending = 0
+        for row in face_rows(repo.iter_results(session, recording_id=recording_id), fields):
+            writer.writerow(row)
+            pending += 1
+            if pending >= 2000:
+                yield out.getvalue().encode()
+                out.seek(0)
+                out.truncate()
+                pending = 0
+    yield out.getvalue().encode()
 
 
 @router.get(
