@@ -41,8 +41,9 @@ from app.pipeline.detect import make_detector
 from app.pipeline.fuse import predominant
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.run import analyze
+from app.pipeline.shares import Shares
 from app.pipeline.sources import ImageSource, open_source
-from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Image, Valence
+from app.pipeline.types import VALENCE_OF, VALENCES, Analysis, Face, FaceBox, Image, Valence
 from app.training.data import Sample, split
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
 from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
@@ -124,6 +125,12 @@ class WalkScore:
     change_frames: list[float] = field(default_factory=list)  # frames until a change shows, per change
     changes: int = 0
     people_counted: list[tuple[int, int]] = field(default_factory=list)  # (true, counted) per true scene
+    scene_share_errors: list[float] = field(default_factory=list)  # points, mean over the 3 valences, per scene
+    video_share_errors: list[float] = field(default_factory=list)  # the same per recording
+    #: (confidence, right) of every frame with a face in sight and a confidence, and of every scene
+    #: and recording (span confidence): what benchmarks/calibration.py fits and scores
+    frame_confidence: list[tuple[float, bool]] = field(default_factory=list)
+    span_confidence: list[tuple[float, bool]] = field(default_factory=list)
 
     def add(self, analysis: Analysis, walk: Walkthrough) -> None:
         faces_of: dict[str, dict[int, Face]] = defaultdict(dict)  # person -> frame number -> reading
@@ -144,6 +151,8 @@ class WalkScore:
             self.frames += 1
             self.frames_right += f.emotion is expected
             self.frames_no_emotion += f.emotion is None
+            if f.confidence is not None:
+                self.frame_confidence.append((f.confidence, f.emotion is expected))
         for readings in faces_of.values():
             tracks = {r.track for r in readings.values() if r.track is not None}
             self.untracked += sum(1 for r in readings.values() if r.track is None)
@@ -184,8 +193,17 @@ class WalkScore:
             self.scenes += 1
             self.scenes_right += scene.emotion is truth
             self.people_counted.append((len(members[0].faces), scene.people))
+            if scene.shares is not None:
+                self.scene_share_errors.append(share_error(scene.shares, [f.valence for f in members]))
+            if scene.confidence is not None:
+                self.span_confidence.append((scene.confidence, scene.emotion is truth))
         self.videos += 1
-        self.videos_right += analysis.emotion is _predominant(f.valence for f in walk.frames)
+        truth = _predominant(f.valence for f in walk.frames)
+        self.videos_right += analysis.emotion is truth
+        if analysis.shares is not None:
+            self.video_share_errors.append(share_error(analysis.shares, [f.valence for f in walk.frames]))
+        if analysis.confidence is not None:
+            self.span_confidence.append((analysis.confidence, analysis.emotion is truth))
 
     def summary(self, fps: float) -> dict[str, object]:
         by_bin = {
@@ -209,11 +227,51 @@ class WalkScore:
             "change_median_s": round(float(np.median(shown)) / fps, 2) if len(shown) else None,
             "change_p90_s": round(float(np.percentile(shown, 90)) / fps, 2) if len(shown) else None,
             "people_right": sum(t == c for t, c in self.people_counted),
+            "scene_share_mae": _mean(self.scene_share_errors),
+            "video_share_mae": _mean(self.video_share_errors),
+            "frame_ece": ece(self.frame_confidence),
+            "span_ece": ece(self.span_confidence),
         }
 
 
+def _mean(values: Sequence[float]) -> float | None:
+    return round(float(np.mean(values)), 2) if values else None
+
+
+def true_shares(valences: Iterable[Valence | None]) -> tuple[float, float, float]:
+    """The true (positive, neutral, negative) shares of the frames with a face in sight."""
+    counts = Counter(v for v in valences if v is not None)
+    n = sum(counts.values())
+    return (
+        (counts[Valence.POSITIVE] / n, counts[Valence.NEUTRAL] / n, counts[Valence.NEGATIVE] / n) if n else (0.0,) * 3  # type: ignore[return-value]
+    )
+
+
+def share_error(shares: Shares, truth: Iterable[Valence | None]) -> float:
+    """Mean absolute error, in points, of a span's valence shares against the true frames' shares."""
+    true = true_shares(truth)
+    return float(np.mean([abs(100 * shares.share(v) - 100 * t) for v, t in zip(VALENCES, true, strict=True)]))
+
+
+def ece(pairs: Sequence[tuple[float, bool]], bins: int = 10) -> float | None:
+    """Expected calibration error: |accuracy - mean confidence| in equal-width bins, weighted by size."""
+    if not pairs:
+        return None
+    conf = np.asarray([c for c, _ in pairs], dtype=np.float64)
+    right = np.asarray([r for _, r in pairs], dtype=np.float64)
+    which = np.minimum((conf * bins).astype(int), bins - 1)
+    total = 0.0
+    for b in range(bins):
+        inside = which == b
+        if inside.any():
+            total += inside.sum() * abs(right[inside].mean() - conf[inside].mean())
+    return round(total / len(pairs), 4)
+
+
 def _predominant(valences: Iterable[Valence | None]) -> Valence | None:
-    return predominant([v for v in valences if v is not None], polar_weight=1.5)
+    """The true emotion of a span: the predominant valence of its frames with a face, each once
+    (the paper's rule; frames' own truth fuses their faces as the engine does, polar faces 1.5x)."""
+    return predominant([v for v in valences if v is not None], polar_weight=1.0)
 
 
 def score_walks(
@@ -435,7 +493,10 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         ),
         "detection at 512 px": replace(default, detect_max_side=512),
         "no far-face search": replace(default, far_search_scale=0.0),
-        "scene and video: every frame weighs the same": replace(default, weigh_frames_by_confidence=False),
+        "scene and video weighted (confidence, polar 1.5x; the rule before)": replace(default, scene_rule="weighted"),
+        "scene and video weighted, every frame the same confidence (polar 1.5x)": replace(
+            default, scene_rule="weighted", weigh_frames_by_confidence=False
+        ),
         "no tracking gate floor": replace(default, track_min_gate_px=0.0),
         "tracking gate floor 48 px": replace(default, track_min_gate_px=48.0),
         "far-face search at 1.5x (what a live stream gets)": replace(default, far_search_scale=1.5),
@@ -513,6 +574,8 @@ def main() -> None:
             print(
                 f"  {name:<48} per-frame {r['frame_valence_acc']:.1%}  no emotion {r['frames_no_emotion']:>4}  "
                 f"scenes {r['scenes_right']} (cut {r['scenes_found']})  videos {r['videos_right']}  "
+                f"share error scene {r['scene_share_mae']} / video {r['video_share_mae']} points  "
+                f"ECE frame {r['frame_ece']} span {r['span_ece']}  "
                 f"tracks/person {r['tracks_per_person']}  "
                 f"change {r['change_median_s']} s ({r['changes_shown']})  by height {r['face_valence_acc_by_height']}",
                 flush=True,

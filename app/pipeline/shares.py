@@ -101,11 +101,11 @@ class Shares:
 
     @property
     def mixed(self) -> bool:
-        """Top share below one half, or within 10 points of the second (False without a face)."""
+        """Top share below one half, or 10 points or less above the second (False without a face)."""
         if not self.with_face:
             return False
         first, second = (self.share(v) for v in self.ranked[:2])
-        return first < MIXED_BELOW or first - second < MIXED_MARGIN - 1e-9
+        return first < MIXED_BELOW or first - second <= MIXED_MARGIN + 1e-9
 
     def interval(self, valence: Valence, level: float = LEVEL) -> tuple[float, float] | None:
         """Wilson interval of ``valence``'s share over the span's people; None without people or faces."""

@@ -1,0 +1,224 @@
+"""Calibration of the frame, scene and recording confidence on held-out people, and the group
+emotion table (scene and recording emotion right, share error, calibration error) of
+docs/benchmarks/group-emotion.md.
+
+    nice -n 10 python -m benchmarks.calibration                  # fit, then the table at 15 and 30 fps
+    python -m benchmarks.calibration --fps 15 --videos 4 --fit-videos 3   # quicker
+
+1. The held-out people (benchmarks/finetune.py's split: outside all training) are split in two
+   halves by person. Walkthroughs of half A (``calA_*``) fit the logistic maps, walkthroughs of half
+   B (``calB_*``) measure the expected calibration error (ECE, 10 bins) before and after, and a
+   reliability diagram of both is drawn (``--out``/reliability.png).
+   - a frame's confidence: the logistic of its raw confidence (fuse.frame_confidence);
+   - a scene's and a recording's: the logistic of the share of its frames with its emotion
+     (``PipelineConfig.span_calibration``; the raw figure is the share itself).
+2. The table: the standard walkthroughs of benchmarks/accuracy.py (all held-out people; half of
+   them were in the fit, by person, in other walks) at each ``--fps``, the default (scene rule
+   ``frames``) and the rule before (``weighted``), each with the fitted span calibration.
+
+The engine runs once per walkthrough; the scene rules differ only in the summary, which is
+recomputed from the same frames (app.pipeline.run.summarise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from app.pipeline.config import PipelineConfig, SceneRule
+from app.pipeline.run import analyze, summarise
+from app.pipeline.sources import open_source
+from app.pipeline.types import Analysis
+from benchmarks.accuracy import DEFAULT_FACES, OUT, Engines, WalkScore, ece, held_out, walkthroughs
+from benchmarks.shared import HELDOUT_DEFAULT, use_heldout_models
+from benchmarks.synth import Person, Walkthrough, load_people
+
+
+def halves(people: list[Person]) -> tuple[list[Person], list[Person]]:
+    """Held-out people in two halves, by person (every other one in name order)."""
+    names = sorted({Path(p.file).name for p in people})
+    a = set(names[0::2])
+    return [p for p in people if Path(p.file).name in a], [p for p in people if Path(p.file).name not in a]
+
+
+def fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float = 1e-3) -> tuple[float, float]:
+    """(a, b) of P(right) = 1 / (1 + exp(-(a x + b))), by Newton's method on the log-likelihood."""
+    w = np.zeros(2)
+    design = np.column_stack([x, np.ones_like(x)])
+    for _ in range(100):
+        p = 1.0 / (1.0 + np.exp(-(design @ w)))
+        grad = design.T @ (p - y) + ridge * w
+        hess = (design * (p * (1 - p))[:, None]).T @ design + ridge * np.eye(2)
+        step = np.linalg.solve(hess, grad)
+        w -= step
+        if np.abs(step).max() < 1e-9:
+            break
+    return (round(float(w[0]), 4), round(float(w[1]), 4))
+
+
+def logistic(x: float, ab: tuple[float, float]) -> float:
+    return 1.0 / (1.0 + math.exp(-(ab[0] * x + ab[1])))
+
+
+def run_walks(walks: list[Walkthrough], config: PipelineConfig, engines: Engines) -> list[Analysis]:
+    return [analyze(open_source(w.path), config, engines.detector(config), engines.classifier(config)) for w in walks]
+
+
+def score(
+    analyses: list[Analysis], walks: list[Walkthrough], config: PipelineConfig, frame_map: tuple[float, float] | None
+) -> WalkScore:
+    """The walkthroughs scored with ``config``'s scene rule and span calibration (the summary
+    recomputed from the analysed frames); ``frame_map``: frame confidences through that logistic."""
+    s = WalkScore()
+    for a, w in zip(analyses, walks, strict=True):
+        s.add(summarise(a.source, config, a.frames, a.timings), w)
+    if frame_map is not None:
+        s.frame_confidence = [(logistic(c, frame_map), r) for c, r in s.frame_confidence]
+    return s
+
+
+def reliability_points(pairs: list[tuple[float, bool]], bins: int = 10) -> tuple[list[float], list[float], list[int]]:
+    conf = np.asarray([c for c, _ in pairs])
+    right = np.asarray([r for _, r in pairs], dtype=float)
+    which = np.minimum((conf * bins).astype(int), bins - 1)
+    xs, ys, ns = [], [], []
+    for b in range(bins):
+        inside = which == b
+        if inside.any():
+            xs.append(float(conf[inside].mean()))
+            ys.append(float(right[inside].mean()))
+            ns.append(int(inside.sum()))
+    return xs, ys, ns
+
+
+def diagram(curves: dict[str, dict[str, list[tuple[float, bool]]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4.6))
+    for ax, (title, series) in zip(np.atleast_1d(axes), curves.items(), strict=True):
+        ax.plot([0, 1], [0, 1], color="#999", linestyle="--", linewidth=1, label="perfect")
+        for name, pairs in series.items():
+            xs, ys, ns = reliability_points(pairs)
+            ax.plot(xs, ys, marker="o", label=f"{name} (ECE {ece(pairs):.3f})")
+            for x, y, n in zip(xs, ys, ns, strict=True):
+                ax.annotate(str(n), (x, y), fontsize=7, textcoords="offset points", xytext=(3, -9))
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("confidence")
+        ax.set_ylabel("share right")
+        ax.set_title(title)
+        ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table_row(name: str, fps: float, s: WalkScore) -> dict[str, object]:
+    r = s.summary(fps)
+    return {
+        "run": name,
+        "fps": fps,
+        "scenes_right": r["scenes_right"],
+        "recordings_right": r["videos_right"],
+        "scene_share_mae": r["scene_share_mae"],
+        "recording_share_mae": r["video_share_mae"],
+        "frame_ece": r["frame_ece"],
+        "span_ece": r["span_ece"],
+        "frame_valence_acc": r["frame_valence_acc"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--faces", type=Path, default=DEFAULT_FACES, help="faces-dev folder (labels.csv, images/)")
+    parser.add_argument("--fps", type=float, nargs="+", default=[15.0, 30.0], help="frame rates of the table")
+    parser.add_argument("--videos", type=int, default=10, help="walkthroughs of the table (3 groups each)")
+    parser.add_argument("--fit-videos", type=int, default=5, help="walkthroughs of each half for the calibration")
+    parser.add_argument("--model", default=HELDOUT_DEFAULT, help="emotion model (default: the held-out twin)")
+    parser.add_argument("--out", type=Path, default=OUT, help="videos, calibration.json and reliability.png")
+    args = parser.parse_args()
+    if not (args.faces / "labels.csv").is_file():
+        parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
+    args.out.mkdir(parents=True, exist_ok=True)
+    use_heldout_models()
+    default = PipelineConfig.for_method("default", model=args.model)
+    engines = Engines()
+    people = held_out(load_people(args.faces))
+    half_a, half_b = halves(people)
+    print(f"held-out people: {len(people)} photos; half A {len(half_a)}, half B {len(half_b)}", flush=True)
+
+    # 1. calibration: fit on half A, measure on half B (15 fps)
+    fit_walks = walkthroughs(half_a, args.fit_videos, args.out, prefix="calA")
+    test_walks = walkthroughs(half_b, args.fit_videos, args.out, prefix="calB")
+    fit_runs = run_walks(fit_walks, default, engines)
+    test_runs = run_walks(test_walks, default, engines)
+    fitted = score(fit_runs, fit_walks, default, None)
+    frame_map = fit_logistic(*_xy(fitted.frame_confidence))
+    span_x = [(s, r) for s, r in fitted.span_confidence]  # raw: the share itself
+    span_map = fit_logistic(*_xy(span_x))
+    calibrated = replace(default, span_calibration=span_map)
+    before = score(test_runs, test_walks, default, None)
+    after = score(test_runs, test_walks, calibrated, frame_map)
+    report: dict[str, object] = {
+        "model": default.model,
+        "frame_map": frame_map,
+        "span_map": span_map,
+        "fit": {"walks": len(fit_walks), "frames": len(fitted.frame_confidence), "spans": len(span_x)},
+        "test": {
+            "walks": len(test_walks),
+            "frames": len(before.frame_confidence),
+            "spans": len(before.span_confidence),
+            "frame_ece_before": ece(before.frame_confidence),
+            "frame_ece_after": ece(after.frame_confidence),
+            "span_ece_before": ece(before.span_confidence),
+            "span_ece_after": ece(after.span_confidence),
+        },
+    }
+    print(f"calibration (fit on half A, measured on half B): {json.dumps(report, indent=1)}", flush=True)
+    diagram(
+        {
+            "frames (half B walkthroughs)": {
+                "raw": before.frame_confidence,
+                "calibrated": after.frame_confidence,
+            },
+            "scenes and recordings (half B)": {
+                "raw (share of the emotion)": before.span_confidence,
+                "calibrated": after.span_confidence,
+            },
+        },
+        args.out / "reliability.png",
+    )
+    print(f"wrote {args.out / 'reliability.png'}", flush=True)
+
+    # 2. the table: standard walkthroughs at each fps, both scene rules, calibrated spans
+    rows = []
+    for fps in args.fps:
+        walks = walkthroughs(people, args.videos, args.out, fps=fps)
+        runs = run_walks(walks, default, engines)
+        for name, rule in (
+            ("default (frames, each once)", SceneRule.FRAMES),
+            ("weighted (the rule before)", SceneRule.WEIGHTED),
+        ):
+            config = replace(calibrated, scene_rule=rule)
+            row = table_row(name, fps, score(runs, walks, config, frame_map))
+            rows.append(row)
+            print("  " + "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
+    report["table"] = rows
+    (args.out / "calibration.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / 'calibration.json'}")
+
+
+def _xy(pairs: list[tuple[float, bool]]) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray([c for c, _ in pairs], dtype=np.float64), np.asarray([r for _, r in pairs], dtype=np.float64)
+
+
+if __name__ == "__main__":
+    main()
