@@ -144,6 +144,14 @@ def main() -> None:
     parser.add_argument("--fit-videos", type=int, default=5, help="walkthroughs of each half for the calibration")
     parser.add_argument("--model", default=HELDOUT_DEFAULT, help="emotion model (default: the held-out twin)")
     parser.add_argument("--out", type=Path, default=OUT, help="videos, calibration.json and reliability.png")
+    parser.add_argument(
+        "--maps",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("FRAME_A", "FRAME_B", "SPAN_A", "SPAN_B"),
+        help="skip the fit (part 1): the table with these logistic maps (a run's calibration.json; 0 0: raw)",
+    )
     args = parser.parse_args()
     if not (args.faces / "labels.csv").is_file():
         parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
@@ -152,23 +160,59 @@ def main() -> None:
     default = PipelineConfig.for_method("default", model=args.model)
     engines = Engines()
     people = held_out(load_people(args.faces))
+
+    report: dict[str, object] = {"model": default.model}
+    frame_map: tuple[float, float] | None
+    if args.maps:
+        frame_map, span_map = (args.maps[0], args.maps[1]), (args.maps[2], args.maps[3])
+        report |= {"frame_map": frame_map, "span_map": span_map, "fit": "given (--maps; 0 0: raw)"}
+        frame_map = None if frame_map == (0.0, 0.0) else frame_map
+    else:
+        frame_map, span_map = calibrate(args, default, engines, people, report)
+    calibrated = replace(default, span_calibration=span_map)
+    # 2. the table: standard walkthroughs at each fps, both scene rules, calibrated spans
+    rows = []
+    for fps in args.fps:
+        walks = walkthroughs(people, args.videos, args.out, fps=fps)
+        runs = run_walks(walks, default, engines)
+        for name, rule in (
+            ("default (frames, each once)", SceneRule.FRAMES),
+            ("weighted (the rule before)", SceneRule.WEIGHTED),
+        ):
+            config = replace(calibrated, scene_rule=rule)
+            row = table_row(name, fps, score(runs, walks, config, frame_map))
+            rows.append(row)
+            print("  " + "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
+    report["table"] = rows
+    name = "calibration.json" if not args.maps else f"calibration-{'-'.join(f'{f:g}' for f in args.fps)}fps.json"
+    (args.out / name).write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / name}")
+
+
+def calibrate(
+    args: argparse.Namespace,
+    default: PipelineConfig,
+    engines: Engines,
+    people: list[Person],
+    report: dict[str, object],
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Part 1: the logistic maps fitted on half A's walkthroughs, scored on half B's (ECE before
+    and after, the reliability diagram)."""
     half_a, half_b = halves(people)
     print(f"held-out people: {len(people)} photos; half A {len(half_a)}, half B {len(half_b)}", flush=True)
-
-    # 1. calibration: fit on half A, measure on half B (15 fps)
     fit_walks = walkthroughs(half_a, args.fit_videos, args.out, prefix="calA")
     test_walks = walkthroughs(half_b, args.fit_videos, args.out, prefix="calB")
     fit_runs = run_walks(fit_walks, default, engines)
     test_runs = run_walks(test_walks, default, engines)
-    fitted = score(fit_runs, fit_walks, default, None)
+    raw = replace(default, span_calibration=(0.0, 0.0))
+    fitted = score(fit_runs, fit_walks, raw, None)
     frame_map = fit_logistic(*_xy(fitted.frame_confidence))
     span_x = [(s, r) for s, r in fitted.span_confidence]  # raw: the share itself
     span_map = fit_logistic(*_xy(span_x))
     calibrated = replace(default, span_calibration=span_map)
-    before = score(test_runs, test_walks, default, None)
+    before = score(test_runs, test_walks, raw, None)
     after = score(test_runs, test_walks, calibrated, frame_map)
-    report: dict[str, object] = {
-        "model": default.model,
+    report |= {
         "frame_map": frame_map,
         "span_map": span_map,
         "fit": {"walks": len(fit_walks), "frames": len(fitted.frame_confidence), "spans": len(span_x)},
@@ -197,23 +241,7 @@ def main() -> None:
         args.out / "reliability.png",
     )
     print(f"wrote {args.out / 'reliability.png'}", flush=True)
-
-    # 2. the table: standard walkthroughs at each fps, both scene rules, calibrated spans
-    rows = []
-    for fps in args.fps:
-        walks = walkthroughs(people, args.videos, args.out, fps=fps)
-        runs = run_walks(walks, default, engines)
-        for name, rule in (
-            ("default (frames, each once)", SceneRule.FRAMES),
-            ("weighted (the rule before)", SceneRule.WEIGHTED),
-        ):
-            config = replace(calibrated, scene_rule=rule)
-            row = table_row(name, fps, score(runs, walks, config, frame_map))
-            rows.append(row)
-            print("  " + "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
-    report["table"] = rows
-    (args.out / "calibration.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {args.out / 'calibration.json'}")
+    return frame_map, span_map
 
 
 def _xy(pairs: list[tuple[float, bool]]) -> tuple[np.ndarray, np.ndarray]:

@@ -120,7 +120,12 @@ class LiveSession:
             self.frames.append(frame)
             for span in self.segmenter.push(frame.biggest_face_area):
                 self.scenes += build_scenes(
-                    self.frames, [span], self.config.polar_weight, by_confidence=self.config.weigh_frames_by_confidence
+                    self.frames,
+                    [span],
+                    self.config.polar_weight,
+                    by_confidence=self.config.weigh_frames_by_confidence,
+                    rule=self.config.scene_rule,
+                    calibration=self.config.span_calibration,
                 )
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
@@ -132,6 +137,7 @@ class LiveSession:
             self.frames[self.segmenter.current_scene_start - 1 :],
             self.config.polar_weight,
             by_confidence=self.config.weigh_frames_by_confidence,
+            rule=self.config.scene_rule,
         )
 
     def _time(self, number: int) -> float | None:
@@ -191,7 +197,12 @@ class LiveSession:
 
     def _close(self, span: SceneSpan) -> list[dict[str, Any]]:
         (scene,) = build_scenes(
-            self.frames, [span], self.config.polar_weight, by_confidence=self.config.weigh_frames_by_confidence
+            self.frames,
+            [span],
+            self.config.polar_weight,
+            by_confidence=self.config.weigh_frames_by_confidence,
+            rule=self.config.scene_rule,
+            calibration=self.config.span_calibration,
         )
         self.scenes.append(scene)
         best = self.keyframes.close(span.end_frame)

@@ -23,10 +23,13 @@ from app.pipeline.sources import open_source
 from app.worker import persist
 from tests.conftest import VIDEOS
 from tests.pipeline.test_shares import NEG, N, P, recording
-from tests.service.conftest import WorkerProcess, upload, wait_for
+from tests.service.conftest import WorkerProcess, make_client, upload, wait_for
+from tests.service.test_privacy import faces_in
 
 
-def test_people_and_the_faces_csv_of_a_real_clip_match_the_engine(client: TestClient, worker: WorkerProcess) -> None:
+def test_people_and_the_faces_csv_of_a_real_clip_match_the_engine(
+    client: TestClient, worker: WorkerProcess, data_dir: Path
+) -> None:
     clip = VIDEOS / "single_face.mp4"
     created = upload(client, clip, site="Hall 2", robot="pepper", title="Morning tour")
     done = wait_for(client, created["id"], {"done", "failed"})
@@ -49,6 +52,10 @@ def test_people_and_the_faces_csv_of_a_real_clip_match_the_engine(client: TestCl
         crop = cv2.imdecode(np.frombuffer(face.content, np.uint8), cv2.IMREAD_COLOR)
         assert crop is not None and crop.shape[0] >= got["key_face"]["h"]  # the face and a margin
     assert client.get(f"/api/v1/recordings/{rid}/people/999/face.jpg").status_code == 404
+    url = people["data"][0]["key_face"]["url"]
+    assert faces_in(client.get(url).content) == 1
+    with make_client(data_dir, blur_faces=True) as private:  # privacy mode: the crop shows no face
+        assert faces_in(private.get(url).content) == 0
 
     assert done["shares"]["counts"] == engine["video"]["shares"]["counts"]
     assert done["shares"]["with_face"] == sum(1 for f in engine["frames"] if f["emotion"])
