@@ -6,7 +6,20 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, MetaData, String, Text
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    MetaData,
+    String,
+    Text,
+    false,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 NAMING = {
@@ -83,6 +96,8 @@ class Recording(Base):
     error: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
     finished_at: Mapped[datetime | None] = mapped_column()
+    #: left out of history and site comparisons (a test stream, a rehearsal); still listed and viewable
+    excluded: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
     site: Mapped[Site | None] = relationship(lazy="joined")
     robot: Mapped[Robot | None] = relationship(lazy="joined")
@@ -156,6 +171,33 @@ class AnalysisRow(Base):
 
 
 Index("ix_scene_emotion_recording", SceneRow.emotion, SceneRow.recording_id)
+
+
+class LabelRow(Base):
+    """An emotion a person (staff, a researcher) gave a frame, a face or a span of a recording.
+
+    Labels belong to the recording, not to an analysis, so they survive re-analysis: a frame label
+    names its frame; a face label its frame and the face's box (matched to the analysed faces by
+    overlap); a scene or span label its first and last frame. ``label`` is one of the 7 emotions or
+    one of the 3 valences.
+    """
+
+    __tablename__ = "label"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recording.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(10))  # frame | face | span
+    frame_start: Mapped[int] = mapped_column(Integer)
+    frame_end: Mapped[int] = mapped_column(Integer)  # == frame_start for frame and face labels
+    box_x: Mapped[int | None] = mapped_column(Integer)
+    box_y: Mapped[int | None] = mapped_column(Integer)
+    box_w: Mapped[int | None] = mapped_column(Integer)
+    box_h: Mapped[int | None] = mapped_column(Integer)
+    label: Mapped[str] = mapped_column(String(10))
+    author: Mapped[str] = mapped_column(String(100), default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+Index("ix_label_recording_frame", LabelRow.recording_id, LabelRow.frame_start)
 
 
 class WorkerRow(Base):
