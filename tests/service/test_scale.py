@@ -236,4 +236,9 @@ def test_processes_starting_together_migrate_one_at_a_time(tmp_path: Path) -> No
     ]
     outputs = [p.communicate(timeout=120)[0].decode() for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, outputs
-    assert query(tmp_path, "select version_num from alembic_version") == [("0005",)]
+    from alembic.script import ScriptDirectory
+
+    from app.db.migrate import alembic_config
+
+    head = ScriptDirectory.from_config(alembic_config()).get_current_head()
+    assert query(tmp_path, "select version_num from alembic_version") == [(head,)]
