@@ -31,6 +31,7 @@ log = logging.getLogger("groupmood.serve")
 def _worker_env(settings: Settings) -> dict[str, str]:
     env = dict(os.environ)
     env["GROUPMOOD_DATA_DIR"] = str(settings.data_dir.resolve())
+    env["GROUPMOOD_MODELS_DIR"] = str(settings.registry.resolve())
     if settings.media_dir is not None:
         env["GROUPMOOD_MEDIA_DIR"] = str(settings.media_dir.resolve())
     for name in ("database_url", "queue_url"):

@@ -53,6 +53,14 @@ class Settings(BaseSettings):
     #: an upload whose body stops arriving for this long is cut with 408 and its temp file removed
     body_timeout_s: float = Field(30.0, gt=0)
 
+    #: registered emotion models (``groupmood train --register NAME``); empty = DATA_DIR/models.
+    #: Requests name models only by name: a bundled one or one registered here
+    models_dir: Path | None = None
+
+    @property
+    def registry(self) -> Path:
+        return self.models_dir or self.data_dir / "models"
+
     @property
     def max_pixels(self) -> int:
         return int(self.max_megapixels * 1_000_000)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -183,4 +184,7 @@ def service_settings(args: argparse.Namespace) -> Any:
         }.items()
         if v is not None
     }
-    return Settings(**overrides)
+    settings = Settings(**overrides)
+    # the engine (app/pipeline/models.py) finds registered models where the service looks: under --data
+    os.environ["GROUPMOOD_MODELS_DIR"] = str(settings.registry.resolve())
+    return settings

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -25,7 +26,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.add_argument("--epochs", type=int, default=20)
     t.add_argument("--val-split", type=float, default=0.18)
     t.add_argument("--out", type=Path, required=True, metavar="MODEL.pt")
-    t.add_argument("--register", metavar="NAME", help="also register the model under NAME (use --model NAME)")
+    t.add_argument(
+        "--register",
+        metavar="NAME",
+        help="also register the model under NAME in the data folder's models/ (use --model NAME; the "
+        "dashboard, API and live streams of `serve --data` that folder offer it by that name)",
+    )
+    t.add_argument("--data", type=Path, default=None, help="data folder to register in (default ./groupmood-data)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(run=run)
 
@@ -33,8 +40,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     import shutil
 
-    from app.pipeline.models import models_dir
+    from app.pipeline.models import BUNDLED, REGISTERED_NAME
+    from app.settings import Settings
     from app.training.train import TrainConfig, train
+
+    if args.register and (not REGISTERED_NAME.fullmatch(args.register) or args.register in BUNDLED):
+        print(
+            f"groupmood train: --register {args.register!r}: a name of letters, digits, - _ . (not a path, "
+            f"not one of {', '.join(BUNDLED)})",
+            file=sys.stderr,
+        )
+        return 2
 
     config = TrainConfig(
         backbone=args.backbone,
@@ -51,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"wrote {r.model} and {r.report_dir}/")
     if args.register:
-        target = models_dir() / f"{args.register}.pt"
+        target = Settings(**({"data_dir": args.data} if args.data else {})).registry / f"{args.register}.pt"
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(r.model, target)
         print(f"registered as {args.register!r} ({target}); use --model {args.register}")

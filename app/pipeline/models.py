@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, MINIXCEPTION_FT
@@ -25,9 +26,16 @@ class ModelError(Exception):
     """A model file the engine cannot use; the message says why."""
 
 
+#: a registered model's name (``train --register NAME``): no slash, no dot first, so never a path
+REGISTERED_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+
 def models_dir() -> Path:
-    """Where registered models live: $GROUPMOOD_MODELS_DIR, else ./groupmood-data/models."""
-    return Path(os.environ.get("GROUPMOOD_MODELS_DIR", "groupmood-data/models"))
+    """Where registered models live: $GROUPMOOD_MODELS_DIR, else the data folder's ``models/``
+    ($GROUPMOOD_DATA_DIR, which ``--data`` sets; default ./groupmood-data)."""
+    if os.environ.get("GROUPMOOD_MODELS_DIR"):
+        return Path(os.environ["GROUPMOOD_MODELS_DIR"])
+    return Path(os.environ.get("GROUPMOOD_DATA_DIR") or "groupmood-data") / "models"
 
 
 def resolve_model(model: str) -> Path | None:
@@ -56,11 +64,31 @@ def resolve_model(model: str) -> Path | None:
     )
 
 
-def available_models() -> dict[str, str]:
-    """The bundled choices, then each model registered in :func:`models_dir` (``train --register``)."""
+def available_models(registry: Path | None = None) -> dict[str, str]:
+    """The bundled choices, then each model registered in ``registry`` (default :func:`models_dir`;
+    ``train --register``)."""
     found = dict(CHOICES)
-    directory = models_dir()
+    directory = registry or models_dir()
     if directory.is_dir():
         for path in sorted(directory.glob("*.pt")):
-            found.setdefault(path.stem, "registered (groupmood train --register)")
+            if REGISTERED_NAME.fullmatch(path.stem):
+                found.setdefault(path.stem, "registered (groupmood train --register)")
     return found
+
+
+def check_model_name(model: str, registry: Path | None = None) -> str:
+    """A model as a request (upload, re-analysis, live hello) may name it: a bundled or registered
+    name, or several joined by ``+``; never a path (paths are the operator's: CLI and settings).
+    Nothing is opened: a registered name is only looked up in ``registry``."""
+    directory = registry or models_dir()
+    for member in model.split("+"):
+        if member in BUNDLED:
+            continue
+        if REGISTERED_NAME.fullmatch(member) and (directory / f"{member}.pt").is_file():
+            continue
+        names = ", ".join(n for n in available_models(directory) if "+" not in n)
+        raise ModelError(
+            f"unknown emotion model {member!r}: name one of {names} (or several joined by +); "
+            "a request names a model, never a file: register a file with groupmood train --register NAME"
+        )
+    return model

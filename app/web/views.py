@@ -102,7 +102,13 @@ async def logout(request: Request) -> Response:
 
 @router.get("/", response_class=HTMLResponse)
 def recordings_page(request: Request) -> HTMLResponse:
-    return _page(request, "recordings.html", page="recordings", models=available_models(), defaults=DEFAULTS)
+    return _page(
+        request,
+        "recordings.html",
+        page="recordings",
+        models=available_models(request.app.state.settings.registry),
+        defaults=DEFAULTS,
+    )
 
 
 @router.get("/recordings/{recording_id}", response_class=HTMLResponse)
@@ -112,7 +118,7 @@ def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
         "timeline.html",
         page="recordings",
         recording_id=recording_id,
-        models=available_models(),
+        models=available_models(request.app.state.settings.registry),
         defaults=DEFAULTS,
     )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 #: the REST API's limits: titles are cut at 300 characters there, site and robot names at 200
@@ -49,7 +50,7 @@ class Hello:
     method: str = "default"
     detector: str | None = None
     fusion: str | None = None
-    #: an emotion model by name (as ``--model``: bundled, registered, or an ensemble a+b)
+    #: an emotion model by name (bundled, registered, or an ensemble a+b; never a path)
     model: str | None = None
     #: the forward smoothing's time constant in seconds (0: off)
     smooth_tau_s: float | None = None
@@ -101,14 +102,14 @@ def _beta(value: Any) -> int | None:
     return value
 
 
-def _model(hello: dict[str, Any]) -> str | None:
-    from app.pipeline.models import ModelError, resolve_model
+def _model(hello: dict[str, Any], registry: Path | None) -> str | None:
+    from app.pipeline.models import ModelError, check_model_name
 
     name = _text(hello, "model", MAX_NAME_CHARS)
     if name is None:
         return None
     try:
-        resolve_model(name)
+        check_model_name(name, registry)
     except ModelError as exc:
         raise HelloError(f"model: {exc}") from None
     return name
@@ -130,7 +131,9 @@ def _resume(value: Any) -> int | None:
     return value
 
 
-def check_hello(hello: Any) -> Hello:
+def check_hello(hello: Any, registry: Path | None = None) -> Hello:
+    """The hello's fields checked; ``model`` by name only (bundled, or registered in ``registry``,
+    default the data folder's models/)."""
     if not isinstance(hello, dict):
         raise HelloError("the first message must be a JSON object")
     unknown = set(hello) - set(KEYS)
@@ -145,7 +148,7 @@ def check_hello(hello: Any) -> Hello:
         method=_choice(hello, "method", METHODS) or "default",
         detector=_choice(hello, "detector", DETECTORS),
         fusion=_choice(hello, "fusion", FUSIONS),
-        model=_model(hello),
+        model=_model(hello, registry),
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
     )
@@ -155,7 +158,7 @@ def _no_constant(name: str) -> Any:
     raise HelloError(f"{name} is not a JSON number")
 
 
-def parse_hello(text: str) -> Hello:
+def parse_hello(text: str, registry: Path | None = None) -> Hello:
     """The hello from its JSON text (NaN and Infinity, which Python's json takes, are refused)."""
     try:
         hello = json.loads(text, parse_constant=_no_constant)
@@ -163,7 +166,7 @@ def parse_hello(text: str) -> Hello:
         raise
     except (ValueError, RecursionError):
         raise HelloError("the first message must be JSON") from None
-    return check_hello(hello)
+    return check_hello(hello, registry)
 
 
 def finite_number(value: Any) -> float | None:

@@ -204,6 +204,8 @@ BAD_HELLOS = {
     '{"detector": "mtcnn"}': "detector must be one of yunet, haar",
     '{"fusion": 3}': "fusion must be one of predominant, area, mean",
     '{"model": "no-such-model"}': "model: unknown emotion model 'no-such-model'",
+    '{"model": "/etc/passwd"}': "model: unknown emotion model '/etc/passwd': name one of",
+    '{"model": "/dev/zero"}': "model: unknown emotion model '/dev/zero': name one of",
     '{"smooth_tau_s": -1}': "smooth_tau_s must be a number of seconds",
     '{"smooth_tau_s": "2"}': "smooth_tau_s must be a number of seconds",
     json.dumps({"title": "t" * 100_000}): "title is 100000 characters long; at most 300",

@@ -44,7 +44,7 @@ from app.api.views import recording_public, scene_public
 from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
-from app.pipeline.models import ModelError, resolve_model
+from app.pipeline.models import ModelError, check_model_name
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
 #: the errors of a route that reads one recording
@@ -96,10 +96,11 @@ def _public(session: Any, rec: Recording) -> RecordingPublic:
     )
 
 
-def _check_model(chosen: dict[str, Any]) -> None:
+def _check_model(chosen: dict[str, Any], registry: Path) -> None:
+    """A model by name only (bundled or registered), never a path into the server."""
     if "model" in chosen:
         try:
-            resolve_model(chosen["model"])
+            check_model_name(chosen["model"], registry)
         except ModelError as exc:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
@@ -110,11 +111,11 @@ def _check_names(fields: dict[str, str]) -> None:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"{name}: at most {MAX_NAME_CHARS} characters")
 
 
-def _settings(fields: dict[str, str]) -> dict[str, Any]:
+def _settings(fields: dict[str, str], registry: Path) -> dict[str, Any]:
     raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
     try:
         chosen = AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
-        _check_model(chosen)
+        _check_model(chosen, registry)
         return chosen
     except ValidationError as exc:
         first = exc.errors()[0]
@@ -149,7 +150,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
                 "or a ROS bag (.bag, .db3, .mcap)",
             )
         _check_names(upload.fields)
-        engine_settings = _settings(upload.fields)
+        engine_settings = _settings(upload.fields, settings.registry)
         topic = upload.fields.get("topic", "").strip()
         if topic and kind not in BAG_KINDS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
@@ -411,14 +412,16 @@ def delete_recording(recording_id: RecordingId, session: SessionDep, settings: S
     response_model=RecordingPublic,
     responses=error_responses(404, 409, 422),
 )
-def reanalyze(recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
+def reanalyze(
+    recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, settings: SettingsDep, queue: QueueDep
+) -> Any:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} has no stored video to analyse again")
     if rec.status in (RecordingStatus.QUEUED, RecordingStatus.RUNNING):
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
-    _check_model(engine_settings)
+    _check_model(engine_settings, settings.registry)
     if rec.settings.get("topic"):  # a bag's image topic is part of the recording, not of the method
         engine_settings["topic"] = rec.settings["topic"]
     rec.settings = engine_settings

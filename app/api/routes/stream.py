@@ -91,7 +91,7 @@ async def stream(ws: WebSocket) -> None:
             return
         if message.get("text") is None:
             raise HelloError("the first message must be JSON text, not binary")
-        hello = parse_hello(message["text"]).to_dict()
+        hello = parse_hello(message["text"], settings.registry).to_dict()
     except HelloError as exc:
         await ws.send_json({"type": "error", "message": f"bad first message: {exc}"})
         await ws.close(code=status.WS_1003_UNSUPPORTED_DATA, reason="bad first message")
