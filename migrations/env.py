@@ -1,4 +1,6 @@
-"""Alembic environment: batch mode for SQLite, the app's metadata and naming convention."""
+"""Alembic environment: batch mode for SQLite (foreign keys off around it: app/db/session.py's
+foreign_keys_off), the app's metadata and naming convention. ``groupmood`` itself migrates through
+app/db/migrate.py, which does the same."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ from alembic import context
 from sqlalchemy import Connection
 
 from app.db.models import Base
-from app.db.session import make_engine
+from app.db.session import foreign_keys_off, make_engine
 
 config = context.config
 
@@ -43,7 +45,7 @@ def run_migrations_online() -> None:
             context.run_migrations()
         return
     engine = make_engine(_url())
-    with engine.connect() as conn:
+    with engine.connect() as conn, foreign_keys_off(conn):  # SQLite: batch rebuilds fire no cascade
         _configure(conn)
         with context.begin_transaction():
             context.run_migrations()

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import fcntl
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from alembic import command
 from alembic.config import Config
 from sqlalchemy import Engine, text
 
+from app.db.session import foreign_keys_off
 from app.resources import alembic_ini, migrations_dir
 
 
@@ -36,10 +37,19 @@ def _sqlite_file_lock(engine: Engine) -> Iterator[None]:
         yield
 
 
-def upgrade(engine: Engine) -> None:
+def upgrade(engine: Engine, revision: str = "head") -> None:
+    _migrate(engine, lambda cfg: command.upgrade(cfg, revision))
+
+
+def downgrade(engine: Engine, revision: str) -> None:
+    """Back to ``revision`` (for an operator undoing an upgrade; every row a user had is kept)."""
+    _migrate(engine, lambda cfg: command.downgrade(cfg, revision))
+
+
+def _migrate(engine: Engine, run: Callable[[Config], None]) -> None:
     cfg = alembic_config()
-    with _sqlite_file_lock(engine), engine.begin() as conn:
-        if conn.dialect.name == "postgresql":  # held until this transaction (the whole upgrade) ends
+    with _sqlite_file_lock(engine), engine.connect() as conn, foreign_keys_off(conn), conn.begin():
+        if conn.dialect.name == "postgresql":  # held until this transaction (the whole migration) ends
             conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": MIGRATION_LOCK})
         cfg.attributes["connection"] = conn
-        command.upgrade(cfg, "head")
+        run(cfg)

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 
@@ -35,6 +35,28 @@ def make_engine(url: str) -> Engine:
         cursor.close()
 
     return engine
+
+
+@contextmanager
+def foreign_keys_off(conn: Connection) -> Iterator[None]:
+    """SQLite: foreign keys off while migrations run. A batch migration rebuilds a table (copy, drop,
+    rename); with foreign keys on, the drop fires ON DELETE CASCADE and deletes every row that
+    refers to it (jobs, scenes, frames, analyses). The PRAGMA works only outside a transaction, so
+    this wraps the migration's transaction; the keys are checked before they are turned on again."""
+    if conn.dialect.name != "sqlite":
+        yield
+        return
+    conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+    conn.commit()
+    try:
+        yield
+        broken = conn.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+        if broken:
+            raise RuntimeError(f"the migration left rows whose foreign keys point nowhere: {broken[:5]}")
+    finally:
+        conn.rollback()  # nothing is open here; the PRAGMA below needs no transaction
+        conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+        conn.commit()
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
