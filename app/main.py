@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app import __version__
 from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
+from app.api.edge import SECURITY_HEADERS, EdgeMiddleware
 from app.api.live_hub import LiveHub
 from app.api.routes import health, recordings, scenes, stream
 from app.db.migrate import upgrade
@@ -60,6 +61,7 @@ def create_app(
     app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
     app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
     _install_auth(app, settings)
+    app.add_middleware(EdgeMiddleware)  # outermost: its headers reach the auth refusals too
     _install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=static_dir()), name="static")
     try:
@@ -100,4 +102,8 @@ def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def internal_error(_request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error")
-        return JSONResponse({"detail": "internal server error; see the server log"}, status_code=500)
+        return JSONResponse(
+            {"detail": "internal server error; see the server log"},
+            status_code=500,
+            headers={k.decode(): v.decode() for k, v in SECURITY_HEADERS},  # answered outside EdgeMiddleware
+        )

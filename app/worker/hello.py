@@ -4,10 +4,14 @@ check it: a bad hello is one clear error message, never a crash of the live sess
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+#: C0 controls (NUL, newline, tab, ...), DEL and C1 controls: no name, title or filter holds one
+#: (a NUL is a 500 on PostgreSQL); refused here and, by app/api/edge.py, in the REST API
+CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 #: the REST API's limits: titles are cut at 300 characters there, site and robot names at 200
 MAX_TITLE_CHARS = 300
 MAX_NAME_CHARS = 200
@@ -73,6 +77,9 @@ def _text(hello: dict[str, Any], key: str, limit: int) -> str | None:
         raise HelloError(f"{key} must be a string of at most {limit} characters, not {type(value).__name__}")
     if len(value) > limit:
         raise HelloError(f"{key} is {len(value)} characters long; at most {limit}")
+    control = CONTROL.search(value)
+    if control is not None:
+        raise HelloError(f"{key} contains a control character ({control.group()!r}); remove it")
     return value.strip() or None
 
 

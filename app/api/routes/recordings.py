@@ -24,6 +24,7 @@ from app.api.deps import (
     Since,
     Until,
 )
+from app.api.edge import refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
 from app.api.frames import blurred_jpeg, frame_jpeg
 from app.api.schemas import (
@@ -105,7 +106,11 @@ def _check_model(chosen: dict[str, Any], registry: Path) -> None:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
 
-def _check_names(fields: dict[str, str]) -> None:
+def _check_names(fields: dict[str, str], filename: str) -> None:
+    for name, value in [("the file name", filename), *fields.items()]:
+        reason = refuse_control(name, value)
+        if reason is not None:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, reason)
     for name in ("site", "robot"):
         if len(fields.get(name) or "") > MAX_NAME_CHARS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"{name}: at most {MAX_NAME_CHARS} characters")
@@ -149,7 +154,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
                 f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...) "
                 "or a ROS bag (.bag, .db3, .mcap)",
             )
-        _check_names(upload.fields)
+        _check_names(upload.fields, upload.filename)
         engine_settings = _settings(upload.fields, settings.registry)
         topic = upload.fields.get("topic", "").strip()
         if topic and kind not in BAG_KINDS:
@@ -161,19 +166,23 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         upload.path.unlink(missing_ok=True)
         raise
     name = Path(upload.filename).name[:300]
-    rec = repo.create_recording(
-        session,
-        title=(upload.fields.get("title") or name or "recording")[:300],
-        kind="upload",
-        status=RecordingStatus.QUEUED,
-        site=upload.fields.get("site"),
-        robot=upload.fields.get("robot"),
-        original_name=name,
-        source_path=str(final),
-        settings=engine_settings,
-    )
-    job = repo.create_job(session, recording=rec, settings=engine_settings)
-    session.commit()
+    try:
+        rec = repo.create_recording(
+            session,
+            title=(upload.fields.get("title") or name or "recording")[:300],
+            kind="upload",
+            status=RecordingStatus.QUEUED,
+            site=upload.fields.get("site"),
+            robot=upload.fields.get("robot"),
+            original_name=name,
+            source_path=str(final),
+            settings=engine_settings,
+        )
+        job = repo.create_job(session, recording=rec, settings=engine_settings)
+        session.commit()
+    except BaseException:  # no video left in uploads/ without its recording
+        final.unlink(missing_ok=True)
+        raise
     queue.enqueue(job.id)
     return _public(session, rec)
 
