@@ -1,5 +1,5 @@
-"""Keyword-only reads and writes. The web process writes sites, recordings and jobs; the worker's
-single writer thread writes pipeline results (frames, scenes, job progress)."""
+"""Keyword-only reads and writes. The web process writes sites, recordings, jobs and staff labels;
+the worker's single writer thread writes pipeline results (frames, scenes, job progress)."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from app.db.models import (
     FrameChunk,
     Job,
     JobStatus,
+    LabelRow,
     Recording,
     RecordingStatus,
     Robot,
@@ -25,6 +26,7 @@ from app.db.models import (
     Site,
     utcnow,
 )
+from app.pipeline.labels import StaffLabel, iou
 from app.pipeline.types import FrameResult
 
 
@@ -234,10 +236,75 @@ def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True
 def delete_recording(session: Session, *, recording: Recording) -> None:
     rid = recording.id
     session.execute(delete(AnalysisRow).where(AnalysisRow.recording_id == rid))
+    session.execute(delete(LabelRow).where(LabelRow.recording_id == rid))
     session.execute(delete(FrameChunk).where(FrameChunk.recording_id == rid))
     session.execute(delete(SceneRow).where(SceneRow.recording_id == rid))
     session.execute(delete(Job).where(Job.recording_id == rid))
     session.delete(recording)
+
+
+# ---- staff labels (written by the web process; they belong to the recording, not to an analysis) --
+
+
+def staff_label(row: LabelRow) -> StaffLabel:
+    box = None
+    if row.box_x is not None and row.box_y is not None and row.box_w is not None and row.box_h is not None:
+        box = (row.box_x, row.box_y, row.box_w, row.box_h)
+    return StaffLabel(row.kind, row.frame_start, row.frame_end, row.label, box, row.author)
+
+
+def labels(session: Session, *, recording_id: int) -> list[LabelRow]:
+    """In the order they were given (of two labels of one frame, the later counts)."""
+    return list(session.scalars(select(LabelRow).where(LabelRow.recording_id == recording_id).order_by(LabelRow.id)))
+
+
+def count_labels(session: Session, *, recording_id: int) -> int:
+    query = select(func.count()).select_from(LabelRow).where(LabelRow.recording_id == recording_id)
+    return session.scalar(query) or 0
+
+
+def add_label(session: Session, *, recording_id: int, label: StaffLabel, same_face_iou: float) -> tuple[LabelRow, int]:
+    """Store a label; one its author gave the same target before (the frame, the span, or a face
+    whose box overlaps by ``same_face_iou``) is replaced. Returns the row and how many it replaced."""
+    query = select(LabelRow).where(
+        LabelRow.recording_id == recording_id,
+        LabelRow.kind == label.kind,
+        LabelRow.frame_start == label.frame_start,
+        LabelRow.frame_end == label.frame_end,
+        LabelRow.author == label.author,
+    )
+    replaced = 0
+    for old in session.scalars(query):
+        old_box = staff_label(old).box
+        if label.box is None or (old_box is not None and iou(label.box, old_box) >= same_face_iou):
+            session.delete(old)
+            replaced += 1
+    x, y, w, h = label.box if label.box is not None else (None, None, None, None)
+    row = LabelRow(
+        recording_id=recording_id,
+        kind=label.kind,
+        frame_start=label.frame_start,
+        frame_end=label.frame_end,
+        box_x=x,
+        box_y=y,
+        box_w=w,
+        box_h=h,
+        label=label.label,
+        author=label.author,
+    )
+    session.add(row)
+    session.flush()
+    return row, replaced
+
+
+def delete_label(session: Session, *, recording_id: int, label_id: int) -> bool:
+    result = session.execute(delete(LabelRow).where(LabelRow.recording_id == recording_id, LabelRow.id == label_id))
+    return bool(result.rowcount)  # type: ignore[attr-defined]
+
+
+def delete_labels(session: Session, *, recording_id: int) -> int:
+    result = session.execute(delete(LabelRow).where(LabelRow.recording_id == recording_id))
+    return int(result.rowcount)  # type: ignore[attr-defined]
 
 
 # ---- pipeline results (the worker's writer) ---------------------------------------------------
