@@ -314,6 +314,9 @@
       const top = Object.entries(face.probs).sort((a, b) => b[1] - a[1]).slice(0, 3).map(([k, v]) => `${k} ${(100 * v).toFixed(0)}%`).join(", ");
       list.append(GM.el("li", {}, GM.badge(face.valence), GM.el("span", { text: ` face ${i + 1}${face.track != null ? ` (track ${face.track})` : ""}: ${top}` })));
     });
+    // the shown frame, for the labels section (labels.js)
+    const scene = scenes.find((sc) => sc.start_frame <= n && n <= sc.end_frame) || null;
+    document.dispatchEvent(new CustomEvent("gm:frame", { detail: { recording, number: n, total, frame: f, scene } }));
   }
 
   function highlightScene(number) {
