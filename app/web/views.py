@@ -117,6 +117,12 @@ def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
     )
 
 
+@router.get("/compare", response_class=HTMLResponse)
+def compare_page(request: Request) -> HTMLResponse:
+    """Two analyses side by side: ?a=REC[:ANALYSIS]&b=REC[:ANALYSIS] (static/js/compare.js reads them)."""
+    return _page(request, "compare.html", page="recordings")
+
+
 @router.get("/history", response_class=HTMLResponse)
 def history_page(request: Request) -> HTMLResponse:
     return _page(request, "history.html", page="history")

@@ -1,0 +1,175 @@
+// Compare page: two analyses (of two recordings, or two of one) side by side. The page names them
+// by id only (?a=REC[:ANALYSIS]&b=...); the server bins both on one axis (/api/v1/compare).
+"use strict";
+(() => {
+  const $ = (x) => document.getElementById(x);
+  const params = new URLSearchParams(location.search);
+  const KEYS = ["positive", "neutral", "negative"];
+  const CODE = { negative: 0, neutral: 1, positive: 2 };
+  const SIDES = ["a", "b"];
+
+  function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
+  const pct = (x) => (x == null ? "–" : `${(100 * x).toFixed(1)}%`);
+
+  function settingsLine(s) {
+    return [s.method, s.beta != null ? `β=${s.beta}` : null, s.fusion, s.model,
+            s.smooth_tau_s != null ? (s.smooth_tau_s > 0 ? `smoothing ${s.smooth_tau_s} s` : "no smoothing") : null]
+      .filter(Boolean).join(", ");
+  }
+
+  function parse(text) {
+    const m = /^(\d+)(?::(\d+))?$/.exec(text || "");
+    return m ? { recording: m[1], analysis: m[2] || "" } : null;
+  }
+
+  // ---- the pickers ------------------------------------------------------------------------------
+
+  async function fillAnalyses(side, wanted) {
+    const select = $(`ana-${side}`), rid = $(`rec-${side}`).value;
+    select.replaceChildren(GM.el("option", { value: "", text: "its latest" }));
+    if (!rid) return;
+    let rows = [];
+    try { rows = (await GM.api(`/api/v1/recordings/${rid}/analyses?frame_emotions=false`)).data; }
+    catch (err) { showError(`Could not list the analyses of recording ${rid}: ${err.message}`); return; }
+    for (const a of rows) {
+      select.append(GM.el("option", { value: String(a.id), text: `analysis ${a.id}: ${settingsLine(a.settings)} (${GM.date(a.created_at)})` }));
+    }
+    select.value = wanted && rows.some((a) => String(a.id) === wanted) ? wanted : "";
+  }
+
+  async function setupPickers(picks) {
+    let recordings = [];
+    try { recordings = (await GM.api("/api/v1/recordings?status=done&limit=500")).data; }
+    catch (err) { showError(`Could not list the recordings: ${err.message}`); }
+    for (const side of SIDES) {
+      const select = $(`rec-${side}`);
+      select.replaceChildren(GM.el("option", { value: "", text: "choose a recording" }));
+      for (const r of recordings) select.append(GM.el("option", { value: String(r.id), text: `${r.id}: ${r.title}${r.site ? ` · ${r.site}` : ""}` }));
+      const pick = picks[side];
+      if (pick && !recordings.some((r) => String(r.id) === pick.recording)) {  // e.g. older than the list
+        select.append(GM.el("option", { value: pick.recording, text: `recording ${pick.recording}` }));
+      }
+      select.value = pick ? pick.recording : "";
+      select.addEventListener("change", () => fillAnalyses(side, ""));
+      await fillAnalyses(side, pick ? pick.analysis : "");
+    }
+    $("pick").addEventListener("submit", (e) => {
+      e.preventDefault();
+      const q = new URLSearchParams();
+      for (const side of SIDES) {
+        const rid = $(`rec-${side}`).value, aid = $(`ana-${side}`).value;
+        if (!rid) { showError(`Choose a recording for ${side.toUpperCase()}.`); return; }
+        q.set(side, aid ? `${rid}:${aid}` : rid);
+      }
+      location.assign(`/compare?${q}`);
+    });
+  }
+
+  // ---- the comparison ---------------------------------------------------------------------------
+
+  function sideName(i) { return SIDES[i].toUpperCase(); }
+
+  function summary(side, i) {
+    const r = side.recording, a = side.analysis, sh = side.shares;
+    const card = GM.el("article", { class: "card", "data-side": SIDES[i] });
+    card.append(GM.el("h3", {}, GM.el("span", { class: "side-tag", text: sideName(i) }),
+      GM.el("a", { href: `/recordings/${r.id}`, text: r.title || `Recording ${r.id}` })));
+    card.append(GM.el("div", { class: "kv", text: `recording ${r.id}${r.site ? ` · ${r.site}` : ""} · ${GM.date(r.created_at)} · ${sh.frames} frames` +
+      (r.fps ? ` · ${GM.duration(sh.frames / r.fps)}` : "") }));
+    card.append(GM.el("div", { class: "kv", text: `analysis ${a.id}${a.current ? " (the one shown)" : ""}: ${settingsLine(a.settings)}` }));
+    card.append(GM.el("div", { class: "kv" }, GM.el("span", { text: "Group emotion of the whole recording: " }), GM.badge(a.emotion)));
+    const mix = GM.el("div", { class: "mix", "aria-hidden": "true" });
+    for (const k of ["positive", "neutral", "negative", "none"]) {
+      const part = GM.el("span", { class: k }); part.style.width = `${sh.frames ? (100 * sh.counts[k]) / sh.frames : 0}%`; mix.append(part);
+    }
+    card.append(mix);
+    const table = GM.el("table", { class: "shares" });
+    table.append(GM.el("thead", {}, GM.el("tr", {}, ...["valence", "frames", "share of frames with a face"].map((t) => GM.el("th", { scope: "col", text: t })))));
+    const body = GM.el("tbody");
+    for (const k of KEYS) {
+      body.append(GM.el("tr", { "data-valence": k }, GM.el("td", {}, GM.badge(k)), GM.el("td", { class: "num", text: String(sh.counts[k]) }),
+                        GM.el("td", { class: "num share", text: pct(sh.share[k]) })));
+    }
+    body.append(GM.el("tr", { "data-valence": "none" }, GM.el("td", {}, GM.badge(null)), GM.el("td", { class: "num", text: String(sh.counts.none) }),
+                      GM.el("td", { class: "num", text: `${pct(sh.no_face_share)} of all frames` })));
+    table.append(body);
+    card.append(table);
+    return card;
+  }
+
+  function sceneTable(side, i, axis) {
+    const card = GM.el("article", { class: "card", "data-side": SIDES[i] });
+    card.append(GM.el("h3", {}, GM.el("span", { class: "side-tag", text: sideName(i) }), GM.el("span", { text: `${side.scenes.length} scene${side.scenes.length === 1 ? "" : "s"}` })));
+    const table = GM.el("table", { class: "scenes-compare" });
+    table.append(GM.el("thead", {}, GM.el("tr", {}, ...["scene", axis === "s" ? "time" : "frames", "emotion", "positive", "neutral", "negative", "no face"].map((t) => GM.el("th", { scope: "col", text: t })))));
+    const body = GM.el("tbody");
+    for (const s of side.scenes) {
+      const when = axis === "s" ? `${s.start_s.toFixed(1)}–${s.end_s.toFixed(1)} s` : `${s.start_frame}–${s.end_frame}`;
+      body.append(GM.el("tr", { "data-scene": String(s.number) }, GM.el("td", { text: String(s.number) }), GM.el("td", { text: when }),
+        GM.el("td", {}, GM.badge(s.emotion)), ...["positive", "neutral", "negative", "none"].map((k) => GM.el("td", { class: "num", text: String(s.mix[k]) }))));
+    }
+    table.append(body);
+    card.append(table);
+    return card;
+  }
+
+  function dominant(counts, j) {
+    let best = null, most = 0;
+    for (const k of KEYS) if (counts[k][j] > most) { most = counts[k][j]; best = k; }
+    return counts.none[j] > most ? null : best;
+  }
+
+  function drawStrips(got) {
+    const w = got.bin_width, unit = got.axis === "s" ? "s" : "frame";
+    const x = Array.from({ length: got.bins }, (_, j) => (j + 0.5) * w);
+    const colorscale = [[0, GM.COLORS.negative], [0.33, GM.COLORS.negative], [0.34, GM.COLORS.neutral], [0.66, GM.COLORS.neutral], [0.67, GM.COLORS.positive], [1, GM.COLORS.positive]];
+    const traces = [];
+    const rows = [];  // top to bottom: A's scenes, A's valence, B's valence, B's scenes
+    got.sides.forEach((side, i) => {
+      const name = sideName(i), emo = x.map((_, j) => dominant(side.counts, j));
+      const inside = x.map((xj) => xj <= side.length);
+      const hover = x.map((_, j) => `${name}: ${(j * w).toFixed(unit === "s" ? 1 : 0)}–${((j + 1) * w).toFixed(unit === "s" ? 1 : 0)} ${unit}: ` +
+        `${side.counts.positive[j]} positive, ${side.counts.neutral[j]} neutral, ${side.counts.negative[j]} negative, ${side.counts.none[j]} without face`);
+      const strip = { type: "heatmap", x, y: [`${name} valence`], z: [emo.map((e, j) => (inside[j] && e ? CODE[e] : null))], zmin: 0, zmax: 2,
+                      showscale: false, hoverongaps: false, colorscale, customdata: [hover], hovertemplate: "%{customdata}<extra></extra>" };
+      const per = got.axis === "s" ? side.recording.fps : 1;
+      const sc = side.scenes;
+      const bands = { type: "bar", orientation: "h", y: sc.map(() => `${name} scenes`), base: sc.map((s) => (s.start_frame - 1) / per),
+        x: sc.map((s) => (s.end_frame - s.start_frame + 1) / per), marker: { color: sc.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
+        text: sc.map((s) => `${name} scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
+        textfont: { color: "#fff" }, hovertemplate: "%{text}<extra></extra>", showlegend: false };
+      if (i === 0) rows.push(bands, strip); else rows.push(strip, bands);
+    });
+    const n = rows.length, layout = { margin: { l: 100, r: 20, t: 10, b: 45 }, showlegend: false, bargap: 0,
+      xaxis: { title: { text: unit === "s" ? "time (s)" : "frame" }, range: [0, got.bins * w], anchor: `y${n}` } };
+    rows.forEach((t, k) => {  // one row each, top to bottom
+      const axis = k === 0 ? "y" : `y${k + 1}`, top = 1 - k / n, gap = 0.04;
+      layout[k === 0 ? "yaxis" : `yaxis${k + 1}`] = { domain: [top - 1 / n + gap / 2, top - gap / 2], fixedrange: true };
+      traces.push(Object.assign(t, { xaxis: "x", yaxis: axis }));
+    });
+    layout.xaxis.anchor = n === 1 ? "y" : `y${n}`;
+    const plot = $("strips");
+    plot.dataset.axis = got.axis;
+    Plotly.react(plot, traces, layout, { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["autoScale2d", "lasso2d", "select2d"] });
+  }
+
+  async function show(picks) {
+    const q = new URLSearchParams({ a: params.get("a"), b: params.get("b"), bins: String(Math.max(100, Math.min(2000, ($("strips").clientWidth || 1000) - 120))) });
+    let got;
+    try { got = await GM.api(`/api/v1/compare?${q}`); }
+    catch (err) { showError(`Could not compare: ${err.message}`); return; }
+    $("compare-result").hidden = false;
+    $("axis-name").textContent = got.axis === "s" ? "time" : "frame number (a recording without a frame rate)";
+    $("summaries").replaceChildren(...got.sides.map(summary));
+    $("scene-tables").replaceChildren(...got.sides.map((s, i) => sceneTable(s, i, got.axis)));
+    drawStrips(got);
+    document.title = `Compare ${got.sides.map((s) => s.recording.title).join(" and ")} · groupmood`;
+  }
+
+  const picks = { a: parse(params.get("a")), b: parse(params.get("b")) };
+  setupPickers(picks);
+  if (picks.a && picks.b) show(picks);
+  else if ((params.get("a") && !picks.a) || (params.get("b") && !picks.b)) {
+    showError("Name each side by id: ?a=RECORDING[:ANALYSIS]&b=RECORDING[:ANALYSIS], e.g. ?a=12&b=12:40; or choose them above.");
+  }
+})();
