@@ -191,13 +191,12 @@ def _queue_demo(sessions: sessionmaker[Session], settings: Settings) -> int | No
 
 
 def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool = True, **_: object) -> int:
+    from app.api.auth import token_banner
     from app.main import create_app
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     new_token = settings.ensure_token()
-    if new_token:
-        print(f"groupmood: API token (shown once, also in {settings.data_dir / 'api_token'}): {new_token}", flush=True)
     engine = make_engine(settings.db_url)
     upgrade(engine)
     engine.dispose()
@@ -207,6 +206,8 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
     try:
         app = create_app(settings)
         print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs)", flush=True)
+        if settings.token_mode:  # after the migration and worker log lines, framed: it must not be missed
+            print(token_banner(settings, new=new_token is not None), flush=True)
         config = uvicorn.Config(
             app,
             host=settings.host,

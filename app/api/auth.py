@@ -345,3 +345,36 @@ def login_target(next_url: str | None) -> str:
     if not next_url or not next_url.startswith("/") or next_url.startswith("//") or "\\" in next_url:
         return "/"
     return next_url
+
+
+# ---- telling the operator ----------------------------------------------------------------------
+
+
+def token_file(settings: Settings) -> str:
+    """Where ``Settings.ensure_token`` keeps a generated token."""
+    return str(settings.data_dir / "api_token")
+
+
+def token_banner(settings: Settings, *, new: bool) -> str:
+    """A framed notice of token mode for the server's console, so it stands out from the log lines.
+
+    A new token is shown once in full; afterwards ``groupmood token`` prints it again."""
+    why = f"bound to {settings.host}" if settings.requires_token else "GROUPMOOD_API_TOKEN is set"
+    lines = [f"Login is on ({why}): browsers log in at /login, clients send 'Authorization: Bearer TOKEN'."]
+    if new:
+        lines.append(f"API token: {settings.api_token}")
+    where = (
+        "GROUPMOOD_API_TOKEN" if settings.api_token and not new and not _from_file(settings) else token_file(settings)
+    )
+    lines.append(f"The token is in {where}; `groupmood token --data {settings.data_dir}` prints it again.")
+    width = max(len(line) for line in lines)
+    rule = "+" + "-" * (width + 2) + "+"
+    return "\n".join([rule, *(f"| {line.ljust(width)} |" for line in lines), rule])
+
+
+def _from_file(settings: Settings) -> bool:
+    try:
+        with open(token_file(settings)) as f:
+            return f.read().strip() == settings.api_token
+    except OSError:
+        return False

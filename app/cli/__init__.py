@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from app.cli import analyze, dataset, evaluate, faces, inspect, serve, stream, train
+from app.cli import analyze, dataset, evaluate, faces, inspect, serve, stream, token, train
 from app.cli.common import EXIT_USAGE
 from app.cli.faces import evaluate_model_on_faces
 
@@ -22,7 +23,7 @@ of the biggest face in each block of --beta frames (Quiroz et al., 2022).
 """
 
 #: in the order ``groupmood --help`` lists them
-COMMANDS = (analyze, inspect, evaluate, serve, stream, dataset, train, faces)
+COMMANDS = (analyze, inspect, evaluate, serve, token, stream, dataset, train, faces)
 
 
 def installed_version() -> str:
@@ -45,16 +46,43 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS:
         command.register(sub)
+    _remember_parsers(parser)
     return parser
 
 
+def _remember_parsers(parser: argparse.ArgumentParser) -> None:
+    """Each (sub)command's parser in its own namespace (the deepest one wins), so that a wrong
+    option is reported with the usage of the command it was given to, not the top-level usage."""
+    parser.set_defaults(command_parser=parser)
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in set(action.choices.values()):
+                _remember_parsers(child)
+
+
+#: the arguments that name a file or folder to read: checked before any heavy import
+INPUTS = ("input", "labels", "bag")
+
+
+def parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    args, extra = build_parser().parse_known_args(argv)
+    if extra:
+        args.command_parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    for name in INPUTS:
+        path = getattr(args, name, None)
+        if isinstance(path, Path) and not path.exists():
+            parser = args.command_parser  # one line, as the engine's own input errors
+            parser.exit(EXIT_USAGE, f"{parser.prog}: error: {path}: no such file or folder\n")
+    return args
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    args = parse(argv)  # usage errors and missing inputs first, before the engine's imports
     from app.pipeline.evaluate import LabelsError
     from app.pipeline.models import ModelError
     from app.pipeline.sources import SourceError
     from app.training.data import DatasetError
 
-    args = build_parser().parse_args(argv)
     try:
         code: int = args.run(args)
         return code

@@ -43,6 +43,7 @@ only when all names are one prefix plus consecutive numbers and all images have 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a = sub.add_parser(
         "analyze",
+        aliases=["analyse"],
         help="analyse a video, an image folder, an image or a ROS bag",
         description="Analyse a recording: faces, emotions, scenes.",
         epilog=ANALYZE_EPILOG,

@@ -16,7 +16,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "under --data. Open http://HOST:PORT/ in a browser; the API is at /docs.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    s.add_argument("--host", default=None, help="address to bind (default 127.0.0.1; others require an API token)")
+    s.add_argument(
+        "--host",
+        default=None,
+        help="address to bind (default 127.0.0.1; any other turns on login with an API token, printed at "
+        "first start; `groupmood token` prints it again)",
+    )
     s.add_argument("--port", type=int, default=None, help="port (default 8000)")
     s.add_argument("--data", type=Path, default=None, help="data folder (default ./groupmood-data)")
     s.add_argument("--demo", action="store_true", help="load a sample video at first start")

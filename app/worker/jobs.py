@@ -81,7 +81,9 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
     stale_before = utcnow() - timedelta(seconds=ctx.settings.stale_after_s)
     claim = ctx.writer.call(persist.start, job_id=job_id, worker=ctx.worker_id, stale_before=stale_before)
     if claim is None:
-        log.info("job %s: nothing to do (done, cancelled or held by another worker)", job_id)
+        # a duplicate message (start-up re-sends every queued job: the ledger is the truth) or a job
+        # another worker holds; not news for the log beside "job N: done"
+        log.debug("job %s: nothing to do (done, cancelled or held by another worker)", job_id)
         return
     recording_id = claim["recording_id"]
     log.info("job %s: recording %s, attempt %s", job_id, recording_id, claim["attempt"])
