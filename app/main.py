@@ -8,11 +8,12 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import JSONResponse
-from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
 
 from app import __version__
+from app.api import docs
 from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
 from app.api.live_hub import LiveHub
@@ -21,6 +22,7 @@ from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
 from app.resources import static_dir
 from app.settings import Settings
+from app.web.compressed import CompressedStaticFiles
 from app.worker.queue import Queue, make_queue
 
 log = logging.getLogger("groupmood.web")
@@ -48,6 +50,8 @@ def create_app(
         version=__version__,
         description="How groups felt in front of a social robot, and when: recordings, frames, scenes.",
         lifespan=lifespan,
+        docs_url=None,  # /docs and /redoc from the package's own files: app/api/docs.py
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.sessions = sessions
@@ -59,9 +63,11 @@ def create_app(
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
     app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
     app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
+    app.include_router(docs.router)
     _install_auth(app, settings)
     _install_error_handlers(app)
-    app.mount("/static", StaticFiles(directory=static_dir()), name="static")
+    app.mount("/static", CompressedStaticFiles(directory=static_dir()), name="static")
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)  # JSON and pages
     try:
         from app.web.views import router as pages
 

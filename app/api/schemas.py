@@ -122,6 +122,11 @@ class RecordingPublic(BaseModel):
     created_at: UtcDatetime
     finished_at: UtcDatetime | None
     job: JobPublic | None
+    version: str = Field(
+        "0",
+        description="changes with every analysis; picture URLs carry it (?v=), so a cached picture of an "
+        "earlier analysis is never shown for this one",
+    )
 
 
 class RecordingsPublic(BaseModel):

@@ -35,11 +35,17 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         created_at=rec.created_at,
         finished_at=rec.finished_at,
         job=JobPublic.model_validate(job) if job else None,
+        version=analysis_version(rec),
     )
 
 
-def scene_public(row: SceneRow) -> ScenePublic:
-    url = f"/api/v1/recordings/{row.recording_id}/scenes/{row.number}/keyframe.jpg" if row.keyframe_path else None
+def analysis_version(rec: Recording) -> str:
+    """The end of the recording's latest analysis (committed with its scenes and key frames), in ms."""
+    return str(round(rec.finished_at.timestamp() * 1000)) if rec.finished_at else "0"
+
+
+def scene_public(row: SceneRow, rec: Recording) -> ScenePublic:
+    url = f"/api/v1/recordings/{row.recording_id}/scenes/{row.number}/keyframe.jpg?v={analysis_version(rec)}"
     return ScenePublic(
         number=row.number,
         start_frame=row.start_frame,
@@ -50,5 +56,5 @@ def scene_public(row: SceneRow) -> ScenePublic:
         mix=row.mix,
         start_s=row.start_s,
         end_s=row.end_s,
-        keyframe_url=url,
+        keyframe_url=url if row.keyframe_path else None,
     )

@@ -26,6 +26,7 @@ from app.pipeline.config import PipelineConfig
 from app.pipeline.models import available_models
 from app.resources import templates_dir
 from app.settings import Settings
+from app.web.compressed import compressed_response
 
 templates = Jinja2Templates(directory=str(templates_dir()))
 router = APIRouter(include_in_schema=False)
@@ -140,11 +141,16 @@ def live_streams(request: Request) -> dict[str, Any]:
 
 
 @router.get("/vendor/plotly.min.js")
-def plotly_js() -> FileResponse:
-    """plotly.js from the plotly wheel: served by the app itself, no CDN (robots run on closed networks)."""
+def plotly_js(request: Request) -> Response:
+    """plotly.js from the plotly wheel: served by the app itself, no CDN (robots run on closed networks),
+    gzipped (4.8 MB raw, 1.4 MB compressed)."""
     try:
         import plotly
     except ImportError:
         raise HTTPException(404, "plotly is not installed") from None
     path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-    return FileResponse(path, media_type="text/javascript", headers={"Cache-Control": "max-age=86400"})
+    stat = path.stat()
+    response = FileResponse(
+        path, media_type="text/javascript", headers={"Cache-Control": "max-age=86400"}, stat_result=stat
+    )
+    return compressed_response(response, path, stat, request.headers)

@@ -40,13 +40,31 @@ const GM = (() => {
     for (const c of children) node.append(c);
     return node;
   }
-  const COLORS = { positive: "#0072B2", neutral: "#8a8a8a", negative: "#D55E00", none: "#e4e4e4" };
-  const EMOTION_COLORS = { angry: "#D55E00", disgust: "#CC79A7", fear: "#E69F00", happy: "#0072B2",
-                           sad: "#56B4E9", surprise: "#009E73", neutral: "#8a8a8a" };
+  // the palette is app.css's (its :root custom properties): one place for badges, charts and reports
+  const css = getComputedStyle(document.documentElement);
+  const paint = (name) => css.getPropertyValue(name).trim();
+  const COLORS = { positive: paint("--positive"), neutral: paint("--neutral"), negative: paint("--negative"), none: paint("--noface") };
+  const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
+  const EMOTION_COLORS = Object.fromEntries(EMOTIONS.map((e) => [e, paint(`--e-${e}`)]));
+  // plotly.js (4.8 MB) loads after the page has painted its facts: charts call GM.plotly().then(...)
+  let plotlyLoading = null;
+  function plotly() {
+    if (window.Plotly) return Promise.resolve(window.Plotly);
+    if (!plotlyLoading) {
+      plotlyLoading = new Promise((resolve, reject) => {
+        const script = document.createElement("script");
+        script.src = "/vendor/plotly.min.js"; script.async = true;
+        script.onload = () => resolve(window.Plotly);
+        script.onerror = () => { plotlyLoading = null; reject(new Error("could not load the chart library (/vendor/plotly.min.js)")); };
+        document.head.append(script);
+      });
+    }
+    return plotlyLoading;
+  }
   function wsUrl(path) {
     const url = new URL(path, location.href);
     url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
     return url.toString();
   }
-  return { api, badge, duration, date, el, COLORS, EMOTION_COLORS, toLogin, wsUrl };
+  return { api, badge, duration, date, el, COLORS, EMOTIONS, EMOTION_COLORS, plotly, toLogin, wsUrl };
 })();

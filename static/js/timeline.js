@@ -148,6 +148,9 @@
   function centres(b) { return b.bin_start.map((s, i) => (s + b.bin_end[i]) / 2); }
 
   function draw() {
+    if (!window.Plotly) {  // the facts and scenes are on the page already; the chart follows
+      GM.plotly().then(draw, (err) => showError(err.message)); return;
+    }
     $("timeline-section").hidden = false;
     const b = bins, x = centres(b), n = b.bins, one = b.bin_frames === 1;
     const emotion = x.map((_, i) => dominant(b.emotions, i));
@@ -304,7 +307,7 @@
     try { f = await frame(n); } catch (err) { showError(`Could not load frame ${n}: ${err.message}`); return; }
     if (n !== current) return;  // stepped on meanwhile
     const img = $("frame-image");
-    img.src = `/api/v1/recordings/${id}/frames/${n}.jpg`;
+    img.src = `/api/v1/recordings/${id}/frames/${n}.jpg?v=${recording.version}`;  // one URL per analysis: caching is safe
     img.alt = `Frame ${n}: ${f.faces.length} face(s), ${f.emotion || "no face"}`;
     img.onerror = () => { img.removeAttribute("src"); img.alt = "This recording keeps no video to show frames from (live streams keep only key frames, and the server may delete uploads once analysed)."; };
     $("frame-facts").replaceChildren(GM.el("span", { text: `Frame ${n}${f.time_s != null ? ` · ${f.time_s.toFixed(2)} s` : ""} · scene ${f.scene} · ` }), GM.badge(f.emotion));

@@ -277,9 +277,9 @@ def get_analyses(
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic, responses=ONE)
 def get_scenes(recording_id: RecordingId, session: SessionDep) -> Any:
-    _get(session, recording_id)
+    rec = _get(session, recording_id)
     rows = repo.scenes(session, recording_id=recording_id)
-    return ScenesPublic(data=[scene_public(r) for r in rows], count=len(rows))
+    return ScenesPublic(data=[scene_public(r, rec) for r in rows], count=len(rows))
 
 
 def _finished(rec: Recording) -> None:

@@ -29,7 +29,7 @@ def scene_history(
     )
     data = [
         SceneHistoryItem(
-            **scene_public(s).model_dump(),
+            **scene_public(s, r).model_dump(),
             recording_id=r.id,
             recording_title=r.title,
             site=r.site.name if r.site else None,
