@@ -16,7 +16,7 @@ from app import __version__
 from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
 from app.api.live_hub import LiveHub
-from app.api.routes import health, recordings, scenes, stream
+from app.api.routes import health, history, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
 from app.resources import static_dir
@@ -57,6 +57,8 @@ def create_app(
     api = [Depends(require_token)]
     app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
+    app.include_router(history.router, prefix="/api/v1", dependencies=api)
+    app.include_router(history.recordings, prefix="/api/v1", dependencies=api)
     app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
     app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
     _install_auth(app, settings)

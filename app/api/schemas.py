@@ -122,6 +122,7 @@ class RecordingPublic(BaseModel):
     created_at: UtcDatetime
     finished_at: UtcDatetime | None
     job: JobPublic | None
+    excluded: bool = Field(False, description="left out of history and site comparisons (a test stream)")
 
 
 class RecordingsPublic(BaseModel):
@@ -242,6 +243,11 @@ class SceneHistoryItem(ScenePublic):
     recording_title: str
     site: str | None
     recorded_at: UtcDatetime
+    method: str = Field("default", description="the method of the analysis the scene comes from")
+    model: str = Field("", description="the emotion model of that analysis")
+    analysis_id: int | None = Field(None, description="that analysis: the recording's latest (None: a live stream)")
+    analyses: int = Field(0, description="finished analyses of the recording; only the latest counts")
+    excluded: bool = Field(False, description="the recording is left out of history")
 
 
 class SceneHistoryPublic(BaseModel):
@@ -255,3 +261,50 @@ class Health(BaseModel):
     queue: bool
     worker: bool
     detail: dict[str, str]
+
+
+class RecordingPatch(BaseModel):
+    """What PATCH /recordings/{id} may change."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    excluded: bool | None = Field(None, description="true: leave the recording out of history (a test stream)")
+
+
+class MethodCount(BaseModel):
+    method: str
+    model: str
+    scenes: int
+    recordings: int
+
+
+class HistoryGroup(BaseModel):
+    """The scenes of a day or a site: counts and % of scenes per emotion (``none``: no face)."""
+
+    scenes: int
+    recordings: int
+    counts: dict[str, int]
+    percent: dict[str, float]
+    methods: list[MethodCount] = Field(description="the methods and models of the analyses counted here")
+
+
+class HistoryDay(HistoryGroup):
+    day: str = Field(description="the recordings' day (UTC), YYYY-MM-DD")
+
+
+class HistorySite(HistoryGroup):
+    site: str | None
+
+
+class HistoryPublic(BaseModel):
+    """Scenes across recordings, each recording counted once with its latest analysis."""
+
+    scenes: int
+    recordings: int
+    latest_only: bool = Field(True, description="always true: earlier analyses of a recording are not counted")
+    reanalysed: int = Field(description="recordings analysed more than once (counted with their latest analysis)")
+    excluded: int = Field(description="recordings these filters would show but that are excluded from history")
+    methods: list[MethodCount] = Field(description="what the aggregates count")
+    available: list[MethodCount] = Field(description="the methods and models to filter by (any method or model)")
+    days: list[HistoryDay]
+    sites: list[HistorySite]

@@ -35,6 +35,7 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         created_at=rec.created_at,
         finished_at=rec.finished_at,
         job=JobPublic.model_validate(job) if job else None,
+        excluded=rec.excluded,
     )
 
 

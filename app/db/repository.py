@@ -18,6 +18,7 @@ from app.db.models import (
     FrameChunk,
     Job,
     JobStatus,
+    LabelRow,
     Recording,
     RecordingStatus,
     Robot,
@@ -195,34 +196,6 @@ def scene(session: Session, *, recording_id: int, number: int) -> SceneRow | Non
     return session.get(SceneRow, (recording_id, number))
 
 
-def scene_history(
-    session: Session,
-    *,
-    site: str | None = None,
-    start: datetime | None = None,
-    end: datetime | None = None,
-    emotion: str | None = None,
-    offset: int = 0,
-    limit: int = 500,
-) -> tuple[list[tuple[SceneRow, Recording]], int]:
-    query = select(SceneRow, Recording).join(Recording, SceneRow.recording_id == Recording.id)
-    if site:
-        query = query.join(Site, Recording.site_id == Site.id).where(Site.name == site)
-    if start:
-        query = query.where(Recording.created_at >= start)
-    if end:
-        query = query.where(Recording.created_at < end)
-    if emotion:
-        query = query.where(SceneRow.emotion == emotion)
-    count = session.scalar(select(func.count()).select_from(query.subquery())) or 0
-    rows = session.execute(
-        query.order_by(Recording.created_at.desc(), SceneRow.recording_id.desc(), SceneRow.number)
-        .offset(offset)
-        .limit(limit)
-    )
-    return [(s, r) for s, r in rows.unique()], count
-
-
 def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True) -> list[AnalysisRow]:
     """Newest first; without ``frame_emotions`` their per-frame lists are not loaded (not touched either)."""
     query = select(AnalysisRow).where(AnalysisRow.recording_id == recording_id).order_by(AnalysisRow.id.desc())
@@ -231,8 +204,30 @@ def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True
     return list(session.scalars(query))
 
 
+#: a recording the worker is writing (its job running, its stream live) is never deleted
+WRITING = (RecordingStatus.RUNNING, RecordingStatus.LIVE)
+
+
+def lock_idle_recording(session: Session, *, recording_id: int) -> bool:
+    """Begin the deletion of a recording the worker is not writing; False when it is (or is gone).
+
+    Call it first in the transaction: its jobs that are not running go (a queued job can no longer
+    be claimed), then a guarded write takes the recording's row, so a job the worker claimed an
+    instant before is seen (PostgreSQL re-reads the row; SQLite's first write waits for the lock).
+    The order, jobs then recording, is the worker's own when it claims a job (no deadlock).
+    """
+    session.execute(delete(Job).where(Job.recording_id == recording_id, Job.status != JobStatus.RUNNING))
+    locked = session.execute(
+        update(Recording)
+        .where(Recording.id == recording_id, Recording.status.not_in(WRITING))
+        .values(status=Recording.status)
+    )
+    return locked.rowcount == 1  # type: ignore[attr-defined]
+
+
 def delete_recording(session: Session, *, recording: Recording) -> None:
     rid = recording.id
+    session.execute(delete(LabelRow).where(LabelRow.recording_id == rid))
     session.execute(delete(AnalysisRow).where(AnalysisRow.recording_id == rid))
     session.execute(delete(FrameChunk).where(FrameChunk.recording_id == rid))
     session.execute(delete(SceneRow).where(SceneRow.recording_id == rid))

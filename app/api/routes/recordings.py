@@ -1,8 +1,8 @@
-"""/api/v1/recordings: upload, list, read, frames, timeline, export, delete, re-analyse."""
+"""/api/v1/recordings: upload, list, read, frames, timeline, export, re-analyse (change and delete:
+``app/api/routes/history.py``)."""
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
@@ -389,20 +389,6 @@ def get_frame(recording_id: RecordingId, number: FrameNumber, session: SessionDe
     packed = _one_frame(session, rec, number)
     (body,) = api_frames(packed, repo.scene_spans(session, recording_id=rec.id))
     return Response(body, media_type="application/json")
-
-
-@router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT, responses=error_responses(404, 409, 422))
-def delete_recording(recording_id: RecordingId, session: SessionDep, settings: SettingsDep) -> Response:
-    rec = _get(session, recording_id)
-    if rec.status in (RecordingStatus.RUNNING, RecordingStatus.LIVE):
-        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}; wait until it ends")
-    source = Path(rec.source_path) if rec.source_path else None
-    repo.delete_recording(session, recording=rec)
-    session.commit()
-    if source is not None and source.is_file() and settings.uploads_dir.resolve() in source.resolve().parents:
-        source.unlink()
-    shutil.rmtree(settings.keyframes_dir / str(recording_id), ignore_errors=True)
-    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.post(

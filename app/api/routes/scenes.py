@@ -1,40 +1,40 @@
-"""/api/v1/scenes: scene emotions across recordings (an exhibit over days, a conference)."""
+"""/api/v1/scenes: scene emotions across recordings (an exhibit over days, a conference), each
+recording with its latest analysis; excluded recordings are left out unless asked for. The
+aggregates and the CSV of the same scenes: ``app/api/routes/history.py``."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
-from app.api.deps import Offset, SessionDep, Since, Until
+from app.api.deps import Offset, SessionDep
+from app.api.routes.history import FilterDep
 from app.api.schemas import SceneHistoryItem, SceneHistoryPublic, error_responses
 from app.api.views import scene_public
-from app.db import repository as repo
+from app.db import history
 
 router = APIRouter(prefix="/scenes", tags=["scenes"], responses=error_responses(422))
 
 
 @router.get("", response_model=SceneHistoryPublic)
 def scene_history(
-    session: SessionDep,
-    site: str | None = None,
-    start: Since = None,
-    end: Until = None,
-    emotion: Literal["positive", "neutral", "negative"] | None = None,
-    offset: Offset = 0,
-    limit: Annotated[int, Query(ge=1, le=5000)] = 500,
+    session: SessionDep, f: FilterDep, offset: Offset = 0, limit: Annotated[int, Query(ge=1, le=5000)] = 500
 ) -> Any:
-    rows, count = repo.scene_history(
-        session, site=site, start=start, end=end, emotion=emotion, offset=offset, limit=limit
-    )
+    rows, count = history.scenes(session, f, offset=offset, limit=limit)
     data = [
         SceneHistoryItem(
-            **scene_public(s).model_dump(),
-            recording_id=r.id,
-            recording_title=r.title,
-            site=r.site.name if r.site else None,
-            recorded_at=r.created_at,
+            **scene_public(h.scene).model_dump(),
+            recording_id=h.recording.id,
+            recording_title=h.recording.title,
+            site=h.recording.site.name if h.recording.site else None,
+            recorded_at=h.recording.created_at,
+            method=h.method,
+            model=h.model,
+            analysis_id=h.analysis_id,
+            analyses=h.analyses,
+            excluded=h.recording.excluded,
         )
-        for s, r in rows
+        for h in rows
     ]
     return SceneHistoryPublic(data=data, count=count)

@@ -1,0 +1,161 @@
+"""The history page in a real chromium against a real server: only each recording's latest analysis
+counts, every aggregate names the method and model it counts, filters by method leave the others
+out, excluded recordings stay out; the recordings list excludes and deletes (asking first).
+
+Analyses of the first test are written as the worker writes them (``persist.write_analysis`` through
+the single writer, with the engine's own result types), so that their methods and days are known;
+the delete test analyses a real clip with the real worker, so that there are real files to remove.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import urllib.request
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from app.pipeline.types import EMOTIONS, Analysis, Face, FaceBox, FrameResult, Scene, SourceInfo, Valence
+from tests.web.conftest import Server, shot
+
+LABEL = {Valence.POSITIVE: "happy", Valence.NEUTRAL: "neutral", Valence.NEGATIVE: "sad"}
+
+
+def api(server: Server, path: str, method: str = "GET", body: Any = None) -> Any:
+    data = None if body is None else json.dumps(body).encode()
+    request = urllib.request.Request(server.url + path, data=data, method=method)
+    if data is not None:
+        request.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(request, timeout=30) as r:
+        raw = r.read()
+        return json.loads(raw) if raw and r.headers.get_content_type() == "application/json" else raw
+
+
+def analysis(moods: list[list[Valence | None]], settings: dict[str, Any]) -> Analysis:
+    """An engine result: a scene per list of frame valences, one face a frame read as its valence."""
+    frames: list[FrameResult] = []
+    scenes: list[Scene] = []
+    for number, mood in enumerate(moods, 1):
+        start = len(frames) + 1
+        for v in mood:
+            n = len(frames) + 1
+            faces = ()
+            if v is not None:
+                probs = tuple(0.7 if e == LABEL[v] else 0.05 for e in EMOTIONS)
+                faces = (Face(FaceBox(100.0, 80.0, 90.0, 100.0, 0.9), probs, number, 0.8),)
+            frames.append(FrameResult(n, (n - 1) / 10, None, faces, v, confidence=0.8))
+        emotion = max(set(mood) - {None}, key=mood.count, default=None)
+        scenes.append(Scene(number, start, len(frames), emotion, start, 1))
+    source = SourceInfo("seeded", len(frames), 10.0, 640, 360)
+    video = max({s.emotion for s in scenes} - {None}, key=[s.emotion for s in scenes].count, default=None)
+    return Analysis(source, settings, frames, tuple(scenes), video)
+
+
+def seed(data: Path, title: str, site: str, day: str, analyses: list[Analysis], excluded: bool = False) -> int:
+    """A recording of ``site`` made on ``day``, analysed once per analysis (the last one counts)."""
+    from app.db import repository as repo
+    from app.db.models import RecordingStatus
+    from app.db.session import make_engine, make_sessionmaker
+    from app.settings import Settings
+    from app.worker import persist
+    from app.worker.writer import Writer
+
+    engine = make_engine(Settings(data_dir=data).db_url)
+    writer = Writer(make_sessionmaker(engine))
+
+    def create(session: Any) -> int:
+        rec = repo.create_recording(
+            session, title=title, kind="upload", status=RecordingStatus.RUNNING, site=site, settings={}
+        )
+        rec.created_at = datetime.fromisoformat(f"{day}T10:00:00")
+        rec.excluded = excluded
+        return int(rec.id)
+
+    try:
+        rid = writer.call(create)
+        for a in analyses:
+            writer.call(persist.write_frames, recording_id=rid, rows=list(a.frames))
+            writer.call(persist.write_analysis, recording_id=rid, analysis=a, keyframes={}, job_id=None)
+        return rid
+    finally:
+        writer.close()
+        engine.dispose()
+
+
+P, U, N = Valence.POSITIVE, Valence.NEUTRAL, Valence.NEGATIVE
+DEFAULT = {"method": "default", "model": "faceapi-ft+minixception-ft"}
+PAPER = {"method": "paper", "model": "minixception"}
+
+
+def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_out(server: Server, page) -> None:  # type: ignore[no-untyped-def]
+    # Museum: analysed with the default method (all negative), then again with the paper's (2 positive
+    # scenes, 1 neutral): only the paper's answer counts
+    museum = seed(
+        server.data,
+        "Museum morning",
+        "Museum",
+        "2026-12-14",
+        [analysis([[N] * 6, [N] * 6, [N] * 6], DEFAULT), analysis([[P] * 6, [P] * 6, [U] * 6], PAPER)],
+    )
+    cafe = seed(server.data, "Cafe noon", "Cafe", "2026-12-15", [analysis([[N] * 5, [P] * 5], DEFAULT)])
+    test = seed(
+        server.data, "Camera test", "Browser camera", "2026-12-15", [analysis([[P] * 4], DEFAULT)], excluded=True
+    )
+
+    everything = api(server, "/api/v1/history")
+    assert (everything["scenes"], everything["recordings"], everything["reanalysed"], everything["excluded"]) == (
+        5,
+        2,
+        1,
+        1,
+    )
+    museum_site = next(s for s in everything["sites"] if s["site"] == "Museum")
+    assert museum_site["counts"] == {"positive": 2, "neutral": 1, "negative": 0, "none": 0}
+    assert museum_site["methods"] == [{**PAPER, "scenes": 3, "recordings": 1}]
+    assert "Browser camera" not in {s["site"] for s in everything["sites"]}
+
+    page.goto(server.url + "/history")
+    page.wait_for_function("document.body.dataset.loaded !== undefined")
+    assert "2 methods or models" in page.locator("#mixed-methods").inner_text()
+    assert "1 excluded recording left out" in page.locator("#counted-text").inner_text()
+    assert "only the latest analysis counts" in page.locator("#counted-text").inner_text()
+    table = page.locator("#rows tr[data-recording]")
+    assert table.count() == 5
+    assert page.locator(f'#rows tr[data-recording="{museum}"]').first.inner_text().count("paper · minixception") == 1
+    assert page.locator(f'#rows tr[data-recording="{test}"]').count() == 0
+    # integer axis: whole scenes only
+    ticks = page.evaluate("document.getElementById('chart')._fullLayout.yaxis._vals.map(v => v.x)")
+    assert ticks and all(float(t).is_integer() for t in ticks)
+    # counts beside percentages on the site bars
+    texts = page.evaluate("document.getElementById('sites-chart').data.map(t => t.text)")
+    assert [t[next(i for i, s in enumerate(everything["sites"]) if s["site"] == "Museum")] for t in texts] == [
+        "67% (2)",
+        "33% (1)",
+        "",
+        "",
+    ]
+    shot(page, "history-all")
+
+    page.select_option("#method", "default")
+    page.wait_for_function("document.body.dataset.loaded.includes('method=default')")
+    assert page.locator("#mixed-methods").is_hidden()
+    assert "read with method default · faceapi-ft+minixception-ft" in page.locator("#counted-text").inner_text()
+    rows = page.locator("#rows tr[data-recording]")
+    assert rows.count() == 2
+    assert {rows.nth(i).get_attribute("data-recording") for i in range(2)} == {str(cafe)}
+    sites = page.evaluate("document.getElementById('sites-chart').data[0].y")
+    assert sites == ["Cafe (2 scenes)"]
+    shot(page, "history-default-method")
+
+    page.check("#excluded")
+    page.wait_for_function("document.body.dataset.loaded.includes('excluded=true')")
+    assert page.locator(f'#rows tr[data-recording="{test}"]').count() == 1
+
+    # the CSV link exports the table as filtered
+    href = page.locator("#csv").get_attribute("href")
+    rows_csv = list(csv.DictReader(io.StringIO(api(server, href).decode())))
+    assert sorted((r["recording_id"], r["method"], r["excluded"]) for r in rows_csv) == sorted(
+        [(str(cafe), "default", "0")] * 2 + [(str(test), "default", "1")]
+    )
