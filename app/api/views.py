@@ -36,6 +36,7 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         finished_at=rec.finished_at,
         job=JobPublic.model_validate(job) if job else None,
         version=analysis_version(rec),
+        excluded=rec.excluded,
     )
 
 
