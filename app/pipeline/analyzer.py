@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
 from app.pipeline.fuse import frame_confidence, fuse_faces
@@ -87,7 +88,9 @@ class FrameAnalyzer:
         #: frame as ``two_sided`` would have given it, kept here for one two-sided pass at the end
         self.raw_frames: FrameStore | None = FrameStore() if record_raw and config.smoothing and not self.raw else None
         self.smoother = (
-            ForwardSmoother(config.smooth_tau_s, config.reliability_power, valence_changes(config))
+            ForwardSmoother(
+                config.smooth_tau_s, config.reliability_power, valence_changes(config), participant_baseline(config)
+            )
             if config.smoothing and not self.raw
             else None
         )

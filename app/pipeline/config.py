@@ -102,6 +102,11 @@ class PipelineConfig:
     #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
     #: longer kernel pays (README: accuracy): 8 and 2 s, chosen on three sets of walkthroughs.
     smooth_change_penalty: float = 8.0
+    #: Each person's own baseline (app/pipeline/baseline.py): before a track is smoothed, its
+    #: readings' neutral/negative boundary is moved by the person's resting expression, estimated
+    #: from the track itself (no labels), by at most ``baseline_max_shift`` in log-odds (0: off).
+    #: Forward on a live stream, over the whole track for a recording.
+    baseline_max_shift: float = 0.0
     reliability_power: float = 4.0
     #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
     reliability: bool = True
@@ -164,6 +169,8 @@ class PipelineConfig:
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
         if not self.smooth_change_penalty >= 0:
             raise ValueError(f"smooth_change_penalty must be 0 (off) or more, got {self.smooth_change_penalty}")
+        if not self.baseline_max_shift >= 0:
+            raise ValueError(f"baseline_max_shift must be 0 (off) or more, got {self.baseline_max_shift}")
         if not self.track_max_age_s >= 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, fused_result, make_face, valence_changes
+from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig
 from app.pipeline.fuse import predominant
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
@@ -33,7 +34,7 @@ def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> 
     weights = np.maximum(reliability, 0.0) ** config.reliability_power
     probs, smoothed_r = cols.probs.copy(), reliability.copy()
     keep = weights > 0
-    changes = valence_changes(config)
+    changes, baseline = valence_changes(config), participant_baseline(config)
     order = np.argsort(cols.track, kind="stable")
     starts = np.flatnonzero(np.diff(cols.track[order], prepend=-2))
     for idx in np.split(order, starts[1:]):
@@ -45,6 +46,7 @@ def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> 
             weights[idx],
             config.smooth_tau_s,
             changes,
+            baseline,
         )
         probs[idx], smoothed_r[idx], keep[idx] = values[:, :-1], values[:, -1], mass > 0
     has_reliability = config.reliability

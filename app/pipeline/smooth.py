@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from app.pipeline.baseline import Baseline, OnlineBaseline
+
 Floats = npt.NDArray[np.float64]
 
 
@@ -82,10 +84,14 @@ class _State:
 class ForwardSmoother:
     """The causal half, one state per track: what a live stream can know at each frame."""
 
-    def __init__(self, tau_s: float, power: float = 1.0, changes: ChangeModel | None = None) -> None:
+    def __init__(
+        self, tau_s: float, power: float = 1.0, changes: ChangeModel | None = None, baseline: Baseline | None = None
+    ) -> None:
         self.tau_s = tau_s
         self.power = power
         self.changes = changes
+        #: each person's resting expression so far (app/pipeline/baseline.py), None: not corrected
+        self.baseline = OnlineBaseline(baseline) if baseline is not None else None
         self._state: dict[int, _State] = {}
 
     def update(self, track: int, time_s: float, reading: Floats | None, weight: float) -> Floats | None:
@@ -101,6 +107,8 @@ class ForwardSmoother:
             state.den *= decay
             state.time = time_s
         if reading is not None and weight > 0:
+            if self.baseline is not None:
+                reading = self.baseline.correct(track, np.asarray(reading, np.float64), weight)
             if state is None:
                 state = self._state[track] = _State(time_s, np.zeros_like(reading, dtype=np.float64), 0.0)
             if self.changes is not None and self._switched(state, reading, weight):
@@ -113,6 +121,8 @@ class ForwardSmoother:
 
     def forget(self, track: int) -> None:
         self._state.pop(track, None)
+        if self.baseline is not None:
+            self.baseline.forget(track)
 
     def _switched(self, state: _State, reading: Floats, weight: float) -> bool:
         """Advance the track's change path by one reading; True when its best state switches."""
@@ -128,13 +138,22 @@ class ForwardSmoother:
 
 
 def two_sided(
-    times: Floats, readings: Floats, weights: Floats, tau_s: float, changes: ChangeModel | None = None
+    times: Floats,
+    readings: Floats,
+    weights: Floats,
+    tau_s: float,
+    changes: ChangeModel | None = None,
+    baseline: Baseline | None = None,
 ) -> tuple[Floats, Floats]:
     """Smoothed readings of one track, (n, k), and the kernel mass behind each (0: no reading near).
 
     ``times`` ascending (n,), ``readings`` (n, k), ``weights`` (n,) (0 for frames with no reading).
-    With ``changes`` the track is cut where its expression changes and each part smoothed alone.
+    With ``baseline`` the readings (their first 7 columns) are first corrected by the person's
+    resting expression over the whole track; with ``changes`` the track is cut where its expression
+    changes and each part smoothed alone.
     """
+    if baseline is not None:
+        readings, _ = baseline.correct_track(readings, weights)
     if changes is not None and len(times) > 1:
         cuts = changes.cuts(readings, weights)
         if len(cuts):

@@ -1,0 +1,138 @@
+"""How the face reader errs on walkthroughs of held-out people: valence confusion per face, by face size,
+for people who change expression and people who do not; each person's own baseline on and off.
+
+    python -m benchmarks.reader                                   # the default's held-out twin
+    python -m benchmarks.reader --model A.pt+B.pt --fps 30 --baseline 0 1.5
+    python -m benchmarks.reader --walks DIR                       # reuse walkthroughs made there
+
+The walkthroughs are benchmarks.accuracy's (same seeds, same held-out people; made once under
+--walks and reused). Per frame: valence right (a frame with a face in sight but no emotion is
+wrong), over all frames and over the frames of groups in which nobody changes expression / in
+which someone does (every group of benchmarks.synth has one change, so "no change" is the frames
+before it). Per face (a true visible face; a missed face counts as "none"): the valence confusion,
+the neutral faces read negative, by height; for the people who change and those who do not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+from app.pipeline.config import PipelineConfig
+from app.pipeline.run import analyze
+from app.pipeline.sources import open_source
+from app.pipeline.types import Analysis, Valence
+from benchmarks.accuracy import HEIGHT_BINS, Engines, held_out, match, walkthroughs
+from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
+from benchmarks.synth import Walkthrough, load_people
+
+NAMES = {Valence.POSITIVE: "pos", Valence.NEUTRAL: "neu", Valence.NEGATIVE: "neg", None: "none"}
+
+
+class Confusion:
+    """Per-face valence confusion (true -> read), overall, by height bin and by change / no change."""
+
+    def __init__(self) -> None:
+        self.cells: Counter[tuple[str, str, str, int]] = Counter()  # (who, true, read, bin)
+        self.frames: Counter[tuple[str, bool]] = Counter()  # (part, right)
+
+    def add(self, analysis: Analysis, walk: Walkthrough) -> None:
+        changers = {c.person for c in walk.changes}
+        change_frame = {walk.frames[c.frame - 1].group: c.frame for c in walk.changes}
+        for f, truth in zip(analysis.frames, walk.frames, strict=True):
+            matched = match(truth.faces, [x.box for x in f.faces])
+            for t in truth.faces:
+                if not t.visible:
+                    continue
+                b = min(int(t.h) // 20 * 20, HEIGHT_BINS[-1])
+                i = matched.get(t.person)
+                read = f.faces[i].valence if i is not None else None
+                who = "changes" if t.person in changers else "steady"
+                self.cells[(who, NAMES[t.valence], NAMES[read], b)] += 1
+            if truth.valence is None:
+                continue
+            part = "before a change" if f.number < change_frame.get(truth.group, 10**9) else "after a change"
+            self.frames[(part, f.emotion is truth.valence)] += 1
+            self.frames[("all", f.emotion is truth.valence)] += 1
+
+    def summary(self) -> dict[str, object]:
+        out: dict[str, object] = {}
+        for part in ("all", "before a change", "after a change"):
+            n = self.frames[(part, True)] + self.frames[(part, False)]
+            out[f"frames {part}"] = round(self.frames[(part, True)] / max(1, n), 4)
+        for who in ("all", "steady", "changes"):
+            cells = Counter()
+            for (w, t, r, b), n in self.cells.items():
+                if who in ("all", w):
+                    cells[(t, r)] += n
+                    cells[(t, r, b)] += n
+            total = sum(n for k, n in cells.items() if len(k) == 2)
+            right = sum(n for k, n in cells.items() if len(k) == 2 and k[0] == k[1])
+            neutral = sum(n for k, n in cells.items() if len(k) == 2 and k[0] == "neu")
+            out[f"faces {who}"] = round(right / max(1, total), 4)
+            out[f"neutral read negative, {who}"] = round(cells[("neu", "neg")] / max(1, neutral), 4)
+            out[f"confusion {who}"] = {
+                t: {r: cells[(t, r)] for r in ("pos", "neu", "neg", "none")} for t in ("pos", "neu", "neg")
+            }
+            by_bin = {}
+            for b in HEIGHT_BINS:
+                n = sum(cells[(t, r, b)] for t in ("pos", "neu", "neg") for r in ("pos", "neu", "neg", "none"))
+                if n:
+                    by_bin[f"{b}+" if b == HEIGHT_BINS[-1] else f"{b}-{b + 19}"] = round(
+                        sum(cells[(t, t, b)] for t in ("pos", "neu", "neg")) / n, 3
+                    )
+            out[f"faces by height, {who}"] = by_bin
+        return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", nargs="+", default=[HELDOUT_DEFAULT], help="models (held-out twins by default)")
+    parser.add_argument("--videos", type=int, default=8)
+    parser.add_argument("--fps", type=float, default=15.0)
+    parser.add_argument("--baseline", type=float, nargs="+", default=[0.0], help="baseline_max_shift values (0: off)")
+    parser.add_argument("--smooth", type=float, nargs="+", default=[2.0], help="smooth_tau_s values (0: off)")
+    parser.add_argument("--forward", action="store_true", help="also forward-only smoothing (a live stream)")
+    parser.add_argument("--walks", type=Path, default=Path("/work/cache-reader/walks"))
+    parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = parser.parse_args()
+    use_heldout_models()
+    args.walks.mkdir(parents=True, exist_ok=True)
+    people = held_out(load_people(faces_dev()))
+    walks = walkthroughs(people, args.videos, args.walks, fps=args.fps)
+    engines = Engines()
+    results = {}
+    for model in args.model:
+        for tau in args.smooth:
+            for shift in args.baseline:
+                for two in (True, False) if args.forward and tau > 0 else (True,):
+                    config = PipelineConfig.for_method(
+                        "default", model=model, smooth_tau_s=tau, baseline_max_shift=shift, smooth_two_sided=two
+                    )
+                    total = Confusion()
+                    for walk in walks:
+                        total.add(
+                            analyze(
+                                open_source(walk.path), config, engines.detector(config), engines.classifier(config)
+                            ),
+                            walk,
+                        )
+                    name = f"{model} τ {tau:g}{'' if two else ' forward'} baseline {shift:g}"
+                    results[name] = r = total.summary()
+                    print(
+                        f"{name}: frames {r['frames all']:.1%} (before a change {r['frames before a change']:.1%}, "
+                        f"after {r['frames after a change']:.1%}); faces {r['faces all']:.1%} "
+                        f"(steady {r['faces steady']:.1%}, changing {r['faces changes']:.1%}); neutral read negative "
+                        f"{r['neutral read negative, all']:.1%} (steady {r['neutral read negative, steady']:.1%}); "
+                        f"by height {r['faces by height, all']}",
+                        flush=True,
+                    )
+                    print(f"   confusion {r['confusion all']}", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps({"fps": args.fps, "videos": args.videos, "runs": results}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
