@@ -8,19 +8,22 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import JSONResponse
-from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
 
 from app import __version__
+from app.api import docs
 from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
+from app.api.edge import SECURITY_HEADERS, EdgeMiddleware
 from app.api.live_hub import LiveHub
-from app.api.routes import health, recordings, scenes, stream
+from app.api.routes import compare, health, history, labels, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
 from app.resources import static_dir
 from app.settings import Settings
+from app.web.compressed import CompressedStaticFiles
 from app.worker.queue import Queue, make_queue
 
 log = logging.getLogger("groupmood.web")
@@ -48,6 +51,8 @@ def create_app(
         version=__version__,
         description="How groups felt in front of a social robot, and when: recordings, frames, scenes.",
         lifespan=lifespan,
+        docs_url=None,  # /docs and /redoc from the package's own files: app/api/docs.py
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.sessions = sessions
@@ -57,11 +62,18 @@ def create_app(
     api = [Depends(require_token)]
     app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
+    app.include_router(labels.router, prefix="/api/v1", dependencies=api)
+    app.include_router(compare.router, prefix="/api/v1", dependencies=api)
+    app.include_router(history.router, prefix="/api/v1", dependencies=api)
+    app.include_router(history.recordings, prefix="/api/v1", dependencies=api)
     app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
     app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
+    app.include_router(docs.router)
     _install_auth(app, settings)
+    app.add_middleware(EdgeMiddleware)  # outermost: its headers reach the auth refusals too
     _install_error_handlers(app)
-    app.mount("/static", StaticFiles(directory=static_dir()), name="static")
+    app.mount("/static", CompressedStaticFiles(directory=static_dir()), name="static")
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)  # JSON and pages
     try:
         from app.web.views import router as pages
 
@@ -100,4 +112,8 @@ def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def internal_error(_request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error")
-        return JSONResponse({"detail": "internal server error; see the server log"}, status_code=500)
+        return JSONResponse(
+            {"detail": "internal server error; see the server log"},
+            status_code=500,
+            headers={k.decode(): v.decode() for k, v in SECURITY_HEADERS},  # answered outside EdgeMiddleware
+        )
