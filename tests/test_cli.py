@@ -73,12 +73,17 @@ def test_analyze_one_face_video_writes_every_output(tmp_path: Path, capsys) -> N
             str(tmp_path / "kf"),
             "--annotate",
             str(tmp_path / "a.mp4"),
+            "--faces-csv",
+            str(tmp_path),
+            "--site",
+            "Hall 2",
             "--quiet",
         ]
     )
     assert code == 0
     printed = capsys.readouterr().out
     assert "video emotion:" in printed and "72 frames" in printed
+    assert "shares (each frame with a face once)" in printed and "% positive, " in printed
     doc = json.loads(out.read_text())
     check_contract(doc, 72)
     assert doc["settings"]["method"] == "default" and doc["settings"]["detector"] == "yunet"
@@ -96,13 +101,21 @@ def test_analyze_one_face_video_writes_every_output(tmp_path: Path, capsys) -> N
     assert cv2.imread(str(keyframes[0])).shape == (360, 640, 3)
     video = cv2.VideoCapture(str(tmp_path / "a.mp4"))
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 72
+    (faces_csv,) = tmp_path.glob("faces_*.csv")
+    assert faces_csv.name == f"faces_Hall-2_single-face.mp4_default_{doc['settings']['model']}.csv"
+    with faces_csv.open(newline="") as f:
+        faces = list(csv.DictReader(f))
+    assert len(faces) == sum(len(fr["faces"]) for fr in doc["frames"])
+    assert {r["person"] for r in faces if r["person"]} == {str(p["track"]) for p in doc["people"]}
 
 
 def test_face_then_no_face(tmp_path: Path) -> None:
     out = tmp_path / "b.json"
-    assert main(["analyze", str(VIDEOS / "face_noface.mov"), "--json", str(out), "--quiet"]) == 0
+    args = ["analyze", str(VIDEOS / "face_noface.mov"), "--json", str(out), "--scene-rule", "weighted", "--quiet"]
+    assert main(args) == 0
     doc = json.loads(out.read_text())
     check_contract(doc, doc["source"]["frames"])
+    assert doc["settings"]["scene_rule"] == "weighted"  # the rule before, still there when chosen
     emotions = [f["emotion"] for f in doc["frames"]]
     assert emotions[0] is not None and emotions[-1] is None  # a face first, none at the end
 
