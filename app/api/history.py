@@ -12,6 +12,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from app.db.history import SceneFact
+from app.pipeline.shares import combine, from_mix, shares_document
 
 #: scene emotions, in the order the page stacks them; ``none``: no face in the scene
 EMOTIONS = ("positive", "neutral", "negative", "none")
@@ -39,6 +40,8 @@ def _group(facts: list[SceneFact]) -> dict[str, Any]:
         "counts": {e: counts.get(e, 0) for e in EMOTIONS},
         "percent": {e: round(100.0 * counts.get(e, 0) / total, 1) if total else 0.0 for e in EMOTIONS},
         "methods": methods(facts),
+        # the frames' valence and label shares (not the scenes'), their interval over the people
+        "frame_shares": shares_document(combine(from_mix(f.mix, f.mix.get("labels"), f.people) for f in facts)),
     }
 
 

@@ -364,6 +364,9 @@ class HistoryGroup(BaseModel):
     counts: dict[str, int]
     percent: dict[str, float]
     methods: list[MethodCount] = Field(description="the methods and models of the analyses counted here")
+    frame_shares: SharesPublic | None = Field(
+        None, description="the frames' valence and label shares (each frame once), the interval over its people"
+    )
 
 
 class HistoryDay(HistoryGroup):

@@ -106,6 +106,9 @@ def test_a_recording_of_equal_thirds_is_mixed_in_every_answer(client: TestClient
     people = client.get(f"/api/v1/recordings/{rid}/people").json()["data"]
     assert [(p["track"], p["frames"], p["mixed"]) for p in people] == [(1, 90, True)]
     assert people[0]["key_face"]["url"] is None  # no video kept: nothing to crop
+    (site,) = [s for s in client.get("/api/v1/history").json()["sites"] if s["site"] == "Hall 2"]
+    assert site["frame_shares"]["percent"] == thirds and site["frame_shares"]["mixed"] is True
+    assert site["frame_shares"]["interval"]["n"] == 1  # a site's interval counts its people too
     doc = client.get(f"/api/v1/recordings/{rid}/export.json").json()
     assert doc["video"]["shares"]["percent"] == thirds and doc["video"]["shares"]["mixed"] is True
     assert doc["people"][0]["shares"]["counts"] == {"positive": 30, "neutral": 30, "negative": 30}
