@@ -79,8 +79,10 @@ class PipelineConfig:
     #: A scene's and a recording's confidence (how likely its emotion is right) is the share of its
     #: frames with a face that have that emotion, through a logistic map ``1 / (1 + exp(-(a *
     #: share + b)))`` fitted on held-out walkthroughs (benchmarks/calibration.py); (0, 0): the raw
-    #: share. Spans under shares.LOW_CONFIDENCE are marked as read with low confidence.
-    span_calibration: tuple[float, float] = (0.0, 0.0)
+    #: share. Spans under shares.LOW_CONFIDENCE are marked as read with low confidence. Fitted on
+    #: 12 scenes and recordings of half the held-out people, it took the calibration error of the
+    #: other half's from 0.20 to 0.12 (docs/benchmarks/group-emotion.md; few spans: a rough map).
+    span_calibration: tuple[float, float] = (4.7598, -2.5003)
     #: With ``scene_rule="weighted"``: each frame weighs its fused confidence (False: every frame
     #: with a face counts the same).
     weigh_frames_by_confidence: bool = True
