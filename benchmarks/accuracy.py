@@ -131,6 +131,8 @@ class WalkScore:
     #: and recording (span confidence): what benchmarks/calibration.py fits and scores
     frame_confidence: list[tuple[float, bool]] = field(default_factory=list)
     span_confidence: list[tuple[float, bool]] = field(default_factory=list)
+    #: per scene and recording: (kind, true emotion, its emotion, flagged mixed, true shares %, its shares %)
+    spans: list[tuple[str, str, str, bool, list[float], list[float]]] = field(default_factory=list)
 
     def add(self, analysis: Analysis, walk: Walkthrough) -> None:
         faces_of: dict[str, dict[int, Face]] = defaultdict(dict)  # person -> frame number -> reading
@@ -195,6 +197,7 @@ class WalkScore:
             self.people_counted.append((len(members[0].faces), scene.people))
             if scene.shares is not None:
                 self.scene_share_errors.append(share_error(scene.shares, [f.valence for f in members]))
+                self._span("scene", truth, scene.emotion, scene.shares, [f.valence for f in members])
             if scene.confidence is not None:
                 self.span_confidence.append((scene.confidence, scene.emotion is truth))
         self.videos += 1
@@ -202,8 +205,26 @@ class WalkScore:
         self.videos_right += analysis.emotion is truth
         if analysis.shares is not None:
             self.video_share_errors.append(share_error(analysis.shares, [f.valence for f in walk.frames]))
+            self._span("recording", truth, analysis.emotion, analysis.shares, [f.valence for f in walk.frames])
         if analysis.confidence is not None:
             self.span_confidence.append((analysis.confidence, analysis.emotion is truth))
+
+    def _span(
+        self, kind: str, truth: Valence | None, got: Valence | None, shares: Shares, valences: list[Valence | None]
+    ) -> None:
+        true = [round(100 * t, 1) for t in true_shares(valences)]
+        mine = [round(100 * shares.share(v), 1) for v in VALENCES]
+        self.spans.append((kind, str(truth), str(got), shares.mixed, true, mine))
+
+    def mixed_summary(self) -> dict[str, str]:
+        """Of the scenes and recordings: how many are flagged mixed, and how many of the others are right."""
+        out = {}
+        for kind in ("scene", "recording"):
+            rows = [r for r in self.spans if r[0] == kind]
+            clear = [r for r in rows if not r[3]]
+            out[f"{kind}s_mixed"] = f"{len(rows) - len(clear)}/{len(rows)}"
+            out[f"{kind}s_right_not_mixed"] = f"{sum(1 for r in clear if r[1] == r[2])}/{len(clear)}"
+        return out
 
     def summary(self, fps: float) -> dict[str, object]:
         by_bin = {

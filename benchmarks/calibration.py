@@ -133,6 +133,8 @@ def table_row(name: str, fps: float, s: WalkScore) -> dict[str, object]:
         "frame_ece": r["frame_ece"],
         "span_ece": r["span_ece"],
         "frame_valence_acc": r["frame_valence_acc"],
+        **s.mixed_summary(),
+        "spans": s.spans,
     }
 
 
@@ -182,7 +184,7 @@ def main() -> None:
             config = replace(calibrated, scene_rule=rule)
             row = table_row(name, fps, score(runs, walks, config, frame_map))
             rows.append(row)
-            print("  " + "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
+            print("  " + "  ".join(f"{k} {v}" for k, v in row.items() if k != "spans"), flush=True)
     report["table"] = rows
     name = "calibration.json" if not args.maps else f"calibration-{'-'.join(f'{f:g}' for f in args.fps)}fps.json"
     (args.out / name).write_text(json.dumps(report, indent=2))
