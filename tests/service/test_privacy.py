@@ -41,6 +41,7 @@ def served_images(client: TestClient, rid: int, frames: int, **params: Any) -> l
     for n in range(1, frames + 1):
         response = client.get(f"/api/v1/recordings/{rid}/frames/{n}.jpg", params=params)
         assert response.status_code == 200, response.text
+        assert response.headers["cache-control"].startswith("private")  # a picture of people: no shared cache
         images.append(response.content)
     return images
 
@@ -58,7 +59,9 @@ def test_blur_leaves_no_detectable_face(data_dir: Path) -> None:
             assert with_face > frames // 2  # the engine saw the visitor...
 
             scenes = client.get(f"/api/v1/recordings/{rid}/scenes").json()["data"]
-            keyframes = [client.get(s["keyframe_url"]).content for s in scenes]
+            served = [client.get(s["keyframe_url"]) for s in scenes]
+            assert {r.headers["cache-control"].split(",")[0] for r in served} == {"private"}
+            keyframes = [r.content for r in served]
             stored = sorted((data_dir / "keyframes" / str(rid)).glob("*.jpg"))
             assert len(keyframes) == len(stored) == len(scenes) >= 1
             for jpeg in keyframes + [p.read_bytes() for p in stored]:

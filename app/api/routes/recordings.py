@@ -24,7 +24,7 @@ from app.api.deps import (
     Since,
     Until,
 )
-from app.api.edge import refuse_control
+from app.api.edge import private_image_headers, refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
 from app.api.frames import blurred_jpeg, frame_jpeg
 from app.api.schemas import (
@@ -346,8 +346,8 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
         boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
         faces = [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes]
         data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces)
-        return Response(data, media_type="image/jpeg")
-    return FileResponse(row.keyframe_path, media_type="image/jpeg")
+        return Response(data, media_type="image/jpeg", headers=private_image_headers())
+    return FileResponse(row.keyframe_path, media_type="image/jpeg", headers=private_image_headers())
 
 
 @router.get(
@@ -371,7 +371,7 @@ def frame_image(
     )
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
-    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+    return Response(data, media_type="image/jpeg", headers=private_image_headers())
 
 
 def _one_frame(session: Any, rec: Recording, number: int) -> Packed:
