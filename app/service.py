@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 import uvicorn
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.connections import server_options
 from app.db import repository as repo
 from app.db.migrate import upgrade
 from app.db.models import RecordingStatus
@@ -212,9 +213,9 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
             app,
             host=settings.host,
             port=settings.port,
-            ws_max_size=settings.ws_max_message_bytes,
             log_level="info",
             timeout_graceful_shutdown=5,
+            **server_options(settings),  # time-outs, per-client cap, trusted proxies
         )
         _Server(config).run()
     finally:

@@ -52,6 +52,20 @@ class Settings(BaseSettings):
     max_megapixels: float = Field(40.0, gt=0)
     #: an upload whose body stops arriving for this long is cut with 408 and its temp file removed
     body_timeout_s: float = Field(30.0, gt=0)
+    #: an upload's whole body must arrive within this long (a body trickled a byte at a time is cut
+    #: with 408, however short its gaps): 2 GB at 1.2 MB/s fits in the default
+    upload_timeout_s: float = Field(1800.0, gt=0)
+    #: a request's line and headers must arrive within this long of the connection (or of the
+    #: previous response); a connection that sends nothing is closed after it
+    header_timeout_s: float = Field(10.0, gt=0)
+    #: open connections one client address may hold at once (HTTP and websockets); more get 503
+    max_connections_per_client: int = Field(64, ge=1)
+    #: a live stream must send its first message (the hello) within this long of connecting
+    ws_hello_timeout_s: float = Field(10.0, gt=0)
+    #: a live stream that sends no frame for this long is ended (its recording is finished)
+    ws_idle_timeout_s: float = Field(30.0, gt=0)
+    #: live streams at once, on this web process; the next one is refused with a clear message
+    max_live_streams: int = Field(16, ge=1)
 
     #: registered emotion models (``groupmood train --register NAME``); empty = DATA_DIR/models.
     #: Requests name models only by name: a bundled one or one registered here
@@ -70,6 +84,10 @@ class Settings(BaseSettings):
     session_hours: float = 12.0
     #: wrong tokens or cookies one client address may send per minute before it gets 429
     auth_failures_per_minute: int = 10
+    #: addresses of the reverse proxies whose X-Forwarded-For / X-Forwarded-Proto are believed
+    #: (e.g. ["127.0.0.1"] behind nginx on this machine); empty: none, the peer's address counts
+    #: (else any client could pick its own address and escape the rate limit)
+    trusted_proxies: list[str] = Field(default_factory=list)
     #: blur every detected face in the images the service stores or serves (key frames, frame
     #: images, the live view); the CLI's --blur-faces does the same for its files
     blur_faces: bool = False

@@ -14,6 +14,8 @@ class LiveHub:
         self._viewers: dict[int, set[asyncio.Queue[Message | None]]] = defaultdict(set)
         self._streams: dict[int, dict[str, Any]] = {}
         self.viewer_queue = viewer_queue
+        #: robots' live streams being served now (checked against Settings.max_live_streams)
+        self.active = 0
 
     def open(self, recording_id: int, info: dict[str, Any]) -> None:
         self._streams[recording_id] = info

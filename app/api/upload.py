@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import os
 import secrets
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -165,26 +166,34 @@ def _reason(exc: FormParserError) -> str:
     return reason
 
 
-async def _chunks(request: Request, timeout_s: float) -> Any:
-    """The body's chunks; a client that sends nothing for ``timeout_s`` gets 408."""
+async def _chunks(request: Request, timeout_s: float, total_s: float) -> Any:
+    """The body's chunks; a client that sends nothing for ``timeout_s``, or has not sent the whole
+    body ``total_s`` after it began, gets 408 (a byte every few seconds never ends otherwise)."""
     stream = request.stream().__aiter__()
+    deadline = time.monotonic() + total_s
     while True:
+        left = deadline - time.monotonic()
         try:
-            chunk = await asyncio.wait_for(anext(stream), timeout_s)
+            chunk = await asyncio.wait_for(anext(stream), min(timeout_s, max(left, 0.0)))
         except StopAsyncIteration:
             return
         except TimeoutError:
+            if left <= timeout_s:
+                reason = f"the upload took longer than {total_s:g} s (GROUPMOOD_UPLOAD_TIMEOUT_S)"
+            else:
+                reason = f"the upload stalled: no data for {timeout_s:g} s (GROUPMOOD_BODY_TIMEOUT_S)"
             raise HTTPException(
-                status.HTTP_408_REQUEST_TIMEOUT,
-                f"the upload stalled: no data for {timeout_s:g} s (GROUPMOOD_BODY_TIMEOUT_S); send it again",
-                headers={"Connection": "close"},
+                status.HTTP_408_REQUEST_TIMEOUT, f"{reason}; send it again", headers={"Connection": "close"}
             ) from None
         yield chunk
 
 
-async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int, timeout_s: float = 30.0) -> ParsedUpload:
+async def receive_upload(
+    request: Request, *, tmp_dir: Path, limit_bytes: int, timeout_s: float = 30.0, total_s: float = 1800.0
+) -> ParsedUpload:
     """Parse a multipart body as it arrives. Raises 413 as soon as the file passes ``limit_bytes``,
-    408 when the body stalls for ``timeout_s``, 400 when it is malformed or cut short."""
+    408 when the body stalls for ``timeout_s`` or is not all there after ``total_s``, 400 when it
+    is malformed or cut short."""
     boundary = _boundary(request.headers.get("content-type", ""))
     declared = request.headers.get("content-length")
     too_large = HTTPException(
@@ -197,7 +206,7 @@ async def receive_upload(request: Request, *, tmp_dir: Path, limit_bytes: int, t
     receiver = _Receiver(tmp_dir, limit_bytes)
     try:
         parser = MultipartParser(boundary, receiver.callbacks(), max_header_size=MAX_PART_HEADER_BYTES)
-        async for chunk in _chunks(request, timeout_s):
+        async for chunk in _chunks(request, timeout_s, total_s):
             parser.write(chunk)
         parser.finalize()
         if not receiver.complete:

@@ -144,6 +144,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         tmp_dir=settings.uploads_dir,
         limit_bytes=settings.max_upload_mb * 1024 * 1024,
         timeout_s=settings.body_timeout_s,
+        total_s=settings.upload_timeout_s,
     )
     assert upload.path is not None
     try:

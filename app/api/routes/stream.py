@@ -32,6 +32,8 @@ from app.worker.hello import HelloError, finite_number, parse_hello
 from app.worker.live_client import NoWorker, open_stream
 
 router = APIRouter(tags=["live"])
+#: RFC 6455 close code 1013: the server is overloaded; the client may retry later
+WS_1013_TRY_AGAIN_LATER = 1013
 log = logging.getLogger("groupmood.stream")
 
 
@@ -86,7 +88,13 @@ async def stream(ws: WebSocket) -> None:
         return
     await ws.accept()
     try:
-        message = await ws.receive()
+        try:
+            message = await asyncio.wait_for(ws.receive(), settings.ws_hello_timeout_s)
+        except TimeoutError:
+            reason = f"no first message within {settings.ws_hello_timeout_s:g} s; send the hello as soon as you connect"
+            await ws.send_json({"type": "error", "message": reason})
+            await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason="no hello in time")
+            return
         if message["type"] == "websocket.disconnect":
             return
         if message.get("text") is None:
@@ -98,6 +106,20 @@ async def stream(ws: WebSocket) -> None:
         return
     except WebSocketDisconnect:
         return
+    hub: LiveHub = ws.app.state.hub
+    if hub.active >= settings.max_live_streams:  # no await since the check: no other stream slips in
+        reason = f"the server is at its limit of {settings.max_live_streams} live streams (GROUPMOOD_MAX_LIVE_STREAMS)"
+        await ws.send_json({"type": "error", "message": f"{reason}; try again later", "retry_after_s": 10})
+        await ws.close(code=WS_1013_TRY_AGAIN_LATER, reason="too many live streams")
+        return
+    hub.active += 1
+    try:
+        await _live(ws, settings, hello, hub)
+    finally:
+        hub.active -= 1
+
+
+async def _live(ws: WebSocket, settings: Settings, hello: dict[str, Any], hub: LiveHub) -> None:
     try:
         conn = await asyncio.to_thread(open_stream, settings, ws.app.state.sessions)
     except NoWorker as exc:
@@ -114,12 +136,11 @@ async def stream(ws: WebSocket) -> None:
         if ready.get("type") != "ready":
             await ws.close(code=status.WS_1003_UNSUPPORTED_DATA, reason="bad first message")
             return
-        hub: LiveHub = ws.app.state.hub
         recording_id = ready["recording"]
         hub.open(recording_id, {"site": hello.get("site"), "robot": hello.get("robot"), "title": hello.get("title")})
         analyse = asyncio.create_task(_answer(ws, conn, inbox, hub, recording_id))
         try:
-            await _receive(ws, inbox, settings.ws_max_message_bytes)
+            await _receive(ws, inbox, settings.ws_max_message_bytes, settings.ws_idle_timeout_s)
         finally:
             inbox.closed = True
             inbox.ready.set()
@@ -139,9 +160,14 @@ async def stream(ws: WebSocket) -> None:
             ws.app.state.hub.close(recording_id)
 
 
-async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
+async def _receive(ws: WebSocket, inbox: _Inbox, limit: int, idle_s: float) -> None:
     while True:
-        message = await ws.receive()
+        try:
+            message = await asyncio.wait_for(ws.receive(), idle_s)
+        except TimeoutError:  # the stream ends as if the client had said "end": its recording is kept
+            reason = f"no frame for {idle_s:g} s (GROUPMOOD_WS_IDLE_TIMEOUT_S): the stream is ended"
+            await ws.send_json({"type": "error", "message": reason})
+            return
         if message["type"] == "websocket.disconnect":
             raise WebSocketDisconnect(message.get("code", 1000))
         data, text = message.get("bytes"), message.get("text")
