@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 Emotion = Literal["positive", "neutral", "negative"]
 
@@ -47,11 +47,27 @@ _ERRORS = {
 }
 
 
-def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
-    """OpenAPI ``responses`` for the errors a route gives, each with the schema it really has."""
+def error_responses(*codes: int, reasons: dict[int, str] | None = None) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the errors a route gives, each with the schema it really has;
+    ``reasons`` names a route's own cases of a code (a request the schema allows but the route refuses)."""
+    why = reasons or {}
     return {
-        code: {"model": ValidationMessage if code == 422 else Message, "description": _ERRORS[code]} for code in codes
+        code: {
+            "model": ValidationMessage if code == 422 else Message,
+            "description": _ERRORS[code] + (f"; {why[code]}" if code in why else ""),
+        }
+        for code in codes
     }
+
+
+def _not_a_bool(value: Any) -> Any:
+    """A number field takes numbers (and, in a form, their text), never true/false as 1/0."""
+    if isinstance(value, bool):
+        raise ValueError("a number, not true or false")
+    return value
+
+
+Number = Annotated[float | None, BeforeValidator(_not_a_bool)]
 
 
 class AnalysisSettings(BaseModel):
@@ -69,14 +85,14 @@ class AnalysisSettings(BaseModel):
         description="faceapi-ft+minixception-ft (default), faceapi-ft, minixception-ft, minixception, faceapi, "
         "a registered name, or names joined by + (an ensemble)",
     )
-    smooth_tau_s: float | None = Field(
+    smooth_tau_s: Number = Field(
         None,
         ge=0,
         le=30,
         description="seconds over which each person's readings are smoothed (default 2; 0: off; "
         "the paper's method never smooths)",
     )
-    smooth_change_penalty: float | None = Field(
+    smooth_change_penalty: Number = Field(
         None,
         ge=0,
         le=100,

@@ -136,7 +136,17 @@ def _settings(fields: dict[str, str], registry: Path) -> dict[str, Any]:
     summary="Upload a recording or a ROS bag (multipart: file; optional site, robot, title, topic, and the "
     "engine settings of a re-analysis: beta, detector, fusion, method, model, smooth_tau_s, smooth_change_penalty)",
     openapi_extra={"requestBody": UPLOAD_BODY},
-    responses=error_responses(400, 408, 413, 415, 422),
+    responses=error_responses(
+        400,
+        408,
+        413,
+        415,
+        422,
+        reasons={
+            422: "also: the file is empty; the model is not a bundled or registered name (a request names a "
+            "model, never a file); a name holds a control character"
+        },
+    ),
 )
 async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     upload = await receive_upload(
@@ -244,7 +254,7 @@ def get_frames(
     "/{recording_id}/timeline",
     response_model=TimelinePublic,
     summary="Per-bin aggregates of frames start..end for a timeline of `bins` columns (the zoom level shown)",
-    responses=ONE,
+    responses=error_responses(404, 422, reasons={422: "also: end is before start"}),
 )
 def get_timeline(
     recording_id: RecordingId,
@@ -420,7 +430,7 @@ def delete_recording(recording_id: RecordingId, session: SessionDep, settings: S
     "/{recording_id}/reanalyze",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=RecordingPublic,
-    responses=error_responses(404, 409, 422),
+    responses=error_responses(404, 409, 422, reasons={422: "also: the model is not a bundled or registered name"}),
 )
 def reanalyze(
     recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, settings: SettingsDep, queue: QueueDep
