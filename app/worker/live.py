@@ -242,9 +242,8 @@ class LiveSession:
         keyframes = {s.number: str(key_frame_path(self.ctx, self.recording_id, s.number)) for s in analysis.scenes}
         keyframes = {n: p for n, p in keyframes.items() if Path(p).exists()}
         self.ctx.writer.call(
-            persist.write_analysis, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, job_id=None
+            _end, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, dropped=dropped, abrupt=abrupt
         )
-        self.ctx.writer.call(_note_end, recording_id=self.recording_id, dropped=dropped, abrupt=abrupt)
         return {
             "type": "closed",
             "recording": self.recording_id,
@@ -269,6 +268,15 @@ def _add_scene(session: Any, *, recording_id: int, row: dict[str, Any]) -> None:
     from app.db.models import SceneRow
 
     session.merge(SceneRow(recording_id=recording_id, **row))
+
+
+def _end(
+    session: Any, *, recording_id: int, analysis: Any, keyframes: dict[int, str], dropped: int, abrupt: bool
+) -> None:
+    """The analysis and how the stream ended, in one transaction: a worker stopped between the two
+    left a broken stream's recording ``done`` without ``ended: abrupt``, and its resume was refused."""
+    persist.write_analysis(session, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=None)
+    _note_end(session, recording_id=recording_id, dropped=dropped, abrupt=abrupt)
 
 
 def _note_end(session: Any, *, recording_id: int, dropped: int, abrupt: bool) -> None:
