@@ -5,6 +5,7 @@ on failure. A malformed body (bad boundary, broken headers, no closing boundary)
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import secrets
 import time
@@ -15,6 +16,9 @@ from typing import Any
 from fastapi import HTTPException, Request, status
 from python_multipart.exceptions import FormParserError
 from python_multipart.multipart import MultipartParser, parse_options_header
+from starlette.requests import ClientDisconnect
+
+log = logging.getLogger("groupmood.upload")
 
 MAX_FIELD_BYTES = 4096
 #: RFC 2046: a boundary is 1 to 70 characters
@@ -217,6 +221,10 @@ async def receive_upload(
     except FormParserError as exc:  # MultipartParseError and the parser's other refusals
         receiver.discard()
         raise _malformed(_reason(exc)) from None
+    except ClientDisconnect:  # one line, not a traceback: clients do go away
+        receiver.discard()
+        log.warning("upload cut: the client went away after %s bytes of the file", receiver.result.size)
+        raise HTTPException(status.HTTP_400_BAD_REQUEST, "the client went away before the upload ended") from None
     except BaseException:  # 400/408, client went away: leave nothing behind
         receiver.discard()
         raise

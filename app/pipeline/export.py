@@ -119,6 +119,13 @@ def write_csv(analysis: Analysis, path: Path) -> None:
 
 
 def _atomic_write(path: Path, write: Any) -> None:
+    """Write a new file or replace a regular one whole (a reader never sees half of it). A target
+    that exists and is not a regular file (/dev/null, a FIFO, a device, /dev/stdout) is written in
+    place: a rename would put a regular file where the device was (as root: /dev/null deleted)."""
+    if path.exists() and not path.is_file():
+        with path.open("w", newline="", encoding="utf-8") as f:
+            write(f)
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     with tmp.open("w", newline="", encoding="utf-8") as f:

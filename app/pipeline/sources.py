@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import queue
 import re
+import struct
 import threading
 import warnings
 from collections.abc import Iterator
@@ -377,5 +378,48 @@ def _open_with_timeout(path: Path, timeout_s: float) -> cv2.VideoCapture:
     cap = result[0]
     if not cap.isOpened():
         cap.release()
+        if mp4_cut_short(path):
+            raise SourceError(
+                path,
+                "the file looks cut short: an MP4/MOV whose index (moov) is missing or whose last part "
+                "ends early, as when a recording stops before it is finished or a copy breaks off; "
+                "copy or export it again",
+            )
         raise SourceError(path, "not a video OpenCV can decode (unknown container or codec)")
     return cap
+
+
+def mp4_cut_short(path: Path) -> bool:
+    """An MP4/MOV (first box ``ftyp``) whose top-level boxes run past the end of the file, or that
+    has no ``moov`` box (the index, written last by most cameras)."""
+    size = path.stat().st_size
+    boxes: list[bytes] = []
+    with path.open("rb") as f:
+        offset = 0
+        while offset + 8 <= size:
+            f.seek(offset)
+            length, kind = struct.unpack(">I4s", f.read(8))
+            if length == 1:  # a 64-bit size follows
+                if offset + 16 > size:
+                    return True
+                (length,) = struct.unpack(">Q", f.read(8))
+            elif length == 0:  # to the end of the file
+                length = size - offset
+            if length < 8:
+                return False  # not boxes at all
+            boxes.append(kind)
+            if boxes[0] != b"ftyp":
+                return False
+            if offset + length > size:
+                return True
+            offset += length
+    return bool(boxes) and b"moov" not in boxes
+
+
+def without_paths(text: str) -> str:
+    """``text`` with each absolute path shortened to its last part (a failure reason a user sees
+    names the file, never the server's folders)."""
+    return _ABSOLUTE_PATH.sub(lambda m: m.group(1), text)
+
+
+_ABSOLUTE_PATH = re.compile(r"(?<![\w.:/])/(?:[^\s/'\":]+/)+([^\s/'\":]+)")

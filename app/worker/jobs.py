@@ -20,7 +20,7 @@ from app.pipeline.config import SUMMARY_KEYS, PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.render import render
 from app.pipeline.run import iter_results, smooth_recording, summarise
-from app.pipeline.sources import SourceError, open_source
+from app.pipeline.sources import SourceError, open_source, without_paths
 from app.pipeline.store import FrameStore
 from app.pipeline.types import FrameResult
 from app.worker import persist
@@ -98,12 +98,12 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
             write_as_owner(ctx, persist.requeue, job_id)
             ctx.queue.enqueue(job_id)
         except SourceError as exc:
-            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=exc.reason)
+            write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=without_paths(exc.reason))
         except Lost:
             raise
         except Exception as exc:
             log.exception("job %s failed", job_id)
-            error = f"internal error: {exc}"
+            error = without_paths(f"internal error: {exc}")
             write_as_owner(ctx, persist.fail, job_id, recording_id=recording_id, error=error)
     except Lost:
         log.warning("job %s: another worker took it over (this one looked dead); stopped without writing", job_id)

@@ -171,3 +171,29 @@ def test_a_stream_that_sends_no_frame_is_ended_and_a_second_stream_is_refused_me
         again.send(json.dumps({"site": "again"}))
         assert json.loads(again.recv(timeout=PATIENCE_S))["type"] == "ready"
         again.send("end")
+
+
+def test_a_client_that_goes_away_mid_upload_is_one_log_line_and_leaves_no_file(serve: ServeProcess) -> None:
+    before = len(serve.log.read_bytes())
+    boundary = "gmgone"
+    with _socket(serve) as sock:
+        sock.sendall(
+            b"POST /api/v1/recordings HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+            + f"Content-Type: multipart/form-data; boundary={boundary}\r\nContent-Length: 1000000\r\n\r\n".encode()
+            + f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="v.mp4"\r\n\r\n'.encode()
+            + b"\x00\x00\x00\x18ftypmp42"
+            + b"\x00" * 50_000
+        )
+        time.sleep(0.3)  # the server has begun reading the file
+    deadline = time.monotonic() + PATIENCE_S
+    while b"upload cut" not in serve.log.read_bytes()[before:]:
+        assert time.monotonic() < deadline, serve.log.read_bytes()[before:].decode(errors="replace")
+        time.sleep(0.1)
+    time.sleep(0.5)  # anything else it would log about it
+    logged = serve.log.read_bytes()[before:].decode(errors="replace")
+    assert "Traceback" not in logged and "unhandled error" not in logged, logged
+    assert [line for line in logged.splitlines() if "upload" in line.lower()] == [
+        line for line in logged.splitlines() if "upload cut: the client went away after" in line
+    ]
+    assert len([line for line in logged.splitlines() if "upload cut" in line]) == 1
+    assert list((serve.data / "uploads").glob(".upload-*")) == []
