@@ -42,6 +42,9 @@ class Settings(BaseSettings):
     # -- self-healing and hostile input (the access/limits paragraph of the README) --
     #: added to the worker's CPU niceness: the web process keeps answering while a job runs
     worker_nice: int = Field(10, ge=0, le=19)
+    #: malloc arenas of the worker process (glibc; 0: its default of 8 per core): each live stream
+    #: is a thread, and memory freed in a thread's own arena was kept after the stream ended
+    worker_malloc_arenas: int = Field(2, ge=0, le=64)
     #: `serve` restarts a worker that died after this back-off, doubled at each death in a row
     worker_restart_min_s: float = Field(1.0, gt=0)
     worker_restart_max_s: float = Field(60.0, gt=0)

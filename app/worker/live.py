@@ -37,6 +37,7 @@ from app.worker.hello import Hello, HelloError, check_hello
 from app.worker.live_client import ensure_key
 from app.worker.live_final import forget_sources, key_frame_path, redraw_key_frames, two_sided_pass, write_key_frame
 from app.worker.live_resume import ResumePoint
+from app.worker.memory import give_back
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.live")
@@ -405,6 +406,7 @@ class LiveServer:
             _serve_connection(self.ctx, conn)
         finally:
             self._add(-1)
+            give_back()  # the stream's frames and buffers go back to the system (app/worker/memory.py)
 
     def _add(self, n: int) -> None:
         with self._count:

@@ -15,6 +15,7 @@ from app.settings import Settings
 from app.worker import registry
 from app.worker.ledger import reap, start_reaper
 from app.worker.live import LiveServer
+from app.worker.memory import limit_arenas
 from app.worker.queue import make_queue
 from app.worker.retention import start_retention
 from app.worker.runtime import WorkerContext, install
@@ -87,6 +88,7 @@ def run_worker(settings: Settings) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda signum, _frame: early.append(signum))
     lower_priority(settings)
+    limit_arenas(settings.worker_malloc_arenas)  # before the threads: see app/worker/memory.py
     ctx = start_context(settings)
     live = start_live(ctx)
     start_registration(ctx, live)
