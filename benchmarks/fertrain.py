@@ -137,6 +137,19 @@ def score_models(models: list[str], cache: Path) -> dict[str, dict[str, dict[str
     return table
 
 
+FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "data" / "faces"
+
+
+def fixture_scores(model: str) -> tuple[float, float, int]:
+    """7-class and valence accuracy of ``model`` on the shipped face fixtures (tests/data/faces), and
+    how many photos: the figure tests/training/test_shipped_models.py checks the packaged weights against."""
+    from app.cli.faces import evaluate_model_on_faces
+
+    samples, _ = read_labels_csv(FIXTURES / "labels.csv", FIXTURES / "images")
+    scores, unreadable = evaluate_model_on_faces(model, [s.path for s in samples], [s.label for s in samples])
+    return scores.accuracy, scores.valence_accuracy, len(samples) - len(unreadable)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--backbone", choices=["minixception", "faceapi"], default="minixception")
@@ -158,7 +171,13 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
     parser.add_argument("--score", nargs="+", default=None, help="only score these models")
     parser.add_argument("--compare", nargs="*", default=[], help="models to score beside the trained one")
+    parser.add_argument("--fixtures", nargs="+", default=None, help="only score these models on tests/data/faces")
     args = parser.parse_args()
+    if args.fixtures:
+        for model in args.fixtures:
+            seven, valence, n = fixture_scores(model)
+            print(f"{model} on the {n} fixture faces: 7-class {seven:.4f}, valence {valence:.4f}")
+        return
     if args.score:
         table = score_models(args.score, args.cache)
         (args.cache / "scores.json").write_text(json.dumps(table, indent=2))
