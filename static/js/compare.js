@@ -5,7 +5,7 @@
   const $ = (x) => document.getElementById(x);
   const params = new URLSearchParams(location.search);
   const KEYS = ["positive", "neutral", "negative"];
-  const CODE = { negative: 0, neutral: 1, positive: 2 };
+  const CODE = { none: 0, negative: 1, neutral: 2, positive: 3 };  // a bin past a recording's end stays empty
   const SIDES = ["a", "b"];
 
   function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
@@ -122,7 +122,8 @@
   function drawStrips(got) {
     const w = got.bin_width, unit = got.axis === "s" ? "s" : "frame";
     const x = Array.from({ length: got.bins }, (_, j) => (j + 0.5) * w);
-    const colorscale = [[0, GM.COLORS.negative], [0.33, GM.COLORS.negative], [0.34, GM.COLORS.neutral], [0.66, GM.COLORS.neutral], [0.67, GM.COLORS.positive], [1, GM.COLORS.positive]];
+    const colorscale = [[0, GM.COLORS.none], [0.24, GM.COLORS.none], [0.25, GM.COLORS.negative], [0.49, GM.COLORS.negative],
+                        [0.5, GM.COLORS.neutral], [0.74, GM.COLORS.neutral], [0.75, GM.COLORS.positive], [1, GM.COLORS.positive]];
     const traces = [];
     const rows = [];  // top to bottom: A's scenes, A's valence, B's valence, B's scenes
     got.sides.forEach((side, i) => {
@@ -130,14 +131,14 @@
       const inside = x.map((xj) => xj <= side.length);
       const hover = x.map((_, j) => `${name}: ${(j * w).toFixed(unit === "s" ? 1 : 0)}–${((j + 1) * w).toFixed(unit === "s" ? 1 : 0)} ${unit}: ` +
         `${side.counts.positive[j]} positive, ${side.counts.neutral[j]} neutral, ${side.counts.negative[j]} negative, ${side.counts.none[j]} without face`);
-      const strip = { type: "heatmap", x, y: [`${name} valence`], z: [emo.map((e, j) => (inside[j] && e ? CODE[e] : null))], zmin: 0, zmax: 2,
+      const strip = { type: "heatmap", x, y: [`${name} valence`], z: [emo.map((e, j) => (inside[j] ? CODE[e || "none"] : null))], zmin: 0, zmax: 3,
                       showscale: false, hoverongaps: false, colorscale, customdata: [hover], hovertemplate: "%{customdata}<extra></extra>" };
       const per = got.axis === "s" ? side.recording.fps : 1;
       const sc = side.scenes;
       const bands = { type: "bar", orientation: "h", y: sc.map(() => `${name} scenes`), base: sc.map((s) => (s.start_frame - 1) / per),
         x: sc.map((s) => (s.end_frame - s.start_frame + 1) / per), marker: { color: sc.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
         text: sc.map((s) => `${name} scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
-        textfont: { color: "#fff" }, hovertemplate: "%{text}<extra></extra>", showlegend: false };
+        textfont: { color: sc.map((s) => (s.emotion ? "#fff" : "#1d1d1f")) }, hovertemplate: "%{text}<extra></extra>", showlegend: false };
       if (i === 0) rows.push(bands, strip); else rows.push(strip, bands);
     });
     const n = rows.length, layout = { margin: { l: 100, r: 20, t: 10, b: 45 }, showlegend: false, bargap: 0,

@@ -114,8 +114,8 @@
   function drawBoxes() {
     const layer = frameOverlay(), img = $("frame-image");
     layer.replaceChildren();
-    if (!shown || !img.naturalWidth) return;
-    const scale = img.clientWidth / img.naturalWidth;
+    if (!shown) return;
+    const scale = img.clientWidth / (img.naturalWidth || shown.recording.width || 1);  // boxes are in the frame's pixels
     const place = (node, b) => {
       node.style.left = `${b.x * scale}px`; node.style.top = `${b.y * scale}px`;
       node.style.width = `${b.w * scale}px`; node.style.height = `${b.h * scale}px`;
