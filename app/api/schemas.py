@@ -83,6 +83,38 @@ class AnalysisSettings(BaseModel):
         description="evidence a change of a person's valence needs before the smoothing restarts there "
         "(default 8; higher: fewer, later changes; 0: smooth across changes)",
     )
+    scene_rule: Literal["frames", "weighted"] | None = Field(
+        None,
+        description="how a scene's and the recording's emotion is read: frames (default, the paper's rule: "
+        "each frame with a face once) or weighted (by confidence, polar frames 1.5x; the default before)",
+    )
+
+
+class IntervalPublic(BaseModel):
+    """A 95% Wilson interval of each valence share (percent), over the span's people (not its frames)."""
+
+    unit: Literal["people"] = "people"
+    n: int = Field(description="people the interval counts (a person's frames are one observation)")
+    level: float
+    positive: list[float]
+    neutral: list[float]
+    negative: list[float]
+
+
+class SharesPublic(BaseModel):
+    """What a span (scene, recording, person, site, day) felt: valence shares of its frames with a face
+    (each frame once), 7-label shares of its face readings, and whether it was mixed."""
+
+    frames: int = Field(description="frames in the span")
+    with_face: int = Field(description="frames with a face (an emotion): the valence shares count these")
+    counts: dict[str, int] = Field(description="frames per valence: positive, neutral, negative")
+    percent: dict[str, float] = Field(description="the counts as % of with_face (1 decimal)")
+    predominant: Emotion | None = Field(description="the valence of most frames (the paper's rule)")
+    mixed: bool = Field(description="top share under 50%, or within 10 points of the second")
+    interval: IntervalPublic | None = Field(None, description="None: no people known (e.g. a person's own span)")
+    faces: int = Field(description="face readings (a face in a frame): the label shares count these")
+    label_counts: dict[str, int] = Field(description="face readings per label (7 labels)")
+    label_percent: dict[str, float]
 
 
 class JobPublic(BaseModel):
@@ -119,9 +151,18 @@ class RecordingPublic(BaseModel):
     error: str | None
     progress: float
     scenes: int
+    shares: SharesPublic | None = Field(None, description="its scenes' shares together (None until done)")
+    confidence: float | None = Field(None, description="how likely its emotion is right, 0-1 (calibrated)")
+    low_confidence: bool = Field(False, description="confidence under 0.6: read with low confidence")
     created_at: UtcDatetime
     finished_at: UtcDatetime | None
     job: JobPublic | None
+    version: str = Field(
+        "0",
+        description="changes with every analysis; picture URLs carry it (?v=), so a cached picture of an "
+        "earlier analysis is never shown for this one",
+    )
+    excluded: bool = Field(False, description="left out of history and site comparisons (a test stream)")
 
 
 class RecordingsPublic(BaseModel):
@@ -209,6 +250,9 @@ class ScenePublic(BaseModel):
     key_frame: int
     people: int
     mix: dict[str, int]
+    shares: SharesPublic | None = None
+    confidence: float | None = Field(None, description="how likely its emotion is right, 0-1 (calibrated)")
+    low_confidence: bool = Field(False, description="confidence under 0.6: read with low confidence")
     start_s: float | None
     end_s: float | None
     keyframe_url: str | None
@@ -216,6 +260,41 @@ class ScenePublic(BaseModel):
 
 class ScenesPublic(BaseModel):
     data: list[ScenePublic]
+    count: int
+
+
+class KeyFacePublic(BaseModel):
+    """Where a person's face was biggest: frame and box (px); ``url`` the crop as a JPEG (blurred
+    when the service blurs faces), None when the recording keeps no video."""
+
+    frame: int
+    x: float
+    y: float
+    w: float
+    h: float
+    url: str | None = None
+
+
+class PersonPublic(BaseModel):
+    """A face track that lasts (seen in 3 frames or more): one person."""
+
+    track: int
+    first_frame: int
+    last_frame: int
+    start_s: float | None
+    end_s: float | None
+    frames: int = Field(description="frames the person is seen in")
+    face_px: list[float] = Field(description="smallest and biggest face height (px)")
+    emotion: Emotion | None = Field(description="the valence of most of their frames")
+    mixed: bool
+    shares: SharesPublic
+    scenes: list[int]
+    key_face: KeyFacePublic
+    reliability: float | None = Field(None, description="mean reliability of their readings, 0-1")
+
+
+class PeoplePublic(BaseModel):
+    data: list[PersonPublic]
     count: int
 
 
@@ -242,6 +321,11 @@ class SceneHistoryItem(ScenePublic):
     recording_title: str
     site: str | None
     recorded_at: UtcDatetime
+    method: str = Field("default", description="the method of the analysis the scene comes from")
+    model: str = Field("", description="the emotion model of that analysis")
+    analysis_id: int | None = Field(None, description="that analysis: the recording's latest (None: a live stream)")
+    analyses: int = Field(0, description="finished analyses of the recording; only the latest counts")
+    excluded: bool = Field(False, description="the recording is left out of history")
 
 
 class SceneHistoryPublic(BaseModel):
@@ -255,3 +339,50 @@ class Health(BaseModel):
     queue: bool
     worker: bool
     detail: dict[str, str]
+
+
+class RecordingPatch(BaseModel):
+    """What PATCH /recordings/{id} may change."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    excluded: bool | None = Field(None, description="true: leave the recording out of history (a test stream)")
+
+
+class MethodCount(BaseModel):
+    method: str
+    model: str
+    scenes: int
+    recordings: int
+
+
+class HistoryGroup(BaseModel):
+    """The scenes of a day or a site: counts and % of scenes per emotion (``none``: no face)."""
+
+    scenes: int
+    recordings: int
+    counts: dict[str, int]
+    percent: dict[str, float]
+    methods: list[MethodCount] = Field(description="the methods and models of the analyses counted here")
+
+
+class HistoryDay(HistoryGroup):
+    day: str = Field(description="the recordings' day (UTC), YYYY-MM-DD")
+
+
+class HistorySite(HistoryGroup):
+    site: str | None
+
+
+class HistoryPublic(BaseModel):
+    """Scenes across recordings, each recording counted once with its latest analysis."""
+
+    scenes: int
+    recordings: int
+    latest_only: bool = Field(True, description="always true: earlier analyses of a recording are not counted")
+    reanalysed: int = Field(description="recordings analysed more than once (counted with their latest analysis)")
+    excluded: int = Field(description="recordings these filters would show but that are excluded from history")
+    methods: list[MethodCount] = Field(description="what the aggregates count")
+    available: list[MethodCount] = Field(description="the methods and models to filter by (any method or model)")
+    days: list[HistoryDay]
+    sites: list[HistorySite]

@@ -27,6 +27,7 @@ from app.db.models import (
     utcnow,
 )
 from app.pipeline.labels import StaffLabel, iou
+from app.pipeline.people import PeopleBuilder, Person
 from app.pipeline.types import FrameResult
 
 
@@ -160,6 +161,23 @@ def iter_frames(
         yield chunks.select(chunks.concat(chunks.unpack(*row[1:]) for row in rows), start, end)
 
 
+def iter_results(session: Session, *, recording_id: int) -> Iterator[tuple[FrameResult, int]]:
+    """Every stored frame as the engine's FrameResult, with its scene number, in frame order."""
+    spans = scene_spans(session, recording_id=recording_id)
+    for packed in iter_frames(session, recording_id=recording_id):
+        scenes = chunks.scene_numbers(packed.frames["number"], spans).tolist()
+        for i in range(len(packed)):
+            yield chunks.frame_result(packed, i), scenes[i]
+
+
+def people(session: Session, *, recording_id: int) -> list[Person]:
+    """The recording's people, built from its stored frames as the engine builds them for the JSON."""
+    builder = PeopleBuilder()
+    for frame, scene_number in iter_results(session, recording_id=recording_id):
+        builder.add(frame, scene_number)
+    return builder.people()
+
+
 def frame_bins(session: Session, *, recording_id: int, start: int, end: int) -> list[tuple[int, bytes]]:
     """The stored summaries (chunk, bins) of the chunks holding frames start..end."""
     query = select(FrameChunk.chunk, FrameChunk.bins).where(FrameChunk.recording_id == recording_id)
@@ -197,34 +215,6 @@ def scene(session: Session, *, recording_id: int, number: int) -> SceneRow | Non
     return session.get(SceneRow, (recording_id, number))
 
 
-def scene_history(
-    session: Session,
-    *,
-    site: str | None = None,
-    start: datetime | None = None,
-    end: datetime | None = None,
-    emotion: str | None = None,
-    offset: int = 0,
-    limit: int = 500,
-) -> tuple[list[tuple[SceneRow, Recording]], int]:
-    query = select(SceneRow, Recording).join(Recording, SceneRow.recording_id == Recording.id)
-    if site:
-        query = query.join(Site, Recording.site_id == Site.id).where(Site.name == site)
-    if start:
-        query = query.where(Recording.created_at >= start)
-    if end:
-        query = query.where(Recording.created_at < end)
-    if emotion:
-        query = query.where(SceneRow.emotion == emotion)
-    count = session.scalar(select(func.count()).select_from(query.subquery())) or 0
-    rows = session.execute(
-        query.order_by(Recording.created_at.desc(), SceneRow.recording_id.desc(), SceneRow.number)
-        .offset(offset)
-        .limit(limit)
-    )
-    return [(s, r) for s, r in rows.unique()], count
-
-
 def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True) -> list[AnalysisRow]:
     """Newest first; without ``frame_emotions`` their per-frame lists are not loaded (not touched either)."""
     query = select(AnalysisRow).where(AnalysisRow.recording_id == recording_id).order_by(AnalysisRow.id.desc())
@@ -233,8 +223,30 @@ def analyses(session: Session, *, recording_id: int, frame_emotions: bool = True
     return list(session.scalars(query))
 
 
+#: a recording the worker is writing (its job running, its stream live) is never deleted
+WRITING = (RecordingStatus.RUNNING, RecordingStatus.LIVE)
+
+
+def lock_idle_recording(session: Session, *, recording_id: int) -> bool:
+    """Begin the deletion of a recording the worker is not writing; False when it is (or is gone).
+
+    Call it first in the transaction: its jobs that are not running go (a queued job can no longer
+    be claimed), then a guarded write takes the recording's row, so a job the worker claimed an
+    instant before is seen (PostgreSQL re-reads the row; SQLite's first write waits for the lock).
+    The order, jobs then recording, is the worker's own when it claims a job (no deadlock).
+    """
+    session.execute(delete(Job).where(Job.recording_id == recording_id, Job.status != JobStatus.RUNNING))
+    locked = session.execute(
+        update(Recording)
+        .where(Recording.id == recording_id, Recording.status.not_in(WRITING))
+        .values(status=Recording.status)
+    )
+    return locked.rowcount == 1  # type: ignore[attr-defined]
+
+
 def delete_recording(session: Session, *, recording: Recording) -> None:
     rid = recording.id
+    session.execute(delete(LabelRow).where(LabelRow.recording_id == rid))
     session.execute(delete(AnalysisRow).where(AnalysisRow.recording_id == rid))
     session.execute(delete(LabelRow).where(LabelRow.recording_id == rid))
     session.execute(delete(FrameChunk).where(FrameChunk.recording_id == rid))
