@@ -1,5 +1,9 @@
 """Two analyses side by side (of one recording, or of two): each binned on one time axis, their
-shares of each valence and their scenes, all from the analyses as stored (``analysis`` rows)."""
+shares (app/pipeline/shares.py) and their scenes, from the analyses as stored (``analysis`` rows).
+
+Only the analysis a recording shows now keeps its faces and people (its scene rows): its shares
+carry the label shares and the interval over people; an earlier analysis' have the valence shares
+of its frames only."""
 
 from __future__ import annotations
 
@@ -11,8 +15,11 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from app.api.views import scene_shares
 from app.db import repository as repo
-from app.db.models import AnalysisRow, Recording
+from app.db.models import AnalysisRow, Recording, RecordingStatus, SceneRow
+from app.pipeline.shares import Shares, combine, shares_document
+from app.pipeline.types import EMOTIONS
 
 #: the valences of a frame, "none" for a frame without a face, in the order of the counts
 KEYS = ("positive", "neutral", "negative", "none")
@@ -60,24 +67,19 @@ def _codes(row: AnalysisRow) -> np.ndarray[Any, np.dtype[np.int64]]:
     return np.array([code[e or "none"] for e in row.frame_emotions], dtype=np.int64)
 
 
-def _shares(codes: np.ndarray[Any, np.dtype[np.int64]]) -> dict[str, Any]:
+def _frame_shares(codes: np.ndarray[Any, np.dtype[np.int64]]) -> Shares:
+    """Shares of frames known only by their valence (no face labels, no people)."""
     counts = np.bincount(codes, minlength=len(KEYS))[: len(KEYS)] if len(codes) else np.zeros(len(KEYS), np.int64)
-    faced = int(counts[:3].sum())
-    return {
-        "frames": len(codes),
-        "frames_with_face": faced,
-        "counts": {k: int(counts[i]) for i, k in enumerate(KEYS)},
-        #: of the frames with a face (what the group felt when a face was seen)
-        "share": {k: (int(counts[i]) / faced if faced else None) for i, k in enumerate(KEYS[:3])},
-        "no_face_share": int(counts[3]) / len(codes) if len(codes) else None,
-    }
+    return Shares(len(codes), (int(counts[0]), int(counts[1]), int(counts[2])), (0,) * len(EMOTIONS), 0)
 
 
-def _scenes(row: AnalysisRow, codes: np.ndarray[Any, np.dtype[np.int64]], fps: float | None) -> list[dict[str, Any]]:
+def _scenes(
+    row: AnalysisRow, codes: np.ndarray[Any, np.dtype[np.int64]], fps: float | None, stored: dict[int, SceneRow]
+) -> list[dict[str, Any]]:
     out = []
     for s in row.scenes:
-        part = codes[s["start_frame"] - 1 : s["end_frame"]]
-        counts = np.bincount(part, minlength=len(KEYS))[: len(KEYS)] if len(part) else np.zeros(len(KEYS), np.int64)
+        kept = stored.get(s["number"])
+        shares = scene_shares(kept) if kept else _frame_shares(codes[s["start_frame"] - 1 : s["end_frame"]])
         out.append(
             {
                 "number": s["number"],
@@ -86,10 +88,23 @@ def _scenes(row: AnalysisRow, codes: np.ndarray[Any, np.dtype[np.int64]], fps: f
                 "start_s": (s["start_frame"] - 1) / fps if fps else None,
                 "end_s": s["end_frame"] / fps if fps else None,
                 "emotion": s.get("emotion"),
-                "mix": {k: int(counts[i]) for i, k in enumerate(KEYS)},
+                "shares": shares_document(shares),
             }
         )
     return out
+
+
+def _stored_scenes(session: Session, rec: Recording, row: AnalysisRow, current: bool) -> dict[int, SceneRow]:
+    """The scene rows of the analysis the recording shows now (they hold its label counts and people)."""
+    if not current or rec.status != RecordingStatus.DONE:
+        return {}
+    kept = {s.number: s for s in repo.scenes(session, recording_id=rec.id)}
+    same = len(kept) == len(row.scenes) and all(
+        s["number"] in kept
+        and (kept[s["number"]].start_frame, kept[s["number"]].end_frame) == (s["start_frame"], s["end_frame"])
+        for s in row.scenes
+    )
+    return kept if same else {}
 
 
 def _bins(codes: np.ndarray[Any, np.dtype[np.int64]], per_frame: float, width: float, count: int) -> dict[str, Any]:
@@ -131,6 +146,8 @@ def compare(session: Session, a: Pick, b: Pick, *, bins: int) -> dict[str, Any]:
     for rec, row, rows in sides:
         codes = _codes(row)
         fps = rec.fps if by_time else None
+        stored = _stored_scenes(session, rec, row, row.id == rows[0].id)
+        shares = combine(scene_shares(r) for r in stored.values()) if stored else _frame_shares(codes)
         per_frame = 1 / rec.fps if by_time and rec.fps else 1.0
         out["sides"].append(
             {
@@ -144,8 +161,8 @@ def compare(session: Session, a: Pick, b: Pick, *, bins: int) -> dict[str, Any]:
                 },
                 "analyses": [{"id": r.id, "created_at": r.created_at, "settings": r.settings} for r in rows],
                 "length": len(codes) * per_frame,
-                "shares": _shares(codes),
-                "scenes": _scenes(row, codes, fps),
+                "shares": shares_document(shares),
+                "scenes": _scenes(row, codes, fps, stored),
                 "counts": _bins(codes, per_frame, width, count),
             }
         )

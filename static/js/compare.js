@@ -69,6 +69,8 @@
 
   function sideName(i) { return SIDES[i].toUpperCase(); }
 
+  const noFace = (sh) => sh.frames - sh.with_face;
+
   function summary(side, i) {
     const r = side.recording, a = side.analysis, sh = side.shares;
     const card = GM.el("article", { class: "card", "data-side": SIDES[i] });
@@ -77,23 +79,37 @@
     card.append(GM.el("div", { class: "kv", text: `recording ${r.id}${r.site ? ` · ${r.site}` : ""} · ${GM.date(r.created_at)} · ${sh.frames} frames` +
       (r.fps ? ` · ${GM.duration(sh.frames / r.fps)}` : "") }));
     card.append(GM.el("div", { class: "kv", text: `analysis ${a.id}${a.current ? " (the one shown)" : ""}: ${settingsLine(a.settings)}` }));
-    card.append(GM.el("div", { class: "kv" }, GM.el("span", { text: "Group emotion of the whole recording: " }), GM.badge(a.emotion)));
+    card.append(GM.el("div", { class: "kv" }, GM.el("span", { text: "Group emotion of the whole recording: " }), GM.badge(a.emotion),
+      GM.el("span", { text: sh.mixed ? " · mixed (no valence holds half the frames, or two are within 10 points)" : "" })));
     const mix = GM.el("div", { class: "mix", "aria-hidden": "true" });
-    for (const k of ["positive", "neutral", "negative", "none"]) {
+    for (const k of KEYS) {
       const part = GM.el("span", { class: k }); part.style.width = `${sh.frames ? (100 * sh.counts[k]) / sh.frames : 0}%`; mix.append(part);
     }
     card.append(mix);
+    const iv = sh.interval;
     const table = GM.el("table", { class: "shares" });
-    table.append(GM.el("thead", {}, GM.el("tr", {}, ...["valence", "frames", "share of frames with a face"].map((t) => GM.el("th", { scope: "col", text: t })))));
+    const heads = ["valence", "frames", "% of frames with a face"];
+    if (iv) heads.push(`${Math.round(100 * iv.level)}% interval (${iv.n} ${iv.n === 1 ? "person" : "people"})`);
+    table.append(GM.el("thead", {}, GM.el("tr", {}, ...heads.map((t) => GM.el("th", { scope: "col", text: t })))));
     const body = GM.el("tbody");
     for (const k of KEYS) {
-      body.append(GM.el("tr", { "data-valence": k }, GM.el("td", {}, GM.badge(k)), GM.el("td", { class: "num", text: String(sh.counts[k]) }),
-                        GM.el("td", { class: "num share", text: pct(sh.share[k]) })));
+      const row = GM.el("tr", { "data-valence": k }, GM.el("td", {}, GM.badge(k)), GM.el("td", { class: "num", text: String(sh.counts[k]) }),
+                        GM.el("td", { class: "num share", text: sh.with_face ? `${sh.percent[k].toFixed(1)}%` : "–" }));
+      if (iv) row.append(GM.el("td", { class: "num", text: `${iv[k][0].toFixed(0)}–${iv[k][1].toFixed(0)}%` }));
+      body.append(row);
     }
-    body.append(GM.el("tr", { "data-valence": "none" }, GM.el("td", {}, GM.badge(null)), GM.el("td", { class: "num", text: String(sh.counts.none) }),
-                      GM.el("td", { class: "num", text: `${pct(sh.no_face_share)} of all frames` })));
+    const none = GM.el("tr", { "data-valence": "none" }, GM.el("td", {}, GM.badge(null)), GM.el("td", { class: "num", text: String(noFace(sh)) }),
+                       GM.el("td", { class: "num", text: sh.frames ? `${(100 * noFace(sh) / sh.frames).toFixed(1)}% of all frames` : "–" }));
+    if (iv) none.append(GM.el("td"));
+    body.append(none);
     table.append(body);
     card.append(table);
+    if (sh.faces) {
+      const top = Object.entries(sh.label_percent).filter(([, v]) => v > 0).sort((x, y) => y[1] - x[1]);
+      card.append(GM.el("div", { class: "kv label-shares", text: `Faces read (${sh.faces}): ` + top.map(([k, v]) => `${k} ${v.toFixed(1)}%`).join(", ") }));
+    } else if (!a.current) {
+      card.append(GM.el("div", { class: "kv", text: "An earlier analysis keeps its frames' valences only: no face labels or people." }));
+    }
     return card;
   }
 
@@ -106,7 +122,9 @@
     for (const s of side.scenes) {
       const when = axis === "s" ? `${s.start_s.toFixed(1)}–${s.end_s.toFixed(1)} s` : `${s.start_frame}–${s.end_frame}`;
       body.append(GM.el("tr", { "data-scene": String(s.number) }, GM.el("td", { text: String(s.number) }), GM.el("td", { text: when }),
-        GM.el("td", {}, GM.badge(s.emotion)), ...["positive", "neutral", "negative", "none"].map((k) => GM.el("td", { class: "num", text: String(s.mix[k]) }))));
+        GM.el("td", {}, GM.badge(s.emotion), GM.el("span", { class: "kv", text: s.shares.mixed ? " mixed" : "" })),
+        ...KEYS.map((k) => GM.el("td", { class: "num", text: s.shares.with_face ? `${s.shares.counts[k]} (${s.shares.percent[k].toFixed(0)}%)` : "0" })),
+        GM.el("td", { class: "num", text: String(noFace(s.shares)) })));
     }
     table.append(body);
     card.append(table);

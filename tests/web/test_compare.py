@@ -35,6 +35,9 @@ def test_compare_page_shows_both(server: Server, page) -> None:  # type: ignore[
     assert page.locator("#summaries article[data-side=b] tr[data-valence=none] td").nth(2).inner_text() == (
         "100.0% of all frames"
     )
+    # the analyses shown now keep their faces and people: A's label shares, and its interval over one person
+    assert "Faces read (" in page.locator("#summaries article[data-side=a] .label-shares").inner_text()
+    assert "(1 person)" in page.locator("#summaries article[data-side=a] thead").inner_text()
 
     # one axis in seconds: A's strip ends at 72 / 30 s, B's at 98 / 23.7 s; four rows, A above B
     traces = page.evaluate("document.getElementById('strips').data.map(t => [t.type, t.y[0]])")

@@ -9,19 +9,11 @@ from pydantic import BaseModel, Field
 
 from app.api.compare import CompareError, compare, parse_pick
 from app.api.deps import SessionDep
-from app.api.schemas import UtcDatetime, error_responses
+from app.api.schemas import SharesPublic, UtcDatetime, error_responses
 
 router = APIRouter(tags=["compare"], responses=error_responses(404, 422))
 
 Side = Annotated[str, Query(max_length=30, description="a recording id, or RECORDING:ANALYSIS (default: its latest)")]
-
-
-class ShareCounts(BaseModel):
-    frames: int
-    frames_with_face: int
-    counts: dict[str, int] = Field(description="frames by valence; none: without a face")
-    share: dict[str, float | None] = Field(description="each valence's share of the frames with a face")
-    no_face_share: float | None = Field(description="the share of frames without a face")
 
 
 class CompareScene(BaseModel):
@@ -31,7 +23,7 @@ class CompareScene(BaseModel):
     start_s: float | None
     end_s: float | None
     emotion: str | None
-    mix: dict[str, int]
+    shares: SharesPublic = Field(description="label shares and interval only for the analysis shown now")
 
 
 class CompareRecording(BaseModel):
@@ -57,7 +49,7 @@ class CompareSide(BaseModel):
     analysis: CompareAnalysis
     analyses: list[CompareAnalysis] = Field(description="every analysis of the recording, newest first")
     length: float = Field(description="on the axis: seconds or frames")
-    shares: ShareCounts
+    shares: SharesPublic = Field(description="label shares and interval only for the analysis shown now")
     scenes: list[CompareScene]
     counts: dict[str, list[int]] = Field(description="frames by valence in each bin of the common axis")
 
