@@ -37,6 +37,7 @@
     const xhr = new XMLHttpRequest();  // XHR: fetch has no upload progress
     xhr.open("POST", "/api/v1/recordings");
     progressBox.hidden = false; errorBox.hidden = true; button.disabled = true;
+    analysisStep.hidden = true; clearTimeout(follow.timer); bar.style.width = "0";
     xhr.upload.onprogress = (ev) => {
       if (!ev.lengthComputable) return;
       const pct = Math.round(100 * ev.loaded / ev.total);
@@ -47,8 +48,8 @@
       try { body = JSON.parse(xhr.responseText); } catch (err) { /* keep {} */ }
       if (xhr.status === 401) { GM.toLogin(); return; }
       if (xhr.status === 201) {
-        statusLine.textContent = `Uploaded. Analysing “${body.title}” — follow it below or open its timeline.`;
-        bar.style.width = "100%"; choose(null); fileInput.value = ""; refresh();
+        bar.style.width = "100%"; statusLine.textContent = `Uploaded ${body.title}.`;
+        choose(null); fileInput.value = ""; follow(body); refresh();
       } else {
         progressBox.hidden = true; errorBox.hidden = false; button.disabled = false;
         errorBox.textContent = `Upload failed: ${body.detail || xhr.statusText || "the server did not answer"}`;
@@ -58,6 +59,29 @@
       errorBox.textContent = "Upload failed: the connection to the server was lost."; };
     xhr.send(data);
   });
+
+  // the analysis of the recording just uploaded: its own bar, then a link to its timeline
+  const analysisStep = document.getElementById("analysis-step");
+  const analysisBar = document.getElementById("analysis-bar");
+  const analysisLine = document.getElementById("analysis-status");
+  function follow(rec) {
+    analysisStep.hidden = false;
+    const pct = rec.status === "done" ? 100 : Math.round(100 * (rec.progress || 0));
+    analysisBar.style.width = `${pct}%`;
+    const link = GM.el("a", { href: `/recordings/${rec.id}`, text: "open its timeline" });
+    if (rec.status === "done") {
+      analysisLine.replaceChildren(`Analysed “${rec.title}”: the group felt `, GM.badge(rec.emotion), " — ", link, ".");
+    } else if (rec.status === "failed") {
+      analysisLine.replaceChildren(`The analysis of “${rec.title}” failed: ${rec.error || "no reason given"}. `, link, ".");
+    } else {
+      const what = rec.status === "queued" ? "waiting for the worker" : `analysing… ${pct}%`;
+      analysisLine.replaceChildren(`“${rec.title}”: ${what} — `, link, " to watch it fill.");
+    }
+    clearTimeout(follow.timer);
+    if (rec.status === "queued" || rec.status === "running") {
+      follow.timer = setTimeout(() => GM.api(`/api/v1/recordings/${rec.id}`).then(follow, () => {}), 1500);
+    }
+  }
 
   const tbody = document.getElementById("recordings");
   const siteFilter = document.getElementById("filter-site");

@@ -39,7 +39,7 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     page.fill("#site", "Museum - Hall 2")
     page.fill("#beta", "10")
     page.click("#upload-button")
-    page.get_by_text("Uploaded. Analysing").wait_for(timeout=30_000)
+    page.locator("#analysis-status a").wait_for(timeout=30_000)  # the analysis step, with a link to the timeline
     row = page.locator("tr[data-status]").first
     page.wait_for_function(
         "document.querySelector('tr[data-status]')?.dataset.status === 'running' || "
