@@ -81,3 +81,22 @@ def scene_public(row: SceneRow, rec: Recording) -> ScenePublic:
         end_s=row.end_s,
         keyframe_url=url if row.keyframe_path else None,
     )
+
+
+def keyframe_jpeg(session: Any, row: SceneRow, *, blur: bool) -> bytes | None:
+    """A scene's stored key frame, its faces blurred when ``blur`` (also key frames stored before
+    blurring was turned on); None when it has none."""
+    from pathlib import Path
+
+    from app.api.frames import blurred_jpeg
+    from app.db import repository as repo
+    from app.db.chunks import frame_result
+
+    if not row.keyframe_path or not Path(row.keyframe_path).is_file():
+        return None
+    data = Path(row.keyframe_path).read_bytes()
+    if not blur:
+        return data
+    packed = repo.frames(session, recording_id=row.recording_id, start=row.key_frame, end=row.key_frame)
+    boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
+    return blurred_jpeg(data, [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import date, datetime, time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -166,3 +167,48 @@ def plotly_js(request: Request) -> Response:
         path, media_type="text/javascript", headers={"Cache-Control": "max-age=86400"}, stat_result=stat
     )
     return compressed_response(response, path, stat, request.headers)
+
+
+# ---- reports (app/report/): pages that print on A4, the same document `groupmood report` writes ------
+
+
+def _report(html: str, filename: str, download: bool) -> HTMLResponse:
+    from app.api.edge import private_image_headers
+
+    headers = private_image_headers()  # it shows people's faces
+    if download:
+        headers["Content-Disposition"] = f'attachment; filename="{filename}"'
+    return HTMLResponse(html, headers=headers)
+
+
+@router.get("/recordings/{recording_id}/report", response_class=HTMLResponse)
+def recording_report(request: Request, recording_id: int, download: bool = False) -> HTMLResponse:
+    from app.report import load
+    from app.report.render import render_recording
+
+    settings: Settings = request.app.state.settings
+    with request.app.state.sessions() as session:
+        try:
+            facts, keyframes = load.recording(session, recording_id, blur=settings.blur_faces)
+        except load.ReportError as exc:
+            raise HTTPException(404, str(exc)) from None
+    return _report(render_recording(facts, keyframes), f"report-recording-{recording_id}.html", download)
+
+
+@router.get("/reports/site", response_class=HTMLResponse)
+def site_report(
+    request: Request, site: str, start: date | None = None, end: date | None = None, download: bool = False
+) -> HTMLResponse:
+    from app.report import load
+    from app.report.render import render_site
+
+    if start and end and end < start:
+        raise HTTPException(422, f"end ({end}) is before start ({start})")
+    since = datetime.combine(start, time()) if start else None
+    until = datetime.combine(end, time()) if end else None
+    with request.app.state.sessions() as session:
+        try:
+            facts = load.site(session, site, since, until)
+        except load.ReportError as exc:
+            raise HTTPException(404, str(exc)) from None
+    return _report(render_site(facts), "report-site.html", download)

@@ -29,7 +29,7 @@ from app.api.deps import (
 )
 from app.api.edge import refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
-from app.api.frames import blurred_jpeg, face_jpeg, frame_jpeg
+from app.api.frames import face_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
@@ -46,7 +46,7 @@ from app.api.schemas import (
 )
 from app.api.timeline import timeline
 from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
-from app.api.views import recording_public, scene_public
+from app.api.views import keyframe_jpeg, recording_public, scene_public
 from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
@@ -427,11 +427,7 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
     if settings.blur_faces:  # also key frames stored before blurring was turned on
-        packed = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
-        boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
-        faces = [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes]
-        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces)
-        return Response(data, media_type="image/jpeg")
+        return Response(keyframe_jpeg(session, row, blur=True), media_type="image/jpeg")
     return FileResponse(row.keyframe_path, media_type="image/jpeg")
 
 
