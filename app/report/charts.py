@@ -100,13 +100,19 @@ def days_png(days: dict[str, dict[str, int]]) -> bytes:
             labels,
             values,
             bottom=bottom,
+            width=0.6 if len(labels) > 3 else 0.3,
             color=colour(None if key == "none" else key),
             label="no face" if key == "none" else key,
         )
         bottom = [b + v for b, v in zip(bottom, values, strict=True)]
     ax.set_ylabel("scenes", fontsize=8)
     ax.tick_params(labelsize=7)
-    ax.legend(fontsize=7, ncols=4, loc="upper left", frameon=False)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    if len(labels) < 4:  # a day or three: bars of a sensible width, not the whole axis
+        ax.set_xlim(-1.5, len(labels) + 0.5)
+    ax.legend(fontsize=7, ncols=4, loc="lower left", bbox_to_anchor=(0, 1.0), frameon=False)
     for side in ("top", "right"):
         ax.spines[side].set_visible(False)
     if len(labels) > 8:
