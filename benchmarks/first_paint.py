@@ -6,9 +6,9 @@ browser context (nothing cached), against its own `groupmood serve --no-worker` 
     python -m benchmarks.first_paint --root /tmp/before       # another source tree, e.g. the branch point
     python -m benchmarks.first_paint --data groupmood-data    # a data folder whose demo is analysed
 
-Without --data the demo is analysed first (a minute or two on a quiet machine) into a temporary
-folder kept for the next run (its path is printed; pass it with --data). Every run serves a copy of
-the data folder, so trees with other database migrations can be measured on the same recording.
+Without --data the demo is analysed first by the measured tree (a minute or two on a quiet machine)
+into a temporary folder kept for the next run (its path is printed; pass it with --data). Every run
+serves a copy of the data folder, which stays as it was.
 Add --cpu-slowdown 4 to measure as on a robot's slower CPU (chromium's CPU throttling).
 """
 
@@ -73,11 +73,11 @@ def demo_id(url: str) -> int | None:
     return done[0] if done else None
 
 
-def analysed_demo() -> Path:
-    """A data folder with the demo analysed by this tree's worker."""
+def analysed_demo(root: Path) -> Path:
+    """A data folder with the demo analysed by the worker of the tree ``root`` (its own migrations)."""
     data = Path(tempfile.mkdtemp(prefix="groupmood-first-paint-")) / "data"
     data.mkdir()
-    proc, url = serve(ROOT, data, worker=True, demo=True)
+    proc, url = serve(root, data, worker=True, demo=True)
     try:
         deadline = time.monotonic() + 900
         while demo_id(url) is None:
@@ -130,7 +130,7 @@ def main() -> int:
     parser.add_argument("--cpu-slowdown", type=float, default=1.0, help="chromium CPU throttling factor (default 1)")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     args = parser.parse_args()
-    data = args.data or analysed_demo()
+    data = args.data or analysed_demo(args.root)
     copy = Path(tempfile.mkdtemp(prefix="groupmood-first-paint-run-")) / "data"
     shutil.copytree(data, copy)
     proc, url = serve(args.root, copy, worker=False)

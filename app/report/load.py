@@ -63,10 +63,16 @@ def site(session: Session, name: str, start: datetime | None, end: datetime | No
         known = ", ".join(sorted(s.name for s in repo.list_sites(session))) or "none yet"
         raise ReportError(f"there is no site {name!r} (sites: {known})")
     until = end + timedelta(days=1) if end else None
-    rows, _count = repo.list_recordings(
+    rows, count = repo.list_recordings(
         session, site=name, status=RecordingStatus.DONE, start=start, end=until, limit=MAX_RECORDINGS
     )
-    rows.reverse()  # oldest first
+    excluded = sum(1 for r in rows if r.excluded)
+    rows = [r for r in reversed(rows) if not r.excluded]  # oldest first; test streams left out, as in History
     facts = [recording_facts(_document(session, r, frames=False), meta_of(r)) for r in rows]
     day = "%Y-%m-%d"
-    return site_facts(name, start.strftime(day) if start else None, end.strftime(day) if end else None, facts)
+    report = site_facts(name, start.strftime(day) if start else None, end.strftime(day) if end else None, facts)
+    if excluded:
+        report.caveats.append(f"{excluded} recording{'s' if excluded > 1 else ''} excluded from history left out.")
+    if count > MAX_RECORDINGS:
+        report.caveats.append(f"Only the newest {MAX_RECORDINGS} of {count} recordings are in this report.")
+    return report

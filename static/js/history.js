@@ -110,6 +110,15 @@
     }
   }
 
+  function siteReport() {  // the chosen site's report for the chosen dates (app/report/)
+    const link = $("site-report"), site = $("site").value;
+    link.hidden = !site;
+    const q = new URLSearchParams({ site });
+    if ($("start").value) q.set("start", $("start").value);
+    if ($("end").value) q.set("end", $("end").value);
+    link.href = `/reports/site?${q}`;
+  }
+
   async function load() {
     const q = query();
     let h, page;
@@ -120,6 +129,7 @@
     fillChoices($("method"), [...new Set(h.available.map((m) => m.method))].sort(), "all methods");
     fillChoices($("model"), [...new Set(h.available.filter((m) => !$("method").value || m.method === $("method").value).map((m) => m.model))].sort(), "all models");
     $("csv").href = `/api/v1/history/scenes.csv?${q}`;
+    siteReport();
     const empty = h.scenes === 0;
     $("empty").hidden = !empty; $("chart-section").hidden = empty; $("table-section").hidden = empty; $("counted").hidden = empty && !h.excluded;
     describe(h);
