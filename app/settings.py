@@ -14,21 +14,27 @@ LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="GROUPMOOD_", env_file=None, extra="ignore")
 
+    #: the SQLite database, queue, uploads, key frames, API token and session secret (`serve --data`)
     data_dir: Path = Path("groupmood-data")
     #: any SQLAlchemy URL; empty = SQLite at DATA_DIR/groupmood.db
     database_url: str = ""
     #: empty = SqliteHuey at DATA_DIR/queue.db; or redis://host:port/db for RedisHuey
     queue_url: str = ""
+    #: address the web server binds (`serve --host`); anything but loopback needs the API token
     host: str = "127.0.0.1"
+    #: the web server's port (`serve --port`)
     port: int = 8000
     #: required for any bind other than loopback; generated and printed at first start if empty
     api_token: str = ""
     #: Origins the live websocket accepts (besides same-origin and clients sending none)
     allowed_origins: list[str] = Field(default_factory=list)
+    #: largest upload, in MB: a bigger body is cut with 413 as soon as it passes this
     max_upload_mb: int = 2048
     #: a running job whose heartbeat is older than this is re-queued by the reaper
     stale_after_s: float = 60.0
+    #: how often a worker beats (its job's heartbeat, and its live registration)
     heartbeat_s: float = 5.0
+    #: how often the reaper looks for jobs whose worker is gone
     reaper_every_s: float = 60.0
     #: frames written to the database per transaction
     frame_batch: int = 200
@@ -44,6 +50,7 @@ class Settings(BaseSettings):
     worker_nice: int = Field(10, ge=0, le=19)
     #: `serve` restarts a worker that died after this back-off, doubled at each death in a row
     worker_restart_min_s: float = Field(1.0, gt=0)
+    #: the longest back-off between restarts of a worker that keeps dying
     worker_restart_max_s: float = Field(60.0, gt=0)
     #: a worker that stayed up this long is healthy again: the back-off starts over
     worker_stable_s: float = Field(60.0, gt=0)

@@ -34,7 +34,9 @@ class DetectorName(StrEnum):
 class PipelineConfig:
     """Every knob of the engine. Build one with :meth:`for_method`, then override."""
 
+    #: default (this engine) or paper (Quiroz et al. 2022: for_method sets the paper's values)
     method: Method = Method.DEFAULT
+    #: the face detector: yunet, or haar (Viola-Jones, the paper's)
     detector: DetectorName = DetectorName.YUNET
     #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole (on
     #: faces-dev + faces-extra) and the FER2013 mini-Xception with its head fine-tuned (faces-dev);

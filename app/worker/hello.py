@@ -41,13 +41,21 @@ class HelloError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class Hello:
+    #: where the robot is (the dashboard's site filter and History group by it)
     site: str | None = None
+    #: which robot streams (shown on the Live page and stored with the recording)
     robot: str | None = None
+    #: the recording's title
     title: str | None = None
+    #: the camera's frame rate, for the frame times (default: the times the frames arrive)
     fps: float | None = None
+    #: frames per block of the scene algorithm (the paper's β; default 10)
     beta: int | None = None
+    #: the engine's method: default, or paper (Quiroz et al. 2022)
     method: str = "default"
+    #: the face detector: yunet, or haar (Viola-Jones)
     detector: str | None = None
+    #: how a frame's faces make its emotion: predominant, area or mean
     fusion: str | None = None
     #: an emotion model by name (as ``--model``: bundled, registered, or an ensemble a+b)
     model: str | None = None

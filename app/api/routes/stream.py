@@ -77,6 +77,8 @@ class _Inbox:
 
 @router.websocket("/stream")
 async def stream(ws: WebSocket) -> None:
+    """A robot's live stream: a JSON hello, then frames (binary JPEG, or text ``{"jpeg": base64, "ts": t}``),
+    then ``"end"``; each analysed frame is answered with its faces, emotion, scene and events."""
     settings: Settings = ws.app.state.settings
     if not is_authenticated(ws):  # AuthMiddleware: ?token=, Authorization: Bearer, or the login cookie
         await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason="a valid API token is required (?token=...)")
