@@ -19,7 +19,7 @@ from app.api.live_hub import LiveHub
 from app.api.routes import health, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
-from app.resources import static_dir
+from app.resources import docs_site_dir, static_dir
 from app.settings import Settings
 from app.worker.queue import Queue, make_queue
 
@@ -62,6 +62,10 @@ def create_app(
     _install_auth(app, settings)
     _install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=static_dir()), name="static")
+    docs = docs_site_dir()  # a fixed folder (the built docs), never a path from a request or a setting
+    app.state.docs_site = docs is not None
+    if docs is not None:
+        app.mount("/docs-site", StaticFiles(directory=docs, html=True), name="docs-site")
     try:
         from app.web.views import router as pages
 

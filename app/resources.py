@@ -58,6 +58,16 @@ def alembic_ini() -> Path:
     return _find("alembic.ini")
 
 
+def docs_site_dir() -> Path | None:
+    """The built docs site (``mkdocs build``: ``site/`` in a checkout, ``app/_data/site`` if a package
+    ships it), served by ``groupmood serve`` under ``/docs-site/``; None when it was not built."""
+    package = _package_dir()
+    for candidate in (package / PACKAGED / "site", package.parent / "site"):
+        if (candidate / "index.html").is_file():
+            return candidate
+    return None
+
+
 def assets_dir() -> Path:
     """Models and the demo clip, each with its licence: package data in both layouts."""
     return _package_dir() / "assets"

@@ -21,6 +21,7 @@ from app.db.migrate import upgrade
 from app.db.models import RecordingStatus
 from app.db.session import make_engine, make_sessionmaker, session_scope
 from app.pipeline.assets import DEMO_VIDEO
+from app.resources import docs_site_dir
 from app.settings import Settings
 from app.worker.ledger import reap_without_worker
 from app.worker.queue import make_queue
@@ -206,7 +207,8 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
     supervisor = WorkerSupervisor(settings).start() if start_worker_process else None
     try:
         app = create_app(settings)
-        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs)", flush=True)
+        docs = ", the user guide at /docs-site/" if docs_site_dir() else ""
+        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs{docs})", flush=True)
         config = uvicorn.Config(
             app,
             host=settings.host,

@@ -26,8 +26,10 @@ from app.pipeline.config import PipelineConfig
 from app.pipeline.models import available_models
 from app.resources import templates_dir
 from app.settings import Settings
+from app.web.glossary import term
 
 templates = Jinja2Templates(directory=str(templates_dir()))
+templates.env.globals["term"] = term  # {{ term("valence") }}: a word with its definition on hover
 router = APIRouter(include_in_schema=False)
 #: the defaults the analysis forms show
 DEFAULTS = PipelineConfig()
@@ -36,7 +38,15 @@ DEFAULTS = PipelineConfig()
 def _page(request: Request, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
     token_mode = request.app.state.settings.token_mode
     return templates.TemplateResponse(
-        request, name, {"version": __version__, "token_mode": token_mode, **context}, status_code=status_code
+        request,
+        name,
+        {
+            "version": __version__,
+            "token_mode": token_mode,
+            "docs_site": getattr(request.app.state, "docs_site", False),
+            **context,
+        },
+        status_code=status_code,
     )
 
 
