@@ -47,6 +47,7 @@ nav:
       - ROS bags: guides/rosbags.md
       - Privacy: guides/privacy.md
       - Access and limits: guides/access.md
+      - Login and the API token: guides/tokens.md
       - Several machines: guides/deployment.md
       - Training and site adaptation: guides/training.md
   - Reference:

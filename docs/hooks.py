@@ -5,9 +5,11 @@ They are added to the site in memory, so the docs folder holds no generated copy
 
 from __future__ import annotations
 
+import hashlib
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 from mkdocs.exceptions import PluginError
 from mkdocs.structure.files import File, Files
@@ -19,12 +21,12 @@ sys.path.insert(0, str(ROOT))
 import gen_reference  # noqa: E402
 
 
-def on_files(files: Files, config: object) -> Files:
+def on_files(files: Files, config: Any) -> Files:
     for path, text in gen_reference.generate().items():
         existing = files.get_file_from_path(path)
         if existing is not None:
             files.remove(existing)
-        files.append(File.generated(config, path, content=text))  # type: ignore[arg-type]
+        files.append(File.generated(config, path, content=text))
     return files
 
 
@@ -32,8 +34,24 @@ def on_files(files: Files, config: object) -> Files:
 EXTERNAL = re.compile(r"""<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)=["'](?:https?:)?//""", re.I)
 
 
-def on_post_page(output: str, page: object, config: object) -> str:
+#: an inline script (not a JSON data block): the dashboard's Content-Security-Policy (script-src 'self'),
+#: which /docs-site/ is served under too, would block it
+INLINE_SCRIPT = re.compile(r"<script>(.*?)</script>", re.S)
+
+
+def on_post_page(output: str, page: Any, config: Any) -> str:
     match = EXTERNAL.search(output)
     if match:
         raise PluginError(f"{page}: loads something from the network ({match.group(0)}...); the docs must work offline")
-    return output
+    up = "../" * page.file.dest_uri.count("/")  # use_directory_urls is off: a page's folder depth
+
+    def external(script: re.Match[str]) -> str:
+        """The script's text moved into a file of the site, named by its content."""
+        body = script.group(1)
+        name = f"assets/javascripts/inline-{hashlib.sha256(body.encode()).hexdigest()[:16]}.js"
+        target = Path(config["site_dir"]) / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(body)
+        return f'<script src="{up}{name}"></script>'
+
+    return INLINE_SCRIPT.sub(external, output)

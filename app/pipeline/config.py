@@ -22,7 +22,26 @@ class Fusion(StrEnum):
 
 #: the keys of :meth:`PipelineConfig.summary`, in the JSON contract's ``settings`` block; a job
 #: (the REST API, the dashboard's forms) may set each of them
-SUMMARY_KEYS = ("beta", "detector", "model", "fusion", "method", "smooth_tau_s", "smooth_change_penalty")
+SUMMARY_KEYS = (
+    "beta",
+    "detector",
+    "model",
+    "fusion",
+    "method",
+    "smooth_tau_s",
+    "smooth_change_penalty",
+    "scene_rule",
+)
+
+
+class SceneRule(StrEnum):
+    """How a scene's and a recording's emotion is read from its frames."""
+
+    #: the paper's rule: the predominant valence of the frames with a face, each frame once
+    FRAMES = "frames"
+    #: each frame weighs its fused confidence and a polar frame 1.5x a neutral one (the default
+    #: before issue 25; it leans to the most confidently read class, happy)
+    WEIGHTED = "weighted"
 
 
 class DetectorName(StrEnum):
@@ -54,8 +73,18 @@ class PipelineConfig:
     scene_block_stat: str = "median"
     #: Weight of a positive or negative face against a neutral one in predominant fusion.
     polar_weight: float = 1.5
-    #: Scene and video emotion: each frame weighs its fused confidence (False: every frame with a
-    #: face counts the same, the paper's rule).
+    #: Scene and video emotion: "frames" (default) the predominant valence of the frames with a
+    #: face, each counting once (the paper's rule; a frame majority beat the weighting on held-out
+    #: walkthroughs, docs/benchmarks/group-emotion.md); "weighted" each frame weighs its fused
+    #: confidence (``weigh_frames_by_confidence``) and a polar frame ``polar_weight`` times a neutral.
+    scene_rule: SceneRule = SceneRule.FRAMES
+    #: A scene's and a recording's confidence (how likely its emotion is right) is the share of its
+    #: frames with a face that have that emotion, through a logistic map ``1 / (1 + exp(-(a *
+    #: share + b)))`` fitted on held-out walkthroughs (benchmarks/calibration.py); (0, 0): the raw
+    #: share. Spans under shares.LOW_CONFIDENCE are marked as read with low confidence.
+    span_calibration: tuple[float, float] = (0.0, 0.0)
+    #: With ``scene_rule="weighted"``: each frame weighs its fused confidence (False: every frame
+    #: with a face counts the same).
     weigh_frames_by_confidence: bool = True
     #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
     score_threshold: float = 0.4
@@ -104,6 +133,11 @@ class PipelineConfig:
     #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
     #: longer kernel pays (README: accuracy): 8 and 2 s, chosen on three sets of walkthroughs.
     smooth_change_penalty: float = 8.0
+    #: Each person's own baseline (app/pipeline/baseline.py): before a track is smoothed, its
+    #: readings' neutral/negative boundary is moved by the person's resting expression, estimated
+    #: from the track itself (no labels), by at most ``baseline_max_shift`` in log-odds (0: off).
+    #: Forward on a live stream, over the whole track for a recording.
+    baseline_max_shift: float = 0.0
     reliability_power: float = 4.0
     #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
     reliability: bool = True
@@ -166,6 +200,8 @@ class PipelineConfig:
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
         if not self.smooth_change_penalty >= 0:
             raise ValueError(f"smooth_change_penalty must be 0 (off) or more, got {self.smooth_change_penalty}")
+        if not self.baseline_max_shift >= 0:
+            raise ValueError(f"baseline_max_shift must be 0 (off) or more, got {self.baseline_max_shift}")
         if not self.track_max_age_s >= 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:
@@ -191,6 +227,7 @@ class PipelineConfig:
         object.__setattr__(self, "method", Method(self.method))
         object.__setattr__(self, "detector", DetectorName(self.detector))
         object.__setattr__(self, "fusion", Fusion(self.fusion))
+        object.__setattr__(self, "scene_rule", SceneRule(self.scene_rule))
 
     @property
     def smoothing(self) -> bool:
@@ -227,6 +264,7 @@ class PipelineConfig:
             "method": str(self.method),
             "smooth_tau_s": self.smooth_tau_s if self.smoothing else 0.0,
             "smooth_change_penalty": self.smooth_change_penalty if self.smoothing else 0.0,
+            "scene_rule": str(self.scene_rule),
         }
 
     def as_dict(self) -> dict[str, object]:
