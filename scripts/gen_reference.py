@@ -132,9 +132,16 @@ def settings_markdown() -> str:
 
 
 def _subparsers(parser: argparse.ArgumentParser) -> list[tuple[str, argparse.ArgumentParser]]:
+    """Each sub-command once, under its own name (an alias, ``analyse``, maps to the same parser)."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
-            return list(action.choices.items())
+            seen: set[int] = set()
+            unique = []
+            for name, sub in action.choices.items():
+                if id(sub) not in seen:
+                    seen.add(id(sub))
+                    unique.append((name, sub))
+            return unique
     return []
 
 
@@ -150,7 +157,7 @@ def walk_parsers(
 
 def _help(parser: argparse.ArgumentParser) -> str:
     old = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"  # the same width wherever the docs are built
+    os.environ["COLUMNS"] = "88"  # the same width wherever the docs are built, and it fits a page
     try:
         buffer = io.StringIO()
         with redirect_stdout(buffer):
