@@ -45,7 +45,7 @@ class Settings(BaseSettings):
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 
-    # -- self-healing and hostile input (the access/limits paragraph of the README) --
+    # -- self-healing and hostile input (docs/guides/access.md) --
     #: added to the worker's CPU niceness: the web process keeps answering while a job runs
     worker_nice: int = Field(10, ge=0, le=19)
     #: `serve` restarts a worker that died after this back-off, doubled at each death in a row
@@ -72,7 +72,7 @@ class Settings(BaseSettings):
     def max_pixels(self) -> int:
         return int(self.max_megapixels * 1_000_000)
 
-    # ---- access and privacy (README: "Access" and "Privacy") ----
+    # ---- access and privacy (docs/guides/access.md and privacy.md) ----
     #: how long a browser stays logged in after /login
     session_hours: float = 12.0
     #: wrong tokens or cookies one client address may send per minute before it gets 429
@@ -87,7 +87,7 @@ class Settings(BaseSettings):
     #: how often the worker looks for recordings past their retention
     retention_every_s: float = 3600.0
 
-    # ---- several machines (README "Deploy on several machines") ----
+    # ---- several machines (docs/guides/deployment.md) ----
     #: uploads and key frames; a folder every web and worker process mounts at the same path
     #: (NFS, a shared volume). Empty = DATA_DIR
     media_dir: Path | None = None

@@ -59,7 +59,7 @@ class PipelineConfig:
     detector: DetectorName = DetectorName.YUNET
     #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole (on
     #: faces-dev + faces-extra) and the FER2013 mini-Xception with its head fine-tuned (faces-dev);
-    #: the recipe chosen by measurement on held-out people's photos and walkthroughs (README, with
+    #: the recipe chosen by measurement on held-out people's photos and walkthroughs (docs/benchmarks/reader.md, with
     #: twins trained without them), then trained on every person. The paper's method keeps the
     #: original FER2013 weights.
     model: str = DEFAULT_MODEL
@@ -93,7 +93,7 @@ class PipelineConfig:
     detect_max_side: int = 640
     #: Far-face search (YuNet): when no face found is ``far_search_below_px`` tall or more, the
     #: frame is searched again scaled up ``far_search_scale`` times (0: never), where faces of
-    #: 20-30 px are found that YuNet misses at their own size (README: the ablation). A live
+    #: 20-30 px are found that YuNet misses at their own size (docs/benchmarks/group-emotion.md). A live
     #: stream, which must keep up with its camera, searches at most ``live_far_search_scale``
     #: times (the 2x search reads better and costs a quarter more on footage of far groups).
     far_search_scale: float = 2.0
@@ -101,13 +101,13 @@ class PipelineConfig:
     far_search_below_px: int = 40
     #: Relative margin added around a face box before it is cropped for the classifier: on still
     #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
-    #: (the bare box reads best there, a 0.2 margin best on photos: both measured, README).
+    #: (the bare box reads best there, a 0.2 margin best on photos: both measured, docs/changelog.md).
     crop_margin: float = 0.2
     frame_crop_margin: float = 0.0
     #: Read each face a second time mirrored and average the two readings (horizontal-flip
     #: test-time augmentation): on still photos (``photo_flip_tta``), where time is no object, it
     #: reads held-out people a point better; on video frames (``flip_tta``) it doubles the
-    #: classifier's work (README: accuracy).
+    #: classifier's work (docs/benchmarks/group-emotion.md).
     photo_flip_tta: bool = True
     flip_tta: bool = False
     #: Tracking (the Kalman tracker of track.py): detections at or above ``track_high_score`` are
@@ -131,7 +131,7 @@ class PipelineConfig:
     #: Where a track's valence changes, the smoother restarts (app/pipeline/smooth.py: a Viterbi path
     #: over the three valences): the evidence (reliability-weighted log-likelihood) a switch needs.
     #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
-    #: longer kernel pays (README: accuracy): 8 and 2 s, chosen on three sets of walkthroughs.
+    #: longer kernel pays (docs/benchmarks/group-emotion.md): 8 and 2 s, chosen on three sets of walkthroughs.
     smooth_change_penalty: float = 8.0
     #: Each person's own baseline (app/pipeline/baseline.py): before a track is smoothed, its
     #: readings' neutral/negative boundary is moved by the person's resting expression, estimated
@@ -150,13 +150,13 @@ class PipelineConfig:
     #: A tracked face is read at most this many times a second (0: on every frame); between reads
     #: it takes its track's smoothed reading. Expressions change over tenths of a second and the
     #: smoother's time constant is a second, so 15 reads a second lose nothing measurable while
-    #: halving the classifier's work on 30 fps video (README: speed and accuracy).
+    #: halving the classifier's work on 30 fps video (docs/benchmarks/speed.md).
     max_reads_per_s: float = 15.0
     #: Faces are detected at most this many times a second (0: on every frame); on the frames
     #: between, each track seen at the last detection is shown where its Kalman filter predicts it,
     #: with its smoothed reading (as Frigate's detect fps). Needs tracking and smoothing (else
     #: every frame; likewise ``max_reads_per_s``).
-    #: At 15 a second a 30 fps recording is detected every other frame (README: speed and accuracy).
+    #: At 15 a second a 30 fps recording is detected every other frame (docs/benchmarks/speed.md).
     max_detects_per_s: float = 15.0
     #: A face tracked a moment ago that a detection misses is looked for again around where its
     #: track predicts it, that region scaled so the face is this many pixels tall (YuNet; 0: never).
