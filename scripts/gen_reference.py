@@ -105,8 +105,6 @@ def settings_markdown() -> str:
     out += [
         "\n## Other environment variables\n\n",
         "| environment variable | read by | what it does |\n|---|---|---|\n",
-        "| `GROUPMOOD_MODELS_DIR` | every command, the worker | where `groupmood train --register NAME` puts "
-        "models and `--model NAME` finds them (default `./groupmood-data/models`) |\n",
         "| `GROUPMOOD_SHARED` | tests, benchmarks | the shared data folder (faces-dev, videos); "
         "default `../shared` |\n",
         "| `GROUPMOOD_TEST_DATABASE_URL`, `GROUPMOOD_TEST_QUEUE_URL` | tests | run `tests/service` and `tests/web` "
