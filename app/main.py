@@ -10,6 +10,7 @@ from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
@@ -23,7 +24,7 @@ from app.api.live_hub import LiveHub
 from app.api.routes import compare, health, history, labels, recordings, scenes, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
-from app.resources import static_dir
+from app.resources import docs_site_dir, static_dir
 from app.settings import Settings
 from app.web.compressed import CompressedStaticFiles
 from app.worker.queue import Queue, make_queue
@@ -76,6 +77,10 @@ def create_app(
     _install_error_handlers(app)
     app.mount("/static", CompressedStaticFiles(directory=static_dir()), name="static")
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)  # JSON and pages
+    site = docs_site_dir()  # a fixed folder (the built docs), never a path from a request or a setting
+    app.state.docs_site = site is not None
+    if site is not None:
+        app.mount("/docs-site", StaticFiles(directory=site, html=True), name="docs-site")
     try:
         from app.web.views import router as pages
 

@@ -22,6 +22,7 @@ from app.db.migrate import upgrade
 from app.db.models import RecordingStatus
 from app.db.session import make_engine, make_sessionmaker, session_scope
 from app.pipeline.assets import DEMO_VIDEO
+from app.resources import docs_site_dir
 from app.settings import Settings
 from app.worker.ledger import reap_without_worker
 from app.worker.queue import make_queue
@@ -207,7 +208,8 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
     supervisor = WorkerSupervisor(settings).start() if start_worker_process else None
     try:
         app = create_app(settings)
-        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs)", flush=True)
+        docs = ", the user guide at /docs-site/" if docs_site_dir() else ""
+        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs{docs})", flush=True)
         if settings.token_mode:  # after the migration and worker log lines, framed: it must not be missed
             print(token_banner(settings, new=new_token is not None), flush=True)
         config = uvicorn.Config(
