@@ -13,12 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.pipeline import schedule
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
 from app.pipeline.fuse import frame_confidence, fuse_faces
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.reliability import load_reliability, reading_features
+from app.pipeline.schedule import FarSearch, Stability
 from app.pipeline.smooth import ChangeModel, ForwardSmoother, reading_weight
 from app.pipeline.store import FrameStore
 from app.pipeline.track import KalmanTracker
@@ -92,8 +94,13 @@ class FrameAnalyzer:
             else None
         )
         self.times = StageTimes()
+        self.reads = config.read_policy()
+        self.far = config.far_policy()
+        # stage 1 (detect) writes _read_at, stage 2 (fuse) _runs: each dict has one writer
         self._read_at: dict[int, float] = {}  # track -> when a face of it was last read
+        self._runs: dict[int, tuple[int, int]] = {}  # track -> (valence of its latest readings, how many in a row)
         self._detected_at: float | None = None  # when faces were last detected
+        self._far_frame_at: float | None = None  # when the whole frame was last searched for far faces
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
         """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
@@ -144,25 +151,59 @@ class FrameAnalyzer:
         stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
         return DetectedBatch(stamps, per_frame, crops)
 
+    def from_tracks(self, number: int, time_s: float | None) -> FrameResult:
+        """A frame answered without its picture (a live stream that cannot read it in time): each
+        face tracked at the last detection at its box extrapolated to the frame's time, with its
+        track's last smoothed reading. Nothing is detected or read; the tracks are not touched."""
+        now = self._now(number, time_s)
+        coasted = self.tracker.coast(now) if self.tracker is not None else []
+        n = len(coasted)
+        found = DetectedFrame([box for _, box in coasted], [False] * n, [0.0] * n, [t for t, _ in coasted])
+        batch = DetectedBatch((FrameStamp(number, time_s, None),), [found], [])
+        return self.classify_and_fuse(batch)[0]
+
     def _now(self, number: int, time_s: float | None) -> float:
         return time_s if time_s is not None else (number - 1) / self.fps
 
     def _find_faces(self, image: Image, now: float) -> list[FaceBox]:
-        """The detector's faces; while a tracked face smaller than ``far_search_below_px`` is about,
-        straight from its far-face search (the scale a group's faces were found at stays the same
-        until they are all near, rather than switching back and forth as the nearest one crosses).
-        Then each face tracked a moment ago that none of them covers is looked for again around
-        where its track expects it (:meth:`_look_again`)."""
+        """The detector's faces, with the far-face search the schedule asks for
+        (app/pipeline/schedule.py): while a tracked face smaller than ``far_search_below_px`` is
+        about, the whole frame scaled up (the scale a group's faces were found at stays the same
+        until they are all near, rather than switching back and forth as the nearest one crosses)
+        or, between whole-frame searches (``far_frame_per_s``), the frame at its own scale plus
+        the regions around the small tracked faces; with no small face tracked, the frame at its
+        own scale and, if no face found there is near, the whole frame scaled up. Then each face
+        tracked a moment ago that none of them covers is looked for again around where its track
+        expects it (:meth:`_look_again`)."""
         cfg = self.config
         far = getattr(self.detector, "detect_far", None)
         boxes: list[FaceBox] | None = None
         if far is not None and cfg.far_search_scale > 1.0 and self.tracker is not None:
             smallest = self.tracker.smallest_recent()
-            if smallest is not None and smallest < cfg.far_search_below_px:
+            plan = schedule.far_search(now, self._far_frame_at, smallest, self.far)
+            regions = getattr(self.detector, "detect_regions", None)
+            if plan is FarSearch.REGIONS and regions is not None:
+                boxes = self._plain(image)
+                height, width = image.shape[:2]
+                expected = [b for _, b in self.tracker.expected(now)]
+                areas = schedule.far_regions(expected, width, height, self.far.region_pad, below_px=self.far.below_px)
+                boxes += [b for b in regions(image, areas) if not any(b.same_face(o) for o in boxes)]
+            elif plan is not FarSearch.NONE:
                 boxes = list(far(image))
+                self._far_frame_at = now
+            elif self.far.frame_per_s > 0 and hasattr(self.detector, "detect_plain"):
+                boxes = self._plain(image)
+                biggest = max((b.h for b in boxes), default=None)
+                if schedule.far_search_after(now, self._far_frame_at, biggest, self.far):
+                    self._far_frame_at = now
+                    boxes += [b for b in far(image) if not any(b.same_face(o) for o in boxes)]
         if boxes is None:
             boxes = list(self.detector.detect(image))
         return self._look_again(image, now, boxes)
+
+    def _plain(self, image: Image) -> list[FaceBox]:
+        plain = getattr(self.detector, "detect_plain", self.detector.detect)
+        return list(plain(image))
 
     def _look_again(self, image: Image, now: float, boxes: list[FaceBox]) -> list[FaceBox]:
         """``boxes`` plus, for each recently tracked face they miss, the face the detector's
@@ -187,26 +228,36 @@ class FrameAnalyzer:
         return boxes
 
     def _detect_due(self, now: float) -> bool:
-        """Whether faces are to be detected on the frame at ``now`` (else the tracks coast): at most
-        ``max_detects_per_s`` times a second, but on the next frame whenever the last detections
-        missed a face tracked a moment before (a face lost is looked for again at once). Without
-        smoothing a coasted face would have no reading to show: then every frame is detected."""
+        """Whether faces are to be detected on the frame at ``now`` (else the tracks coast):
+        :func:`schedule.detect_due`. Without smoothing a coasted face would have no reading to
+        show: then every frame is detected."""
         rate = self.config.max_detects_per_s if self.config.smoothing else 0.0
-        last = self._detected_at
-        if rate <= 0 or last is None or not 0 <= now - last < 1.0 / rate - 1e-3:
-            return True
-        return self.tracker is not None and not self.tracker.steady()
+        steady = self.tracker is None or self.tracker.steady()
+        return schedule.detect_due(now, self._detected_at, rate, steady=steady)
 
     def _due(self, track: int | None, now: float) -> bool:
-        """Whether a face of ``track`` is to be read now (untracked faces always are; without
-        smoothing there is no reading to carry to the frames between, so every face is)."""
-        rate = self.config.max_reads_per_s if self.config.smoothing else 0.0
-        if track is None or rate <= 0:
+        """Whether a face of ``track`` is to be read now (:func:`schedule.read_due`; untracked
+        faces always are; without smoothing every face is)."""
+        if track is None:
             return True
-        last = self._read_at.get(track)
         if len(self._read_at) > 512:  # forget tracks that ended long ago
             self._read_at = {k: v for k, v in self._read_at.items() if now - v < 60.0}
-        return last is None or now - last >= 1.0 / rate - 1e-3
+        last = self._read_at.get(track)
+        valence, run = self._runs.get(track, (-1, 0))
+        return schedule.read_due(now, Stability(valence, run, last), self.reads)
+
+    def _note_reading(self, track: int | None, probs: np.ndarray, reliability: float | None) -> None:
+        """Stage 2: a track's reading, for the read policy's stability (stage 1 reads it)."""
+        if track is None or self.reads.stable_per_s <= 0:
+            return
+        valence, run = self._runs.get(track, (-1, 0))
+        mass = probs @ VALENCE_SUM
+        state = schedule.after_reading(
+            Stability(valence, run), int(mass.argmax()), 1.0 if reliability is None else reliability, self.reads
+        )
+        if len(self._runs) > 512:
+            self._runs = {k: v for k, v in self._runs.items() if k in self._read_at}
+        self._runs[track] = (state.valence, state.run)
 
     def classify_and_fuse(self, batch: DetectedBatch) -> list[FrameResult]:
         """Stage 2 for one batch (live streams): classify its crops at once, then track, smooth, fuse."""
@@ -295,6 +346,8 @@ class FrameAnalyzer:
         for box, ok, track in zip(boxes, found.judged, ids, strict=True):
             p: np.ndarray | None = next(readings) if ok else None
             r: float | None = next(reliabilities) if ok else None
+            if p is not None:
+                self._note_reading(track, p, r)
             if keep_raw and not (p is None and track is None):
                 # for smooth_recording: unread faces of a track as weight 0
                 raw_p, raw_r = (np.zeros(len(EMOTIONS)), 0.0) if p is None else (p, 1.0 if r is None else r)

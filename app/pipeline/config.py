@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 
 from app.pipeline.models import DEFAULT_MODEL
+from app.pipeline.schedule import FarPolicy, ReadPolicy
 from app.pipeline.track import TrackerSettings
 
 
@@ -68,6 +69,12 @@ class PipelineConfig:
     far_search_scale: float = 2.0
     live_far_search_scale: float = 1.5
     far_search_below_px: int = 40
+    #: The whole frame is searched for far faces at most ``far_frame_per_s`` times a second (0: on
+    #: every frame that calls for it); on the frames between, a frame tracking faces under
+    #: ``far_search_below_px`` is searched only around them, ``far_region_pad`` face heights on
+    #: each side of where their tracks expect them (app/pipeline/schedule.py).
+    far_frame_per_s: float = 0.0
+    far_region_pad: float = 1.5
     #: Relative margin added around a face box before it is cropped for the classifier: on still
     #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
     #: (the bare box reads best there, a 0.2 margin best on photos: both measured, README).
@@ -116,6 +123,12 @@ class PipelineConfig:
     #: smoother's time constant is a second, so 15 reads a second lose nothing measurable while
     #: halving the classifier's work on 30 fps video (README: speed and accuracy).
     max_reads_per_s: float = 15.0
+    #: A track whose last ``stable_after`` readings had one valence, each with reliability at
+    #: least ``stable_reliability``, is read at most ``stable_reads_per_s`` times a second (0: as
+    #: often as any other): its smoothed reading would barely move.
+    stable_reads_per_s: float = 0.0
+    stable_after: int = 3
+    stable_reliability: float = 0.8
     #: Faces are detected at most this many times a second (0: on every frame); on the frames
     #: between, each track seen at the last detection is shown where its Kalman filter predicts it,
     #: with its smoothed reading (as Frigate's detect fps). Needs tracking and smoothing (else
@@ -168,6 +181,12 @@ class PipelineConfig:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:
             raise ValueError(f"max_reads_per_s must be 0 (every frame) or more, got {self.max_reads_per_s}")
+        if not self.stable_reads_per_s >= 0:
+            raise ValueError(f"stable_reads_per_s must be 0 (as other tracks) or more, got {self.stable_reads_per_s}")
+        if not self.far_frame_per_s >= 0:
+            raise ValueError(f"far_frame_per_s must be 0 (every frame) or more, got {self.far_frame_per_s}")
+        if self.stable_after < 1:
+            raise ValueError(f"stable_after must be 1 or more readings, got {self.stable_after}")
         if not self.max_detects_per_s >= 0:
             raise ValueError(f"max_detects_per_s must be 0 (every frame) or more, got {self.max_detects_per_s}")
         if not self.default_fps > 0:
@@ -203,6 +222,15 @@ class PipelineConfig:
             max_scale_change=self.track_max_scale_change,
             min_gate_px=self.track_min_gate_px,
         )
+
+    def read_policy(self) -> ReadPolicy:
+        """How often tracked faces are read (without smoothing: every face on every frame)."""
+        if not self.smoothing:
+            return ReadPolicy(per_s=0.0)
+        return ReadPolicy(self.max_reads_per_s, self.stable_reads_per_s, self.stable_after, self.stable_reliability)
+
+    def far_policy(self) -> FarPolicy:
+        return FarPolicy(float(self.far_search_below_px), self.far_frame_per_s, self.far_region_pad)
 
     def for_live(self) -> PipelineConfig:
         """A live stream: the far-face search no wider than ``live_far_search_scale``."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -10,6 +11,7 @@ import numpy as np
 from app.pipeline.assets import YUNET_MODEL, haar_cascade
 from app.pipeline.config import DetectorName, PipelineConfig
 from app.pipeline.protocols import FaceDetector
+from app.pipeline.schedule import Region
 from app.pipeline.types import FaceBox, Image
 
 
@@ -30,6 +32,9 @@ FAR_BIG_MIN_SCORE = 0.6
 #: detect_near: the region searched is this many (scaled) face heights square; scaled at most so much
 NEAR_SPAN = 3
 NEAR_MAX_SCALE = 3.0
+#: YuNet nets kept, one per input size: the frame, its far search, the second look, and the far
+#: regions (their sides rounded, schedule.far_regions, so a few sizes recur)
+NET_CACHE = 24
 
 
 class YuNetDetector:
@@ -67,6 +72,31 @@ class YuNetDetector:
         boxes = self._detect_at(image, scale)
         if self.far_scale > 1.0 and not any(b.h >= self.far_below_px for b in boxes):
             boxes += [f for f in self._far(image, scale) if not any(f.same_face(b) for b in boxes)]
+        return boxes
+
+    def detect_plain(self, image: Image) -> list[FaceBox]:
+        """Faces at up to ``max_side`` only: the analyzer decides itself when to search for far
+        faces (app/pipeline/schedule.py)."""
+        return self._detect_at(image, _scale_for(image, self.max_side))
+
+    def detect_regions(self, image: Image, regions: Sequence[Region]) -> list[FaceBox]:
+        """The far-face search on parts of the frame only (each region scaled as the whole frame
+        would be, ``far_scale`` times), where the tracks expect small faces: a group's region
+        costs a small fraction of the whole frame scaled up. Boxes in ``image`` coordinates."""
+        if self.far_scale <= 1.0:
+            return []
+        scale = _scale_for(image, self.max_side) * self.far_scale
+        height, width = image.shape[:2]
+        boxes = []
+        for r in regions:
+            size = (max(1, round(r.w * scale)), max(1, round(r.h * scale)))
+            warp = np.array([[scale, 0.0, -scale * r.x], [0.0, scale, -scale * r.y]])
+            canvas = cv2.warpAffine(image, warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            for b in self._run(canvas):
+                box = _clip(r.x + b.x / scale, r.y + b.y / scale, b.w / scale, b.h / scale, b.score, width, height)
+                ok = box is not None and min(box.w, box.h) >= self.min_face_px
+                if ok and box is not None and (box.h < self.far_below_px or box.score >= FAR_BIG_MIN_SCORE):
+                    boxes.append(box)
         return boxes
 
     def detect_far(self, image: Image) -> list[FaceBox]:
@@ -126,7 +156,7 @@ class YuNetDetector:
         size = (image.shape[1], image.shape[0])
         net = self._nets.get(size)
         if net is None:
-            if len(self._nets) >= 6:  # the source changed size: forget the old ones
+            if len(self._nets) >= NET_CACHE:  # the source changed size: forget the old ones
                 self._nets.clear()
             net = self._nets[size] = cv2.FaceDetectorYN.create(self._model, "", size, *self._thresholds, 5000)
         _, found = net.detect(image)

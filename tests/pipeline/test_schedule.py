@@ -1,0 +1,161 @@
+"""The scheduling policy (app/pipeline/schedule.py): when to detect, search for far faces, read."""
+
+from __future__ import annotations
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from app.pipeline import schedule
+from app.pipeline.schedule import (
+    BackPressure,
+    FarPolicy,
+    FarSearch,
+    LiveAnswer,
+    ReadPolicy,
+    Stability,
+    after_reading,
+    far_regions,
+    far_search,
+    far_search_after,
+    live_answer,
+    read_due,
+    suggested_fps,
+)
+from app.pipeline.types import FaceBox
+
+
+def test_due_keeps_the_rate_on_frame_times() -> None:
+    fps = 15.0
+    times = [n / fps for n in range(60)]
+    # 15 a second on 15 fps video: every frame, despite rounding of the frame times
+    last = None
+    done = []
+    for t in times:
+        if schedule.due(t, last, 15.0):
+            done.append(t)
+            last = t
+    assert len(done) == 60
+    # 7.5 a second: every other frame
+    last, done = None, []
+    for t in times:
+        if schedule.due(t, last, 7.5):
+            done.append(t)
+            last = t
+    assert len(done) == 30
+
+
+def test_due_every_time_without_a_rate_or_after_the_clock_went_back() -> None:
+    assert schedule.due(1.0, 0.99, 0.0)
+    assert schedule.due(1.0, None, 5.0)
+    assert schedule.due(1.0, 2.0, 5.0)  # a new stream started its clock again
+    assert not schedule.due(1.1, 1.0, 5.0)
+
+
+def test_detect_due_on_the_next_frame_after_a_miss() -> None:
+    assert not schedule.detect_due(0.1, 0.0, 5.0, steady=True)
+    assert schedule.detect_due(0.1, 0.0, 5.0, steady=False)
+
+
+def test_a_stable_reliable_track_is_read_less_often() -> None:
+    policy = ReadPolicy(per_s=15.0, stable_per_s=3.0, stable_after=3, stable_reliability=0.8)
+    state = Stability()
+    for _ in range(3):
+        state = after_reading(state, 2, 0.9, policy)
+    assert state.stable(policy)
+    read = Stability(state.valence, state.run, 1.0)
+    assert not read_due(1.0 + 1 / 15, read, policy)  # stable: read at most 3 times a second
+    assert read_due(1.0 + 0.34, read, policy)
+    # a reading of another valence, or an unreliable one, starts the run again: full rate
+    for flip in (after_reading(state, 0, 0.9, policy), after_reading(state, 2, 0.5, policy)):
+        assert not flip.stable(policy)
+        assert read_due(1.0 + 1 / 15, Stability(flip.valence, flip.run, 1.0), policy)
+
+
+def test_without_a_stable_rate_every_track_is_read_alike() -> None:
+    policy = ReadPolicy(per_s=15.0, stable_per_s=0.0)
+    state = Stability(1, 100, 1.0)
+    assert read_due(1.0 + 1 / 15, state, policy)
+    assert read_due(0.0, None, policy)  # a new face is always read
+
+
+@given(st.lists(st.tuples(st.integers(0, 2), st.floats(0.0, 1.0)), max_size=30))
+def test_stability_run_counts_reliable_readings_of_one_valence(readings: list[tuple[int, float]]) -> None:
+    policy = ReadPolicy(stable_after=3, stable_reliability=0.8)
+    state = Stability()
+    for valence, reliability in readings:
+        state = after_reading(state, valence, reliability, policy)
+    run = 0
+    for i in range(len(readings) - 1, -1, -1):
+        valence, reliability = readings[i]
+        if reliability < 0.8 or valence != readings[-1][0]:
+            break
+        run += 1
+    assert state.run == run
+
+
+def test_far_search_of_the_whole_frame_is_rate_limited_between_region_searches() -> None:
+    policy = FarPolicy(below_px=40, frame_per_s=2.0)
+    assert far_search(0.0, None, 25.0, policy) is FarSearch.FRAME
+    assert far_search(0.1, 0.0, 25.0, policy) is FarSearch.REGIONS
+    assert far_search(0.5, 0.0, 25.0, policy) is FarSearch.FRAME
+    assert far_search(0.1, 0.0, 60.0, policy) is FarSearch.NONE  # every tracked face is near
+    assert far_search(0.1, 0.0, None, policy) is FarSearch.NONE
+    # without a rate: the whole frame each time, as before the schedule
+    assert far_search(0.1, 0.0, 25.0, FarPolicy(frame_per_s=0.0)) is FarSearch.FRAME
+
+
+def test_far_search_after_the_detector_only_when_nobody_is_near() -> None:
+    policy = FarPolicy(below_px=40, frame_per_s=2.0)
+    assert far_search_after(0.0, None, None, policy)
+    assert far_search_after(0.0, None, 30.0, policy)
+    assert not far_search_after(0.0, None, 80.0, policy)
+    assert not far_search_after(0.2, 0.0, 30.0, policy)
+    assert far_search_after(0.2, 0.0, 30.0, FarPolicy(frame_per_s=0.0))
+
+
+def test_far_regions_cover_each_small_face_and_merge_a_group() -> None:
+    group = [FaceBox(100, 200, 20, 24, 0.9), FaceBox(140, 205, 20, 24, 0.9), FaceBox(180, 198, 22, 26, 0.9)]
+    alone = FaceBox(500, 50, 20, 24, 0.9)
+    near = FaceBox(300, 300, 80, 100, 0.9)
+    regions = far_regions([*group, alone, near], 640, 480, 1.5, below_px=40)
+    assert len(regions) == 2  # the group in one region, the lone face in another, the near face in none
+    for face in [*group, alone]:
+        cx, cy = face.centre
+        assert any(r.x + face.h <= cx <= r.x + r.w - face.h and r.y <= cy <= r.y + r.h for r in regions)
+    assert not any(r.x <= near.centre[0] <= r.x + r.w and r.y <= near.centre[1] <= r.y + r.h for r in regions)
+    for r in regions:
+        assert 0 <= r.x and 0 <= r.y and r.x + r.w <= 640 and r.y + r.h <= 480
+        assert r.w % 32 == 0 and r.h % 32 == 0
+    assert sum(r.area for r in regions) < 640 * 480 / 4
+
+
+@given(
+    st.lists(
+        st.tuples(st.floats(-50, 700), st.floats(-50, 500), st.floats(8, 39)),
+        max_size=12,
+    )
+)
+def test_far_regions_stay_in_the_frame_and_never_overlap(faces: list[tuple[float, float, float]]) -> None:
+    boxes = [FaceBox(x, y, h * 0.8, h, 0.9) for x, y, h in faces]
+    regions = far_regions(boxes, 640, 480, 1.5, below_px=40)
+    for r in regions:
+        assert 0 <= r.x and 0 <= r.y and r.x + r.w <= 640 and r.y + r.h <= 480 and r.w > 0 and r.h > 0
+    for i, a in enumerate(regions):
+        for b in regions[i + 1 :]:  # merged before rounding: rounded regions may touch, not nest
+            assert not (a.x >= b.x and a.y >= b.y and a.x + a.w <= b.x + b.w and a.y + a.h <= b.y + b.h)
+
+
+def test_live_answer_reads_the_newest_frame_and_answers_the_others_from_tracks() -> None:
+    assert live_answer(0, 0.01, 0.1) is LiveAnswer.READ
+    assert live_answer(2, 0.0, 0.1) is LiveAnswer.TRACKS
+    assert live_answer(0, 0.5, 0.1) is LiveAnswer.TRACKS  # waited too long
+    assert live_answer(0, 5.0, 0.0) is LiveAnswer.READ  # no budget
+
+
+def test_back_pressure_asks_for_a_lower_rate_only_after_a_long_shortfall() -> None:
+    policy = BackPressure(window=10, max_share=0.5, factor=0.5, min_fps=2.0)
+    read, tracks = LiveAnswer.READ, LiveAnswer.TRACKS
+    assert suggested_fps([tracks] * 9, 30.0, policy) is None  # not long enough yet
+    assert suggested_fps([read, tracks] * 5, 30.0, policy) is None  # half read: keeping up enough
+    assert suggested_fps([tracks] * 10, 30.0, policy) == 15.0
+    assert suggested_fps([tracks] * 10, 3.0, policy) == 2.0
