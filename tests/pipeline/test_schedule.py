@@ -124,7 +124,7 @@ def test_far_regions_cover_each_small_face_and_merge_a_group() -> None:
         assert any(r.x + face.h <= cx <= r.x + r.w - face.h and r.y <= cy <= r.y + r.h for r in regions)
     assert not any(r.x <= near.centre[0] <= r.x + r.w and r.y <= near.centre[1] <= r.y + r.h for r in regions)
     for r in regions:
-        assert 0 <= r.x and 0 <= r.y and r.x + r.w <= 640 and r.y + r.h <= 480
+        assert r.x >= 0 and r.y >= 0 and r.x + r.w <= 640 and r.y + r.h <= 480
         assert r.w % 32 == 0 and r.h % 32 == 0
     assert sum(r.area for r in regions) < 640 * 480 / 4
 
@@ -139,7 +139,7 @@ def test_far_regions_stay_in_the_frame_and_never_overlap(faces: list[tuple[float
     boxes = [FaceBox(x, y, h * 0.8, h, 0.9) for x, y, h in faces]
     regions = far_regions(boxes, 640, 480, 1.5, below_px=40)
     for r in regions:
-        assert 0 <= r.x and 0 <= r.y and r.x + r.w <= 640 and r.y + r.h <= 480 and r.w > 0 and r.h > 0
+        assert r.x >= 0 and r.y >= 0 and r.x + r.w <= 640 and r.y + r.h <= 480 and r.w > 0 and r.h > 0
     for i, a in enumerate(regions):
         for b in regions[i + 1 :]:  # merged before rounding: rounded regions may touch, not nest
             assert not (a.x >= b.x and a.y >= b.y and a.x + a.w <= b.x + b.w and a.y + a.h <= b.y + b.h)
