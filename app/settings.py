@@ -34,8 +34,11 @@ class Settings(BaseSettings):
     frame_batch: int = 200
     #: largest accepted websocket message (one JPEG frame)
     ws_max_message_bytes: int = 4 * 1024 * 1024
-    #: frames waiting for analysis per live stream; older ones are dropped
+    #: frames waiting for analysis per live stream with their picture; older ones are answered from
+    #: their tracks without it (every frame is answered, app/api/routes/stream.py)
     ws_queue_frames: int = 2
+    #: frames waiting for an answer per live stream, at most: a client that sends past it is cut off
+    ws_waiting_max: int = 512
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 

@@ -41,6 +41,7 @@ from app.pipeline.detect import make_detector
 from app.pipeline.fuse import predominant
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.run import analyze
+from app.pipeline.schedule import Region
 from app.pipeline.sources import ImageSource, open_source
 from app.pipeline.types import VALENCE_OF, Analysis, Face, FaceBox, Image, Valence
 from app.training.data import Sample, split
@@ -246,6 +247,15 @@ class _MemoDetector:
     def detect_far(self, image: Image) -> list[FaceBox]:
         return self._memo(image, "far", getattr(self.inner, "detect_far", self.inner.detect))
 
+    def detect_plain(self, image: Image) -> list[FaceBox]:
+        return self._memo(image, "plain", getattr(self.inner, "detect_plain", self.inner.detect))
+
+    def detect_regions(self, image: Image, regions: Sequence[Region]) -> list[FaceBox]:
+        find = getattr(self.inner, "detect_regions", None)
+        if find is None:
+            return []
+        return self._memo(image, f"regions {regions}", lambda im: list(find(im, regions)))
+
     def _memo(self, image: Image, kind: str, find: Callable[[Image], list[FaceBox]]) -> list[FaceBox]:
         key = hashlib.blake2b(image.tobytes() + kind.encode(), digest_size=16).digest()
         if key not in self._seen:
@@ -446,6 +456,13 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "scene blocks by their biggest face (max)": replace(default, scene_block_stat="max"),
         "second look at 64 px": replace(default, track_look_px=64),
         "second look at 128 px": replace(default, track_look_px=128),
+        # the speed issue's changes (benchmarks/robot_speed.py measures their cost)
+        "speed: whole-frame far search at most 3/s, regions around tracks between": replace(
+            default, far_frame_per_s=3.0
+        ),
+        "speed: detection at most 7.5/s": replace(default, max_detects_per_s=7.5),
+        "speed: stable reliable tracks read at most 5/s": replace(default, stable_reads_per_s=5.0),
+        "speed: all three": replace(default, far_frame_per_s=3.0, max_detects_per_s=7.5, stable_reads_per_s=5.0),
     }
 
 

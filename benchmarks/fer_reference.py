@@ -3,7 +3,7 @@
 Run by benchmarks/robot_speed.py with the Python of FER's own virtualenv (never a project
 dependency), so it imports nothing of groupmood:
 
-    python3 -m venv /work/fer-venv && /work/fer-venv/bin/pip install fer tensorflow-cpu
+    python3 -m venv /work/fer-venv && /work/fer-venv/bin/pip install fer tensorflow-cpu "setuptools<81"
     /work/fer-venv/bin/python benchmarks/fer_reference.py VIDEO
 
 Prints one JSON line: frames, faces found, the seconds spent decoding and in ``detect_emotions``
@@ -30,7 +30,7 @@ def main() -> None:
     import cv2
 
     t0 = time.perf_counter()
-    from fer import FER
+    from fer.fer import FER
 
     detector = FER(mtcnn=False)  # the package's default: OpenCV's Haar cascade, then mini-Xception
     capture = cv2.VideoCapture(sys.argv[1])

@@ -19,8 +19,9 @@ in a fresh process; the table gives, per video:
 - how many far searches and second looks ran, and how many crops were read, per frame.
 
 The FER package runs in its own virtualenv (``--fer-python``, default /work/fer-venv/bin/python;
-``pip install fer tensorflow-cpu`` there) on the same videos in the same run: its Haar cascade and
-mini-Xception, frame by frame, as its own ``Video`` class does.
+``pip install fer tensorflow-cpu "setuptools<81"`` there: fer still imports pkg_resources) on the
+same videos in the same run: its Haar cascade and mini-Xception, frame by frame, as its own
+``Video`` class does.
 """
 
 from __future__ import annotations

@@ -83,6 +83,8 @@ def describe(event: Event) -> str:
 class StreamSummary:
     sent: int = 0
     answered: int = 0
+    #: answers the server gave from its tracks (it could not read those frames in time)
+    from_tracks: int = 0
     errors: int = 0
     reconnects: int = 0
     recordings: list[int] = field(default_factory=list)
@@ -106,8 +108,10 @@ class StreamSummary:
         lat = f"latency p50 {p50:.0f} ms, p95 {p95:.0f} ms" if p50 is not None and p95 is not None else "no latency"
         recs = ", ".join(str(r) for r in dict.fromkeys(self.recordings)) or "none"
         again = f", {self.reconnects} reconnects" if self.reconnects else ""
+        tracks = f" ({self.from_tracks} from tracks)" if self.from_tracks else ""
         return (
-            f"{self.sent} frames sent, {self.answered} answered, {self.dropped} dropped; {lat}; recording {recs}{again}"
+            f"{self.sent} frames sent, {self.answered} answered{tracks}, {self.dropped} dropped; {lat}; "
+            f"recording {recs}{again}"
         )
 
 
@@ -153,6 +157,9 @@ class StreamClient:
         self._stop: asyncio.Event | None = None
         self._pending: TimedFrame | None = None  # taken from the feed, not sent yet (a connection broke)
         self._source_done = False
+        #: at most this many frames a second are sent (None: the feed's own rate): lowered when the
+        #: server asks (``slow_down``: it could not read most frames in time for a while)
+        self.max_fps: float | None = None
 
     def stop(self) -> None:
         """End the stream cleanly (thread-safe from signal handlers on the loop): "end", then the summary."""
@@ -253,8 +260,9 @@ class StreamClient:
                 self._source_done = True
                 break
             now = time.monotonic()
-            if live and now - last_sent < min_gap:
-                continue
+            gap = max(min_gap, 1 / self.max_fps) if self.max_fps else min_gap
+            if (live or self.max_fps) and now - last_sent < gap:
+                continue  # a frame left out here is not sent: the server asked for fewer
             if self.fast:
                 while len(conn.in_flight) >= FAST_WINDOW:
                     conn.answered.clear()
@@ -287,6 +295,9 @@ class StreamClient:
             sent = conn.in_flight.pop(seq, None) if isinstance(seq, int) else None
             if kind == "frame":
                 self.summary.answered += 1
+                self.summary.from_tracks += answer.get("answer") == "tracks"
+                if answer.get("slow_down"):
+                    self._slow_down(answer["slow_down"])
                 if sent is not None:
                     self.summary.latencies_ms.append((time.monotonic() - sent) * 1000)
                 # frames sent before this one and still unanswered were dropped by the server
@@ -305,6 +316,18 @@ class StreamClient:
                 self.summary.closed = answer
                 return
         raise ConnectionError(f"the server closed the stream ({ws.close_code or 'no close code'})")
+
+    def _slow_down(self, ask: Event) -> None:
+        """The server could not read most frames in time for a while: send no more than it asks."""
+        fps = ask.get("fps")
+        if not isinstance(fps, int | float) or not fps > 0:
+            return
+        before = self.max_fps or (float(self.hello["fps"]) if self.hello.get("fps") else None)
+        if before is not None and fps >= before:
+            return
+        self.max_fps = float(fps)
+        was = f" (was {before:g})" if before else ""
+        self.on_status(f"the server cannot keep up: sending at most {fps:g} frames/s{was}; {ask.get('message', '')}")
 
 
 def _refused(exc: BaseException, url: str) -> None:

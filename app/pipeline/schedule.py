@@ -214,8 +214,8 @@ def live_answer(waiting_behind: int, waited_s: float, budget_s: float) -> LiveAn
 @dataclass(frozen=True, slots=True)
 class BackPressure:
     """When the client is asked to send fewer frames: when more than ``max_share`` of the frames
-    of the last ``window`` were answered from tracks; it is asked for ``factor`` times the rate
-    it sends at, never under ``min_fps``."""
+    of the last ``window`` were answered from tracks. It is asked for the rate the engine read
+    at over that window (at most ``factor`` times the rate it sent at), never under ``min_fps``."""
 
     window: int = 30
     max_share: float = 0.5
@@ -223,12 +223,13 @@ class BackPressure:
     min_fps: float = 2.0
 
 
-def suggested_fps(answers: list[LiveAnswer], sending_fps: float, policy: BackPressure) -> float | None:
-    """The rate to ask the client for after these answers (the latest last), or None: keep on."""
+def suggested_fps(answers: list[LiveAnswer], sending_fps: float, read_fps: float, policy: BackPressure) -> float | None:
+    """The rate to ask the client for after these answers (the latest last), or None: keep on.
+    ``sending_fps``: the rate frames came at over the window; ``read_fps``: the rate they were read."""
     recent = answers[-policy.window :]
     if len(recent) < policy.window or sending_fps <= 0:
         return None
     share = sum(a is LiveAnswer.TRACKS for a in recent) / len(recent)
     if share <= policy.max_share:
         return None
-    return max(policy.min_fps, round(sending_fps * policy.factor, 1))
+    return max(policy.min_fps, round(min(sending_fps * policy.factor, read_fps), 1))

@@ -29,6 +29,7 @@ from app.pipeline.detect import make_detector
 from app.pipeline.export import face_document
 from app.pipeline.run import build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
+from app.pipeline.schedule import LiveAnswer
 from app.pipeline.sources import SourceError, decode_image
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo, Valence
 from app.settings import LOOPBACK
@@ -102,6 +103,8 @@ class LiveSession:
         self.last_flush = time.monotonic()
         self.size = (0, 0)
         self.started = time.monotonic()
+        #: the number and time of the last frame read (not answered from tracks)
+        self.last_read: tuple[int, float] = (0, 0.0)
         #: the running group emotion (the current scene's so far), for ``emotion_changed``
         self.emotion: Valence | None = None
         if resume is not None:
@@ -124,6 +127,7 @@ class LiveSession:
                 )
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
+        self.last_read = (len(frames), last or 0.0)
         if last is not None and not self.fps:  # the clock goes on from the last stored frame
             self.started = time.monotonic() - last - 1e-3
 
@@ -141,20 +145,34 @@ class LiveSession:
         start = self._time(start_frame)
         return {"type": "scene_started", "scene": scene, "start_frame": start_frame, "start_s": start}
 
-    def process(self, jpeg: bytes, client_ts: float | None, seq: int | None = None) -> dict[str, Any]:
-        try:  # the size is read from the header first: a decompression bomb is never decoded
-            image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {len(self.frames) + 1}")
-        except SourceError as exc:
-            return {"type": "error", "seq": seq, "message": f"{exc}; it was skipped"}
+    def process(
+        self, jpeg: bytes, client_ts: float | None, seq: int | None = None, mode: str = "read"
+    ) -> dict[str, Any]:
+        """Answer one frame. ``mode`` "tracks" (the web side could not have it read in time:
+        app/pipeline/schedule.py ``live_answer``): answered from the tracks, its picture not even
+        decoded; the answer says so, and how stale its readings are."""
         number = len(self.frames) + 1
-        self.size = (image.shape[1], image.shape[0])
+        read = mode != LiveAnswer.TRACKS or number == 1  # the first frame has no tracks to answer from
+        if read and not jpeg:
+            return {"type": "error", "seq": seq, "message": f"frame {number} came without a picture; it was skipped"}
+        if read:
+            try:  # the size is read from the header first: a decompression bomb is never decoded
+                image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {number}")
+            except SourceError as exc:
+                return {"type": "error", "seq": seq, "message": f"{exc}; it was skipped"}
+            self.size = (image.shape[1], image.shape[0])
         time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
-        result = self.analyzer.process([Frame(number, image, time_s)])[0]
+        if read:
+            result = self.analyzer.process([Frame(number, image, time_s)])[0]
+            self.last_read = (number, time_s)
+        else:
+            result = self.analyzer.from_tracks(number, time_s)
         self.frames.append(result)
         events: list[dict[str, Any]] = []
         if number == 1:
             events.append(self._scene_started(1, 1))
-        self.keyframes.push(result.biggest_face_area, number, jpeg)
+        if jpeg:
+            self.keyframes.push(result.biggest_face_area, number, jpeg)
         for span in self.segmenter.push(result.biggest_face_area):
             events += self._close(span)
             events.append(self._scene_started(span.number + 1, span.end_frame + 1))
@@ -180,8 +198,11 @@ class LiveSession:
             "frame": number,
             "time_s": round(time_s, 3),
             "client_ts": client_ts,
-            "width": image.shape[1],
-            "height": image.shape[0],
+            "width": self.size[0],
+            "height": self.size[1],
+            "answer": str(LiveAnswer.READ if read else LiveAnswer.TRACKS),
+            "stale_frames": number - self.last_read[0],
+            "stale_s": round(time_s - self.last_read[1], 3),
             "faces": [face_document(f) for f in result.faces],
             "emotion": None if result.emotion is None else str(result.emotion),
             "scene": self.segmenter.current_scene,
@@ -323,7 +344,8 @@ def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
             message = conn.recv()
             if message[0] == "frame":
                 _, jpeg, client_ts, dropped, *rest = message
-                conn.send(session.process(jpeg, client_ts, rest[0] if rest else None))
+                seq, mode = (rest + [None, "read"])[:2]
+                conn.send(session.process(jpeg, client_ts, seq, mode))
             elif message[0] == "end":
                 dropped = message[1]
                 ended = True

@@ -152,10 +152,11 @@ def test_live_answer_reads_the_newest_frame_and_answers_the_others_from_tracks()
     assert live_answer(0, 5.0, 0.0) is LiveAnswer.READ  # no budget
 
 
-def test_back_pressure_asks_for_a_lower_rate_only_after_a_long_shortfall() -> None:
-    policy = BackPressure(window=10, max_share=0.5, factor=0.5, min_fps=2.0)
+def test_back_pressure_asks_for_the_read_rate_only_after_a_long_shortfall() -> None:
+    policy = BackPressure(window=10, max_share=0.5, factor=0.7, min_fps=2.0)
     read, tracks = LiveAnswer.READ, LiveAnswer.TRACKS
-    assert suggested_fps([tracks] * 9, 30.0, policy) is None  # not long enough yet
-    assert suggested_fps([read, tracks] * 5, 30.0, policy) is None  # half read: keeping up enough
-    assert suggested_fps([tracks] * 10, 30.0, policy) == 15.0
-    assert suggested_fps([tracks] * 10, 3.0, policy) == 2.0
+    assert suggested_fps([tracks] * 9, 30.0, 5.0, policy) is None  # not long enough yet
+    assert suggested_fps([read, tracks] * 5, 30.0, 15.0, policy) is None  # half read: answered well enough
+    assert suggested_fps([read] + [tracks] * 9, 30.0, 8.0, policy) == 8.0  # the rate the engine reads at
+    assert suggested_fps([read] + [tracks] * 9, 10.0, 9.0, policy) == 7.0  # at most 0.7 of what it sent
+    assert suggested_fps([tracks] * 10, 3.0, 0.5, policy) == 2.0  # never under min_fps

@@ -89,11 +89,16 @@ def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, 
     assert [s["end_frame"] for s in offline["scenes"]] == [e["end_frame"] for e in ended]
 
 
-def test_a_burst_drops_the_oldest_frames_and_says_so(client: TestClient, worker: WorkerProcess) -> None:
+def test_a_burst_faster_than_the_worker_reads_is_answered_in_full_in_order(
+    client: TestClient, worker: WorkerProcess
+) -> None:
+    """40 frames sent at once, far faster than the worker reads: each is answered, in order; the
+    ones that could not be read in time from their tracks, saying how stale their readings are."""
+    fps = 15
     frames = jpeg_frames(VIDEOS / "WolfgangLanger_Pexels.mp4", limit=40)
     with client.websocket_connect("/api/v1/stream") as ws:
-        ws.send_text(json.dumps({"fps": 15}))
-        ws.receive_json()
+        ws.send_text(json.dumps({"fps": fps}))
+        rid = ws.receive_json()["recording"]
         for jpeg in frames:
             ws.send_bytes(jpeg)
         ws.send_text("end")
@@ -103,9 +108,24 @@ def test_a_burst_drops_the_oldest_frames_and_says_so(client: TestClient, worker:
             if message["type"] == "closed":
                 break
             answers.append(message)
-    assert message["dropped"] > 0
-    assert len(answers) + message["dropped"] == len(frames)
-    assert answers[-1]["dropped"] <= message["dropped"]
+    assert [a["type"] for a in answers] == ["frame"] * len(frames)
+    assert [a["seq"] for a in answers] == list(range(1, len(frames) + 1))
+    assert [a["frame"] for a in answers] == list(range(1, len(frames) + 1))
+    assert message["dropped"] == 0 and message["frames"] == len(frames)
+    kinds = [a["answer"] for a in answers]
+    assert kinds[0] == "read" and "tracks" in kinds and set(kinds) <= {"read", "tracks"}
+    last_read = 0
+    for a in answers:
+        if a["answer"] == "read":
+            assert a["stale_frames"] == 0 and a["stale_s"] == 0
+            last_read = a["frame"]
+        else:  # the tracks of the last frame read, moved on to this one's time
+            assert a["stale_frames"] == a["frame"] - last_read >= 1
+            assert a["stale_s"] == pytest.approx(a["stale_frames"] / fps, abs=1e-3)
+            assert a["faces"], "the face tracked on the frame read is carried to the frames between"
+            assert all(f["track"] is not None for f in a["faces"])
+    stored = client.get(f"/api/v1/recordings/{rid}/frames").json()
+    assert [f["number"] for f in stored["data"]] == list(range(1, len(frames) + 1))
 
 
 def test_oversized_message_closes_with_1009(data_dir: Path, worker: WorkerProcess) -> None:

@@ -7,8 +7,12 @@ broke). Then frames: binary
 messages of JPEG bytes, or text {"jpeg": base64, "ts": client timestamp}. Each processed frame is
 answered with JSON (``seq``: the number of the message it answers, counting the messages after the
 hello from 1; faces, frame emotion, scene, scene emotion so far, scene_started / scene_ended /
-emotion_changed events, dropped frames). When analysis falls behind, the oldest waiting frames are
-dropped: the queue holds ``ws_queue_frames`` frames.
+emotion_changed events, dropped frames). Every frame is answered, in order. When analysis falls
+behind, the newest waiting frame is read and the ones before it are answered from their tracks
+(``"answer": "tracks"``: predicted boxes, last readings; ``stale_s`` / ``stale_frames`` say how
+old the readings are; app/pipeline/schedule.py); only the newest ``ws_queue_frames`` waiting
+frames keep their picture. When most frames have been answered from tracks for a while, an answer
+carries ``slow_down`` (``{"fps": ...}``): the client should send fewer frames.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from app.api.auth import is_authenticated
 from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
+from app.pipeline.schedule import BackPressure, LiveAnswer, live_answer, suggested_fps
 from app.settings import Settings
 from app.worker.hello import HelloError, finite_number, parse_hello
 from app.worker.live_client import NoWorker, open_stream
@@ -46,24 +51,35 @@ def _origin_ok(ws: WebSocket, settings: Settings) -> bool:
     return same or origin in settings.allowed_origins
 
 
-#: a frame waiting for analysis: JPEG bytes, client time stamp, when it arrived, its seq
+#: a frame waiting for analysis: JPEG bytes (b"" once only its tracks can answer it), client time
+#: stamp, when it arrived, its seq
 Waiting = tuple[bytes, float | None, float, int]
 
 
-class _Inbox:
-    """The frames waiting for analysis: at most ``size``; a new frame pushes out the oldest."""
+class InboxFull(Exception):
+    """More frames wait for an answer than ``ws_waiting_max``."""
 
-    def __init__(self, size: int) -> None:
-        self.frames: deque[Waiting] = deque(maxlen=size)
-        self.dropped = 0
+
+class _Inbox:
+    """The frames waiting for an answer, in order; the newest ``pictures`` keep their JPEG."""
+
+    def __init__(self, pictures: int, limit: int) -> None:
+        self.frames: deque[Waiting] = deque()
+        self.pictures = max(1, pictures)
+        self.limit = limit
+        self.dropped = 0  # always 0 now: kept in the answers for older clients
         self.seq = 0  # messages received after the hello
         self.closed = False
         self.ready = asyncio.Event()
 
     def put(self, jpeg: bytes, ts: float | None, seq: int) -> None:
-        if len(self.frames) == self.frames.maxlen:
-            self.dropped += 1
+        if len(self.frames) >= self.limit:
+            raise InboxFull(f"{len(self.frames)} frames wait for an answer")
         self.frames.append((jpeg, ts, time.perf_counter(), seq))
+        if len(self.frames) > self.pictures:  # only its tracks will answer it: let the picture go
+            i = len(self.frames) - self.pictures - 1
+            old = self.frames[i]
+            self.frames[i] = (b"", *old[1:])
         self.ready.set()
 
     async def get(self) -> Waiting | None:
@@ -73,6 +89,37 @@ class _Inbox:
             self.ready.clear()
             await self.ready.wait()
         return self.frames.popleft()
+
+
+class _Pressure:
+    """Back-pressure: how the last frames were answered, when they came and when they were read;
+    the rate to ask the client for when it sends more than the engine reads (schedule.py)."""
+
+    def __init__(self, policy: BackPressure | None = None) -> None:
+        self.policy = policy or BackPressure()
+        self.answers: deque[LiveAnswer] = deque(maxlen=self.policy.window)
+        self.arrivals: deque[float] = deque(maxlen=self.policy.window)
+        self.done: deque[float] = deque(maxlen=self.policy.window)
+
+    def note(self, answer: LiveAnswer, arrived: float, now: float) -> dict[str, Any] | None:
+        self.answers.append(answer)
+        self.arrivals.append(arrived)
+        self.done.append(now)
+        span = self.arrivals[-1] - self.arrivals[0]
+        sending = (len(self.arrivals) - 1) / span if span > 0 else float(len(self.arrivals))
+        busy = self.done[-1] - self.done[0]
+        reads = sum(a is LiveAnswer.READ for a in self.answers)
+        read_fps = reads / busy if busy > 0 else float(reads)
+        fps = suggested_fps(list(self.answers), sending, read_fps, self.policy)
+        if fps is None:
+            return None
+        for history in (self.answers, self.arrivals, self.done):  # ask again only after another window
+            history.clear()
+        message = (
+            f"the server read {reads} of the last {self.policy.window} frames (sent at {sending:.1f} frames/s, "
+            f"read at {read_fps:.1f}); send at most {fps:g} frames/s"
+        )
+        return {"fps": fps, "message": message}
 
 
 @router.websocket("/stream")
@@ -105,7 +152,7 @@ async def stream(ws: WebSocket) -> None:
         await ws.send_json({"type": "error", "message": str(exc), "retry_after_s": 2})
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
-    inbox = _Inbox(settings.ws_queue_frames)
+    inbox = _Inbox(settings.ws_queue_frames, settings.ws_waiting_max)
     recording_id: int | None = None
     try:
         await asyncio.to_thread(conn.send, hello)
@@ -150,7 +197,8 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
                 return
             inbox.seq += 1
-            inbox.put(data, None, inbox.seq)
+            if not await _put(ws, inbox, data, None):
+                return
         elif text is not None:
             if len(text) > limit * 4 // 3 + 1024:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
@@ -160,21 +208,41 @@ async def _receive(ws: WebSocket, inbox: _Inbox, limit: int) -> None:
             inbox.seq += 1
             try:
                 body = json.loads(text)
-                inbox.put(base64.b64decode(body["jpeg"], validate=True), finite_number(body.get("ts")), inbox.seq)
+                jpeg, ts = base64.b64decode(body["jpeg"], validate=True), finite_number(body.get("ts"))
             except (ValueError, KeyError, TypeError, RecursionError, binascii.Error):
                 message = 'text frames are {"jpeg": base64, "ts": number}'
                 await ws.send_json({"type": "error", "seq": inbox.seq, "message": message})
+                continue
+            if not await _put(ws, inbox, jpeg, ts):
+                return
+
+
+async def _put(ws: WebSocket, inbox: _Inbox, jpeg: bytes, ts: float | None) -> bool:
+    """Queue a frame; False (the stream closed) when too many already wait for an answer."""
+    try:
+        inbox.put(jpeg, ts, inbox.seq)
+        return True
+    except InboxFull as exc:
+        reason = f"{exc}: send fewer frames (follow slow_down)"
+        await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason=reason[:120])
+        return False
 
 
 async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recording_id: int) -> None:
+    """Answer every frame, in order: the newest waiting one is read, those before it (and any that
+    lost its picture) are answered from their tracks, which takes the worker a millisecond."""
+    pressure = _Pressure()
     while True:
         item = await inbox.get()
         if item is None:
             return
         jpeg, ts, received, seq = item
+        mode = live_answer(len(inbox.frames), time.perf_counter() - received, 0.0)
+        if not jpeg:
+            mode = LiveAnswer.TRACKS
 
-        def roundtrip(jpeg: bytes = jpeg, ts: float | None = ts, seq: int = seq) -> dict[str, Any]:
-            conn.send(("frame", jpeg, ts, inbox.dropped, seq))
+        def roundtrip(jpeg: bytes = jpeg, ts: float | None = ts, seq: int = seq, mode: str = mode) -> dict[str, Any]:
+            conn.send(("frame", jpeg, ts, inbox.dropped, seq, str(mode)))
             answer: dict[str, Any] = conn.recv()
             return answer
 
@@ -182,9 +250,13 @@ async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recordi
         answer["dropped"] = inbox.dropped
         answer["latency_ms"] = round((time.perf_counter() - received) * 1000, 1)
         if answer.get("type") == "frame":
-            if ws.app.state.settings.blur_faces:  # privacy: viewers never see a face
+            slow = pressure.note(LiveAnswer(answer.get("answer", "read")), received, time.perf_counter())
+            if slow is not None:
+                answer["slow_down"] = slow
+            if jpeg and ws.app.state.settings.blur_faces:  # privacy: viewers never see a face
                 jpeg = await asyncio.to_thread(blurred_jpeg, jpeg, answer.get("faces", []))
-            hub.publish(recording_id, answer, jpeg)
+            if jpeg:
+                hub.publish(recording_id, answer, jpeg)
         try:
             await ws.send_json(answer)
         except (WebSocketDisconnect, RuntimeError):
