@@ -181,6 +181,43 @@ def child_live(video: Path, method: str, overrides: list[str]) -> dict[str, floa
     return {"frames": len(took), "wall_s": wall, "cpu_s": cpu, "p50_ms": q[49], "p95_ms": q[94], "max_ms": max(took)}
 
 
+def stream_videos(videos: list[Path], overrides: list[str]) -> dict[str, float]:
+    """Each video streamed in real time (its own frame rate) over the websocket to a ``groupmood
+    serve`` of its own on 127.0.0.1, by the project's client (``groupmood stream``): frames sent,
+    answered, answered from tracks, latency p50 / p95 / max from send to answer."""
+    from app.client.sources import FrameFeed
+    from app.client.stream import StreamClient
+    from benchmarks.load import Service
+
+    if overrides:
+        raise SystemExit("--stream runs the server's defaults: give no --set with it")
+    sent = answered = tracks = 0
+    latencies: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        service = Service(Path(tmp) / "data", nice=10)  # the worker's default priority
+        try:
+            for video in videos:
+                notes: list[str] = []
+                client = StreamClient(service.url, on_status=notes.append)
+                summary = client.run(FrameFeed(str(video)))
+                sent, answered, tracks = sent + summary.sent, answered + summary.answered, tracks + summary.from_tracks
+                latencies += summary.latencies_ms
+                for note in notes:
+                    if "keep up" in note:
+                        print(f"      {video.name}: {note}", flush=True)
+        finally:
+            service.stop()
+    q = statistics.quantiles(latencies, n=100, method="inclusive") if len(latencies) > 1 else latencies * 99
+    return {
+        "sent": sent,
+        "answered": answered,
+        "tracks": tracks,
+        "p50_ms": q[49],
+        "p95_ms": q[94],
+        "max_ms": max(latencies),
+    }
+
+
 def run_child(cmd: list[str]) -> dict[str, float]:
     """One measurement in a fresh process; adds the whole process's wall and CPU seconds."""
     cpu0, t0 = cpu_s(resource.RUSAGE_CHILDREN), time.perf_counter()
@@ -249,6 +286,11 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a PipelineConfig override")
     parser.add_argument("--live", action="store_true", help="also frame by frame through the live engine")
     parser.add_argument(
+        "--stream",
+        action="store_true",
+        help="also stream each video in real time over the websocket to a groupmood serve on 127.0.0.1",
+    )
+    parser.add_argument(
         "--stages", action="store_true", help="also time each stage (a run of its own, the stages one after another)"
     )
     parser.add_argument("--no-fer", action="store_true", help="skip the FER package")
@@ -292,6 +334,15 @@ def main() -> None:
         if args.live:
             rows["live"] = total([ours("live", v, args.method, args.set) for v in videos])
             print(line("groupmood (live, frame by frame)", rows["live"]), flush=True)
+        if args.stream:
+            r = stream_videos(videos, args.set)
+            rows["stream"] = r
+            print(
+                f"  {'websocket, real time':<34} {r['sent']:>6.0f} sent, {r['answered']:.0f} answered "
+                f"({r['tracks']:.0f} from tracks), latency p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms, "
+                f"max {r['max_ms']:.0f} ms",
+                flush=True,
+            )
         report[name] = rows
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))

@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 
 from app.client import describe, stream_url
+from app.client.stream import StreamClient, StreamSummary
 from tests.bags import DEMO_CLIP, ROOT, video_frames, write_bag
 from tests.web.conftest import free_port
 
@@ -352,3 +353,18 @@ def test_a_bad_stream_option_is_a_usage_error(capsys, option: str, value: str, m
 
     assert main(["stream", str(DEMO_CLIP), "--server", "http://127.0.0.1:9", option, value]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_client_lowers_its_rate_when_the_server_asks_and_says_so() -> None:
+    notes: list[str] = []
+    client = StreamClient("http://127.0.0.1:1", hello={"fps": 15}, on_status=notes.append)
+    client._slow_down({"fps": 8.0, "message": "the server read 9 of the last 30 frames"})
+    assert client.max_fps == 8.0
+    assert notes == [
+        "the server cannot keep up: sending at most 8 frames/s (was 15); the server read 9 of the last 30 frames"
+    ]
+    client._slow_down({"fps": 12.0})  # never back up on its own word: only lower
+    client._slow_down({"fps": "fast"})
+    assert client.max_fps == 8.0 and len(notes) == 1
+    summary = StreamSummary(sent=10, answered=10, from_tracks=4, latencies_ms=[5.0, 7.0])
+    assert summary.line().startswith("10 frames sent, 10 answered (4 from tracks), 0 dropped;")
