@@ -28,6 +28,7 @@ KEYS = (
     "model",
     "smooth_tau_s",
     "resume",
+    "test",
 )
 
 
@@ -55,6 +56,8 @@ class Hello:
     smooth_tau_s: float | None = None
     #: the recording id of an earlier ``ready``: continue that recording after the stream broke
     resume: int | None = None
+    #: a test stream (the camera page's try-out): stored excluded from history and site comparisons
+    test: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -130,6 +133,13 @@ def _resume(value: Any) -> int | None:
     return value
 
 
+def _flag(hello: dict[str, Any], key: str) -> bool:
+    value = hello.get(key, False)
+    if not isinstance(value, bool):
+        raise HelloError(f"{key} must be true or false, not {type(value).__name__}")
+    return value
+
+
 def check_hello(hello: Any) -> Hello:
     if not isinstance(hello, dict):
         raise HelloError("the first message must be a JSON object")
@@ -148,6 +158,7 @@ def check_hello(hello: Any) -> Hello:
         model=_model(hello),
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
+        test=_flag(hello, "test"),
     )
 
 

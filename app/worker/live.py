@@ -111,7 +111,13 @@ class LiveSession:
         settings = {**self.config.summary()}
         title = hello.title or f"Live {hello.robot or 'stream'}"
         self.recording_id: int = ctx.writer.call(
-            _create_live, title=title, site=hello.site, robot=hello.robot, settings=settings, fps=self.fps
+            _create_live,
+            title=title,
+            site=hello.site,
+            robot=hello.robot,
+            settings=settings,
+            fps=self.fps,
+            excluded=hello.test,
         )
 
     def _replay(self, frames: tuple[FrameResult, ...]) -> None:
@@ -256,12 +262,19 @@ class LiveSession:
 
 
 def _create_live(
-    session: Any, *, title: str, site: str | None, robot: str | None, settings: dict[str, Any], fps: float | None
+    session: Any,
+    *,
+    title: str,
+    site: str | None,
+    robot: str | None,
+    settings: dict[str, Any],
+    fps: float | None,
+    excluded: bool = False,
 ) -> int:
     rec = repo.create_recording(
         session, title=title, kind="live", status=RecordingStatus.LIVE, site=site, robot=robot, settings=settings
     )
-    rec.fps = fps
+    rec.fps, rec.excluded = fps, excluded
     return rec.id
 
 

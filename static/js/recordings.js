@@ -77,6 +77,49 @@
     }
     return td;
   }
+  const listStatus = document.getElementById("list-status");
+  // "In history": unticked, the recording (a test stream, a rehearsal) is left out of history and site comparisons
+  function historyCell(rec) {
+    const box = GM.el("input", { type: "checkbox", class: "in-history", "aria-label": `count ${rec.title} in history` });
+    box.checked = !rec.excluded;
+    box.addEventListener("change", async () => {
+      box.disabled = true;
+      try {
+        await GM.api(`/api/v1/recordings/${rec.id}`, { method: "PATCH", headers: { "Content-Type": "application/json" },
+          body: JSON.stringify({ excluded: !box.checked }) });
+        listStatus.textContent = box.checked ? `“${rec.title}” counts in history again.` : `“${rec.title}” is left out of history and site comparisons.`;
+      } catch (err) { box.checked = !box.checked; listStatus.textContent = `Could not change “${rec.title}”: ${err.message}`; }
+      box.disabled = false;
+    });
+    const td = GM.el("td", {}, box);
+    if (rec.excluded) td.append(GM.el("span", { class: "help", text: " left out" }));
+    return td;
+  }
+  const dialog = document.getElementById("delete-dialog");
+  function deleteCell(rec) {
+    const busy = rec.status === "running" || rec.status === "live";
+    const button = GM.el("button", { type: "button", class: "secondary delete", "aria-label": `delete ${rec.title}`, text: "Delete" });
+    if (busy) { button.disabled = true; button.title = "The worker is writing it: delete it once it has ended."; }
+    button.addEventListener("click", () => askDelete(rec));
+    return GM.el("td", {}, button);
+  }
+  function askDelete(rec) {
+    const files = rec.kind === "live" ? "its key frames" : "its uploaded video and key frames";
+    document.getElementById("delete-what").textContent =
+      `“${rec.title}” (${rec.site || "no site"}, ${GM.date(rec.created_at)}): its ${rec.frames} analysed frames, ` +
+      `${rec.scenes} scene${rec.scenes === 1 ? "" : "s"} and every analysis go from the database, and ${files} from the disk.`;
+    dialog.dataset.id = String(rec.id);
+    dialog.returnValue = "";
+    dialog.showModal();
+    dialog.onclose = async () => {
+      if (dialog.returnValue !== "delete") return;
+      try {
+        await GM.api(`/api/v1/recordings/${rec.id}`, { method: "DELETE" });
+        listStatus.textContent = `Deleted “${rec.title}” and its files.`;
+      } catch (err) { listStatus.textContent = `Could not delete “${rec.title}”: ${err.message}`; }
+      refresh();
+    };
+  }
   async function refresh() {
     const q = new URLSearchParams({ limit: "200" });
     if (siteFilter.value) q.set("site", siteFilter.value);
@@ -90,7 +133,7 @@
     if (!page.data.length) {
       const hint = siteFilter.value || start || end ? "No recording matches these filters."
         : "No recordings yet. Upload a video from the robot above, or start a live stream.";
-      tbody.append(GM.el("tr", {}, GM.el("td", { colspan: "6", class: "empty", text: hint })));
+      tbody.append(GM.el("tr", {}, GM.el("td", { colspan: "8", class: "empty", text: hint })));
     }
     for (const rec of page.data) {
       const link = GM.el("a", { href: `/recordings/${rec.id}`, text: rec.title || `recording ${rec.id}` });
@@ -99,6 +142,7 @@
       tr.append(GM.el("td", { text: rec.site || "–" }), GM.el("td", { text: GM.date(rec.created_at) }),
                 GM.el("td", { text: GM.duration(rec.duration_s) }), statusCell(rec));
       tr.append(GM.el("td", {}, rec.status === "done" ? GM.badge(rec.emotion) : GM.el("span", { class: "help", text: "–" })));
+      tr.append(historyCell(rec), deleteCell(rec));
       tbody.append(tr);
     }
     const busy = page.data.some((r) => ["queued", "running", "live"].includes(r.status));

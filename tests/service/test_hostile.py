@@ -206,6 +206,7 @@ BAD_HELLOS = {
     '{"model": "no-such-model"}': "model: unknown emotion model 'no-such-model'",
     '{"smooth_tau_s": -1}': "smooth_tau_s must be a number of seconds",
     '{"smooth_tau_s": "2"}': "smooth_tau_s must be a number of seconds",
+    '{"test": "yes"}': "test must be true or false",
     json.dumps({"title": "t" * 100_000}): "title is 100000 characters long; at most 300",
     '{"colour": "red"}': "unknown fields ['colour']",
     "[1, 2]": "must be a JSON object",

@@ -12,12 +12,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+import urllib.error
 import urllib.request
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from app.pipeline.types import EMOTIONS, Analysis, Face, FaceBox, FrameResult, Scene, SourceInfo, Valence
+from tests.conftest import VIDEOS
 from tests.web.conftest import Server, shot
 
 LABEL = {Valence.POSITIVE: "happy", Valence.NEUTRAL: "neutral", Valence.NEGATIVE: "sad"}
@@ -159,3 +161,84 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     assert sorted((r["recording_id"], r["method"], r["excluded"]) for r in rows_csv) == sorted(
         [(str(cafe), "default", "0")] * 2 + [(str(test), "default", "1")]
     )
+
+
+def stream_test(server: Server, frames: int) -> int:
+    """A stream as the camera page sends it when "Test stream" is ticked; returns its recording id."""
+    from websockets.sync.client import connect
+
+    from tests.service.test_stream import jpeg_frames
+
+    with connect(server.url.replace("http", "ws") + "/api/v1/stream", open_timeout=10, close_timeout=10) as ws:
+        ws.send(json.dumps({"site": "Browser camera", "robot": "browser", "fps": 10, "test": True}))
+        ready = json.loads(ws.recv(timeout=60))
+        assert ready["type"] == "ready"
+        for jpeg in jpeg_frames(VIDEOS / "single_face.mp4", limit=frames):
+            ws.send(jpeg)
+            json.loads(ws.recv(timeout=60))
+        ws.send("end")
+        assert json.loads(ws.recv(timeout=120))["type"] == "closed"
+    return int(ready["recording"])
+
+
+def test_recordings_list_excludes_and_deletes_after_asking(server: Server, page) -> None:  # type: ignore[no-untyped-def]
+    page.goto(server.url + "/live/camera")
+    assert page.locator("#test").is_checked()  # the camera page marks its stream a test unless unticked
+    page.goto(server.url + "/")
+    page.set_input_files("#file", str(VIDEOS / "single_face.mp4"))
+    page.fill("#site", "Rehearsal")
+    page.click("#upload-button")
+    page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=120_000)
+    row = page.locator("tr[data-status]").first
+    rid = int(row.get_attribute("data-id"))
+    uploads = [p for p in (server.data / "uploads").iterdir() if p.is_file()]
+    keyframes = server.data / "keyframes" / str(rid)
+    assert len(uploads) == 1 and any(keyframes.glob("*.jpg"))
+
+    # the camera page's test stream is stored excluded; the upload counts
+    camera = stream_test(server, frames=6)
+    assert api(server, f"/api/v1/recordings/{camera}")["excluded"] is True
+    assert [s["site"] for s in api(server, "/api/v1/history")["sites"]] == ["Rehearsal"]
+    page.reload()
+    assert not page.locator(f'tr[data-id="{camera}"] .in-history').is_checked()
+    assert page.locator(f'tr[data-id="{rid}"] .in-history').is_checked()
+
+    # untick "In history": the recording is excluded, and history leaves it out
+    row = page.locator(f'tr[data-id="{rid}"]')
+    row.locator(".in-history").uncheck()
+    page.get_by_text("is left out of history").wait_for()
+    assert api(server, f"/api/v1/recordings/{rid}")["excluded"] is True
+    history = api(server, "/api/v1/history")
+    assert (history["scenes"], history["excluded"]) == (0, 2)
+    assert api(server, "/api/v1/history?excluded=true")["recordings"] == 2
+    page.goto(server.url + "/history")
+    page.wait_for_function("document.body.dataset.loaded !== undefined")
+    assert page.locator("#empty").is_visible()
+    assert "2 excluded recordings left out" in page.locator("#counted-text").inner_text()
+    shot(page, "history-only-excluded")
+    page.goto(server.url + "/")
+    row.wait_for()
+
+    # delete asks first: cancelling keeps everything
+    row.locator("button.delete").click()
+    dialog = page.locator("#delete-dialog")
+    dialog.wait_for(state="visible")
+    assert "single_face.mp4" in dialog.inner_text() and "uploaded video and key frames" in dialog.inner_text()
+    shot(page, "recordings-delete-dialog")
+    page.click("#delete-cancel")
+    dialog.wait_for(state="hidden")
+    assert api(server, f"/api/v1/recordings/{rid}")["id"] == rid
+    assert uploads[0].is_file() and keyframes.is_dir()
+
+    # confirmed: rows and files go
+    page.locator(f'tr[data-id="{rid}"] button.delete').click()
+    page.click("#delete-confirm")
+    page.get_by_text("Deleted “single_face.mp4” and its files.").wait_for()
+    row.wait_for(state="detached")
+    assert not uploads[0].exists() and not keyframes.exists()
+    try:
+        api(server, f"/api/v1/recordings/{rid}")
+        raise AssertionError("the recording is still there")
+    except urllib.error.HTTPError as err:
+        assert err.code == 404
+    shot(page, "recordings-deleted")

@@ -1,9 +1,9 @@
 """WS /api/v1/stream: a robot's live camera, answered frame by frame.
 
 The first message is JSON: {"site", "robot", "fps", "beta", "method", "title", "detector", "fusion",
-"model", "smooth_tau_s", "resume"} (all optional; checked field by field in ``app/worker/hello.py``;
-``resume``: the recording id of an earlier ``ready``, to continue that recording after the stream
-broke). Then frames: binary
+"model", "smooth_tau_s", "resume", "test"} (all optional; checked field by field in
+``app/worker/hello.py``; ``resume``: the recording id of an earlier ``ready``, to continue that
+recording after the stream broke; ``test``: true for a try-out, stored excluded from history). Then frames: binary
 messages of JPEG bytes, or text {"jpeg": base64, "ts": client timestamp}. Each processed frame is
 answered with JSON (``seq``: the number of the message it answers, counting the messages after the
 hello from 1; faces, frame emotion, scene, scene emotion so far, scene_started / scene_ended /
