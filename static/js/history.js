@@ -37,7 +37,7 @@
   }
 
   function describe(h) {
-    const parts = [`Counting ${plural(h.scenes, "scene")} of ${plural(h.recordings, "recording")}`];
+    const parts = [h.scenes ? `Counting ${plural(h.scenes, "scene")} of ${plural(h.recordings, "recording")}` : "Nothing to count"];
     if (h.methods.length === 1) parts[0] += `, read with method ${methodText(h.methods[0])}`;
     parts[0] += ".";
     parts.push("Each recording counts once, with its latest analysis" +
