@@ -12,6 +12,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from app.db.history import SceneFact
+from app.pipeline.shares import LEVEL, combine, from_mix, percent, shares_document, wilson
 
 #: scene emotions, in the order the page stacks them; ``none``: no face in the scene
 EMOTIONS = ("positive", "neutral", "negative", "none")
@@ -30,14 +31,30 @@ def methods(facts: Iterable[SceneFact]) -> list[dict[str, Any]]:
     ]
 
 
+def _frame_shares(facts: list[SceneFact]) -> dict[str, Any]:
+    """The group's frames told whole: its scenes' shares together, the interval over their people."""
+
+    def labels(f: SceneFact) -> dict[str, object] | None:
+        found = f.mix.get("labels")
+        return found if isinstance(found, dict) else None
+
+    return shares_document(combine(from_mix(f.mix, labels(f), f.people) for f in facts))
+
+
 def _group(facts: list[SceneFact]) -> dict[str, Any]:
     counts = Counter(f.emotion or "none" for f in facts)
     total = len(facts)
+    interval = {"unit": "scenes", "n": total, "level": LEVEL}
+    for e in EMOTIONS:
+        low, high = wilson(counts.get(e, 0) / total, total) if total else (0.0, 1.0)
+        interval[e] = [percent(low), percent(high)]
     return {
         "scenes": total,
         "recordings": len({f.recording_id for f in facts}),
         "counts": {e: counts.get(e, 0) for e in EMOTIONS},
-        "percent": {e: round(100.0 * counts.get(e, 0) / total, 1) if total else 0.0 for e in EMOTIONS},
+        "percent": {e: percent(counts.get(e, 0) / total) if total else 0.0 for e in EMOTIONS},
+        "interval": interval,
+        "shares": _frame_shares(facts),
         "methods": methods(facts),
     }
 

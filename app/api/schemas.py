@@ -351,13 +351,28 @@ class MethodCount(BaseModel):
     recordings: int
 
 
+class SceneInterval(BaseModel):
+    """A 95% Wilson interval of each scene share (percent), over the group's scenes."""
+
+    unit: Literal["scenes"] = "scenes"
+    n: int = Field(description="scenes the interval counts (each scene, a group met, is one observation)")
+    level: float
+    positive: list[float]
+    neutral: list[float]
+    negative: list[float]
+    none: list[float]
+
+
 class HistoryGroup(BaseModel):
-    """The scenes of a day or a site: counts and % of scenes per emotion (``none``: no face)."""
+    """The scenes of a day or a site: counts and % of scenes per emotion (``none``: no face), with an
+    interval over scenes; ``shares``: their frames' valence shares together, interval over people."""
 
     scenes: int
     recordings: int
     counts: dict[str, int]
     percent: dict[str, float]
+    interval: SceneInterval
+    shares: SharesPublic
     methods: list[MethodCount] = Field(description="the methods and models of the analyses counted here")
 
 

@@ -112,6 +112,7 @@ class SceneFact:
     site: str | None
     emotion: str | None
     mix: dict[str, Any]
+    people: int
     method: str
     model: str
     analyses: int
@@ -119,12 +120,15 @@ class SceneFact:
 
 def facts(session: Session, f: HistoryFilter, *, ignore: tuple[str, ...] = ()) -> list[SceneFact]:
     """Every matching scene, lightly (for the day and site aggregates)."""
-    columns = (SceneRow.recording_id, Recording.created_at, Site.name, SceneRow.emotion, SceneRow.mix)
+    columns = (SceneRow.recording_id, Recording.created_at, Site.name, SceneRow.emotion, SceneRow.mix, SceneRow.people)
     query = _query(f, *columns, ignore=ignore)
     if not f.site:
         query = query.outerjoin(Site, Recording.site_id == Site.id)
     rows = session.execute(query.order_by(Recording.created_at, SceneRow.recording_id, SceneRow.number))
-    return [SceneFact(rid, at, site, emo, mix or {}, m, mo, n) for rid, at, site, emo, mix, _aid, m, mo, n in rows]
+    return [
+        SceneFact(rid, at, site, emo, mix or {}, people, m, mo, n)
+        for rid, at, site, emo, mix, people, _aid, m, mo, n in rows
+    ]
 
 
 def excluded_recordings(session: Session, f: HistoryFilter) -> int:

@@ -26,6 +26,28 @@ const GM = (() => {
     span.textContent = emotion ? LABEL[emotion] : "no face";
     return span;
   }
+  // A span's emotion told whole (scene, recording, person): its label, or "mixed" when no valence
+  // clearly leads (app/pipeline/shares.py), a bar of its valence shares and the percentages
+  // beside it; the counts and the 7-label shares in the tooltip. Without shares: the label alone.
+  const VALENCES = ["positive", "neutral", "negative"];
+  function mood(emotion, shares, extra = {}) {
+    const box = el("span", { class: "mood" });
+    if (!shares || !shares.with_face) { box.append(badge(emotion)); return box; }
+    const label = shares.mixed ? el("span", { class: "badge mixed", text: "mixed" }) : badge(emotion);
+    const bar = el("span", { class: "mix", "aria-hidden": "true" });
+    for (const v of VALENCES) { const part = el("span", { class: v }); part.style.width = `${shares.percent[v]}%`; bar.append(part); }
+    const pct = VALENCES.map((v) => `${Math.round(shares.percent[v])}% ${v}`).join(" · ");
+    box.append(label, bar);
+    if (!extra.compact) box.append(el("span", { class: "pct", text: pct }));
+    if (extra.low) box.append(el("span", { class: "low", text: "low confidence" }));
+    const labels = Object.entries(shares.label_percent || {}).filter(([, p]) => p > 0).sort((a, b) => b[1] - a[1])
+      .map(([l, p]) => `${l} ${Math.round(p)}%`).join(", ");
+    box.title = `${VALENCES.map((v) => `${shares.counts[v]} ${v}`).join(", ")} of ${shares.with_face} frames with a face` +
+      (shares.mixed ? ` — mixed: no valence has a clear majority (${emotion || "none"} leads)` : "") + (labels ? `\nfaces: ${labels}` : "");
+    box.dataset.mixed = String(shares.mixed);
+    box.setAttribute("aria-label", `${shares.mixed ? "mixed" : emotion}: ${pct}`);
+    return box;
+  }
   function duration(seconds) {
     if (seconds == null) return "–";
     const m = Math.floor(seconds / 60), s = Math.round(seconds % 60);
@@ -48,5 +70,5 @@ const GM = (() => {
     url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
     return url.toString();
   }
-  return { api, badge, duration, date, el, COLORS, EMOTION_COLORS, toLogin, wsUrl };
+  return { api, badge, mood, duration, date, el, COLORS, EMOTION_COLORS, toLogin, wsUrl };
 })();

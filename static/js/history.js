@@ -50,15 +50,17 @@
       "Pick one under Method and Emotion model to compare like with like.";
     const what = h.methods.length ? `Counts scenes read with ${methodsText(h.methods)}.` : "";
     $("days-what").textContent = what;
-    $("sites-what").textContent = `${what} Each bar is 100% of the site's scenes; the numbers are the scenes themselves.`;
+    $("sites-what").textContent = `${what} Each bar is 100% of the site's scenes; the numbers are the scenes themselves. ` +
+      "Under each share, its 95% interval counting each scene once; “Frames with a face” counts each frame once, its interval each person once.";
   }
 
   function drawDays(h) {
     const x = h.days.map((d) => d.day);
     const traces = EMOTIONS.map((e) => ({
       type: "bar", name: NAME[e], x, y: h.days.map((d) => d.counts[e]), marker: { color: GM.COLORS[e] },
-      customdata: h.days.map((d) => [d.percent[e], d.scenes, d.methods.map(methodText).join(", ")]),
-      hovertemplate: `%{x}: %{y} ${NAME[e]} scenes of %{customdata[1]} (%{customdata[0]:.0f}%)<br>%{customdata[2]}<extra></extra>`,
+      customdata: h.days.map((d) => [d.percent[e], d.scenes, d.methods.map(methodText).join(", "), ...d.interval[e]]),
+      hovertemplate: `%{x}: %{y} ${NAME[e]} scenes of %{customdata[1]} (%{customdata[0]:.0f}%, 95% interval %{customdata[3]:.0f}–%{customdata[4]:.0f}%)` +
+        "<br>%{customdata[2]}<extra></extra>",
     }));
     const top = Math.max(1, ...h.days.map((d) => d.scenes));
     Plotly.newPlot("chart", traces, {
@@ -76,8 +78,9 @@
       x: h.sites.map((s) => s.percent[e]),
       text: h.sites.map((s) => (s.counts[e] ? `${Math.round(s.percent[e])}% (${s.counts[e]})` : "")),
       textposition: "inside", insidetextanchor: "middle",
-      customdata: h.sites.map((s) => [s.counts[e], s.scenes]),
-      hovertemplate: `%{y}: %{x:.0f}% ${NAME[e]} — %{customdata[0]} of %{customdata[1]} scenes<extra></extra>`,
+      customdata: h.sites.map((s) => [s.counts[e], s.scenes, ...s.interval[e]]),
+      hovertemplate: `%{y}: %{x:.0f}% ${NAME[e]} — %{customdata[0]} of %{customdata[1]} scenes` +
+        "<br>95% interval over scenes: %{customdata[2]:.0f}–%{customdata[3]:.0f}%<extra></extra>",
     }));
     Plotly.newPlot("sites-chart", share, {
       barmode: "stack", margin: { l: 180, r: 20, t: 10, b: 40 }, legend: { orientation: "h", traceorder: "normal" },
@@ -86,10 +89,22 @@
     }, { responsive: true, displaylogo: false });
     const rows = $("site-rows"); rows.replaceChildren();
     for (const s of h.sites) {
-      const cells = EMOTIONS.map((e) => GM.el("td", { text: `${Math.round(s.percent[e])}% (${s.counts[e]})` }));
-      rows.append(GM.el("tr", {}, GM.el("td", { text: siteName(s) }), GM.el("td", { text: String(s.scenes) }),
-        GM.el("td", { text: String(s.recordings) }), ...cells, GM.el("td", { text: s.methods.map(methodText).join("; ") })));
+      const cells = EMOTIONS.map((e) => GM.el("td", { text: `${Math.round(s.percent[e])}% (${s.counts[e]})` },
+        GM.el("div", { class: "help interval", text: `${Math.round(s.interval[e][0])}–${Math.round(s.interval[e][1])}%` })));
+      rows.append(GM.el("tr", { "data-site": siteName(s) }, GM.el("td", { text: siteName(s) }), GM.el("td", { text: String(s.scenes) }),
+        GM.el("td", { text: String(s.recordings) }), ...cells, framesCell(s.shares), GM.el("td", { text: s.methods.map(methodText).join("; ") })));
     }
+  }
+
+  // a group's frames with a face, all its scenes together, and the interval over its people
+  function framesCell(shares) {
+    const td = GM.el("td", {}, GM.mood(shares.predominant, shares));
+    const i = shares.interval;
+    if (i && shares.predominant) {
+      const [low, high] = i[shares.predominant];
+      td.append(GM.el("div", { class: "help interval", text: `${shares.predominant}: 95% interval over ${plural(i.n, "person")} ${Math.round(low)}–${Math.round(high)}%` }));
+    }
+    return td;
   }
 
   function drawTable(page) {
@@ -103,7 +118,7 @@
       rows.append(GM.el("tr", { "data-recording": String(s.recording_id) }, GM.el("td", { text: GM.date(s.recorded_at) }),
         GM.el("td", { text: s.site || "–" }), recording, what,
         GM.el("td", { text: String(s.number) }), GM.el("td", { text: `${s.start_frame}–${s.end_frame}` }),
-        GM.el("td", { text: String(s.people) }), GM.el("td", {}, GM.badge(s.emotion))));
+        GM.el("td", { text: String(s.people) }), GM.el("td", {}, GM.mood(s.emotion, s.shares, { low: s.low_confidence }))));
     }
     if (page.count > page.data.length) {
       rows.append(GM.el("tr", {}, GM.el("td", { colspan: "8", class: "help", text: `The first ${page.data.length} of ${page.count} scenes; the CSV has them all.` })));

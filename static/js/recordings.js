@@ -141,7 +141,7 @@
       tr.append(GM.el("td", {}, link, GM.el("div", { class: "help", text: rec.kind === "live" ? "live stream" : rec.original_name })));
       tr.append(GM.el("td", { text: rec.site || "–" }), GM.el("td", { text: GM.date(rec.created_at) }),
                 GM.el("td", { text: GM.duration(rec.duration_s) }), statusCell(rec));
-      tr.append(GM.el("td", {}, rec.status === "done" ? GM.badge(rec.emotion) : GM.el("span", { class: "help", text: "–" })));
+      tr.append(GM.el("td", {}, rec.status === "done" ? GM.mood(rec.emotion, rec.shares, { low: rec.low_confidence }) : GM.el("span", { class: "help", text: "–" })));
       tr.append(historyCell(rec), deleteCell(rec));
       tbody.append(tr);
     }

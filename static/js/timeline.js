@@ -10,7 +10,7 @@
   const VALENCE = ["positive", "neutral", "negative", "none"];
   const CODE = { negative: 0, neutral: 1, positive: 2 };
   const DEBOUNCE_MS = 150, MIN_SPAN = 20, DETAIL_SPAN = 600, FRAME_CACHE = 2000;
-  let scenes = [], recording = null, current = 1, analyses = [], total = 0;
+  let scenes = [], people = [], recording = null, current = 1, analyses = [], total = 0;
   let view = null, target = null, bins = null, compare = null, request = 0, timer = null, plotted = false;
   const frameCache = new Map();
 
@@ -24,13 +24,14 @@
     $("state").hidden = true;
     frameCache.clear(); plotted = false; compare = null;
     let first;
-    [first, scenes, analyses] = await Promise.all([
+    [first, scenes, analyses, people] = await Promise.all([
       GM.api(`/api/v1/recordings/${id}/timeline?bins=${binCount()}`),
       GM.api(`/api/v1/recordings/${id}/scenes`).then((p) => p.data),
       GM.api(`/api/v1/recordings/${id}/analyses?frame_emotions=false`).then((p) => p.data),
+      GM.api(`/api/v1/recordings/${id}/people`).then((p) => p.data).catch(() => []),
     ]);
     bins = first; total = first.frames; view = [1, Math.max(1, total)];
-    renderSummary(); setupCompare(); draw(); renderScenes(); setupInspector(); setupReanalyse(); setupZoom();
+    renderSummary(); setupCompare(); draw(); GMPeople.lanes($("lanes"), people, scenes, total, $("timeline")); renderScenes(); setupInspector(); setupReanalyse(); setupZoom();
   }
 
   function showState() {
@@ -53,7 +54,7 @@
 
   function renderSummary() {
     $("summary").hidden = false;
-    $("video-emotion").replaceChildren(GM.badge(recording.emotion));
+    $("video-emotion").replaceChildren(GM.mood(recording.emotion, recording.shares, { low: recording.low_confidence }));
     const facts = [recording.site || "no site", GM.date(recording.created_at), `${recording.frames} frames`,
                    GM.duration(recording.duration_s), `${scenes.length} scene${scenes.length === 1 ? "" : "s"}`,
                    `method ${settingsText(recording.settings)}`];
@@ -161,11 +162,18 @@
       customdata: [hover], text: [frameLabel], hovertemplate: "%{text}: %{customdata}<extra></extra>",
     };
     const bandScenes = b.scenes;
+    const told = new Map(scenes.map((s) => [s.number, s]));  // a scene told whole: mixed or not, how sure
+    const bandText = (s) => {
+      const whole = told.get(s.number) || {};
+      const mixed = whole.shares && whole.shares.mixed;
+      return `Scene ${s.number}: ${mixed ? `mixed (${s.emotion} leads)` : s.emotion || "no face"}${whole.low_confidence ? " · low confidence" : ""}`;
+    };
     const bands = {
       type: "bar", orientation: "h", y: bandScenes.map(() => "scenes"), base: bandScenes.map((s) => s.start_frame - 0.5),
       x: bandScenes.map((s) => s.end_frame - s.start_frame + 1), xaxis: "x", yaxis: "y4",
-      marker: { color: bandScenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
-      text: bandScenes.map((s) => `Scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
+      marker: { color: bandScenes.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 },
+                pattern: { shape: bandScenes.map((s) => ((told.get(s.number) || {}).shares || {}).mixed ? "/" : ""), fgcolor: "rgba(255,255,255,0.55)", size: 10, solidity: 0.12 } },
+      text: bandScenes.map(bandText), textposition: "inside", insidetextanchor: "middle",
       textfont: { color: "#fff" }, customdata: bandScenes.map((s) => s.number),
       hovertemplate: "%{text}<extra></extra>", showlegend: false,
     };
@@ -329,14 +337,12 @@
                                      "aria-label": `Scene ${s.number}, ${s.emotion || "no face"}, frames ${s.start_frame} to ${s.end_frame}` });
       card.append(s.keyframe_url ? GM.el("img", { src: s.keyframe_url, alt: `Key frame of scene ${s.number}`, loading: "lazy" })
                                  : GM.el("div", { class: "empty", text: "no key frame" }));
-      const mix = GM.el("div", { class: "mix", "aria-hidden": "true" });
-      for (const v of ["positive", "neutral", "negative"]) mix.append(GM.el("span", { class: v, style: `width:${100 * (s.mix[v] || 0) / total}%` }));
       const dur = s.start_s != null && s.end_s != null ? GM.duration(s.end_s - s.start_s) : `${total} frames`;
       card.append(GM.el("div", { class: "body" },
-        GM.el("div", {}, GM.el("strong", { text: `Scene ${s.number} ` }), GM.badge(s.emotion)),
+        GM.el("div", { class: "scene-title" }, GM.el("strong", { text: `Scene ${s.number}` }), GM.mood(s.emotion, s.shares, { low: s.low_confidence })),
         GM.el("div", { class: "kv", text: `frames ${s.start_frame}–${s.end_frame} · ${dur} · ${s.people} ${s.people === 1 ? "person" : "people"}` }),
         GM.el("div", { class: "kv", text: `${s.mix.positive || 0} positive, ${s.mix.neutral || 0} neutral, ${s.mix.negative || 0} negative, ${s.mix.none || 0} without face` }),
-        mix));
+        GMPeople.ofScene(people, s.number)));
       const open = () => { select(s.key_frame); highlightScene(s.number); $("inspector-section").scrollIntoView({ behavior: "smooth" }); };
       card.addEventListener("click", open);
       card.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); open(); } });

@@ -48,7 +48,7 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     )
     shot(page, "recordings-running")
     page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=180_000)
-    assert row.locator(".badge").inner_text() in {"positive", "neutral", "negative"}
+    assert row.locator(".mood .badge").inner_text() in {"positive", "neutral", "negative", "mixed"}
     shot(page, "recordings-done")
 
     rid = int(row.get_attribute("data-id"))
@@ -63,8 +63,12 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     assert strip == [code.get(f["emotion"]) for f in frames]  # one cell per frame, as the API says
     bands = page.evaluate("document.getElementById('timeline').data.find(t => t.type === 'bar').customdata")
     assert bands == [s["number"] for s in scenes]
-    video = api(server, f"/api/v1/recordings/{rid}")["emotion"]
-    assert page.locator("#video-emotion .badge").inner_text() == video
+    video = api(server, f"/api/v1/recordings/{rid}")
+    # the clip is 225 sad and 247 happy frames: shown mixed, its shares beside the label
+    told = "mixed" if video["shares"]["mixed"] else video["emotion"]
+    assert page.locator("#video-emotion .badge").inner_text() == told
+    pct = " · ".join(f"{round(video['shares']['percent'][v])}% {v}" for v in ("positive", "neutral", "negative"))
+    assert page.locator("#video-emotion .pct").inner_text() == pct
     shot(page, "timeline")
 
     # the frame inspector: click the timeline, the frame and its faces appear

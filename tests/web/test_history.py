@@ -18,6 +18,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from app.pipeline.shares import frame_shares
 from app.pipeline.types import EMOTIONS, Analysis, Face, FaceBox, FrameResult, Scene, SourceInfo, Valence
 from tests.conftest import VIDEOS
 from tests.web.conftest import Server, shot
@@ -48,11 +49,10 @@ def analysis(moods: list[list[Valence | None]], settings: dict[str, Any]) -> Ana
                 probs = tuple(0.7 if e == LABEL[v] else 0.05 for e in EMOTIONS)
                 faces = (Face(FaceBox(100.0, 80.0, 90.0, 100.0, 0.9), probs, number, 0.8),)
             frames.append(FrameResult(n, (n - 1) / 10, None, faces, v, confidence=0.8))
-        emotion = max(set(mood) - {None}, key=mood.count, default=None)
+        emotion = frame_shares(frames[start - 1 :]).predominant  # the engine's rule: a plain frame majority
         scenes.append(Scene(number, start, len(frames), emotion, start, 1))
     source = SourceInfo("seeded", len(frames), 10.0, 640, 360)
-    video = max({s.emotion for s in scenes} - {None}, key=[s.emotion for s in scenes].count, default=None)
-    return Analysis(source, settings, frames, tuple(scenes), video)
+    return Analysis(source, settings, frames, tuple(scenes), frame_shares(frames).predominant)
 
 
 def seed(data: Path, title: str, site: str, day: str, analyses: list[Analysis], excluded: bool = False) -> int:
@@ -87,8 +87,8 @@ def seed(data: Path, title: str, site: str, day: str, analyses: list[Analysis], 
 
 
 P, U, N = Valence.POSITIVE, Valence.NEUTRAL, Valence.NEGATIVE
-DEFAULT = {"method": "default", "model": "faceapi-ft+minixception-ft"}
-PAPER = {"method": "paper", "model": "minixception"}
+DEFAULT = {"method": "default", "model": "faceapi-ft+minixception-ft", "beta": 10, "fusion": "predominant"}
+PAPER = {"method": "paper", "model": "minixception", "beta": 10, "fusion": "predominant"}
 
 
 def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_out(server: Server, page) -> None:  # type: ignore[no-untyped-def]
@@ -101,21 +101,22 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
         "2026-12-14",
         [analysis([[N] * 6, [N] * 6, [N] * 6], DEFAULT), analysis([[P] * 6, [P] * 6, [U] * 6], PAPER)],
     )
-    cafe = seed(server.data, "Cafe noon", "Cafe", "2026-12-15", [analysis([[N] * 5, [P] * 5], DEFAULT)])
+    # Cafe: equal thirds, a scene each: the recording is mixed
+    cafe = seed(server.data, "Cafe noon", "Cafe", "2026-12-15", [analysis([[P] * 4, [U] * 4, [N] * 4], DEFAULT)])
     test = seed(
         server.data, "Camera test", "Browser camera", "2026-12-15", [analysis([[P] * 4], DEFAULT)], excluded=True
     )
 
     everything = api(server, "/api/v1/history")
     assert (everything["scenes"], everything["recordings"], everything["reanalysed"], everything["excluded"]) == (
-        5,
+        6,
         2,
         1,
         1,
     )
     museum_site = next(s for s in everything["sites"] if s["site"] == "Museum")
     assert museum_site["counts"] == {"positive": 2, "neutral": 1, "negative": 0, "none": 0}
-    assert museum_site["methods"] == [{**PAPER, "scenes": 3, "recordings": 1}]
+    assert museum_site["methods"] == [{"method": "paper", "model": "minixception", "scenes": 3, "recordings": 1}]
     assert "Browser camera" not in {s["site"] for s in everything["sites"]}
 
     page.goto(server.url + "/history")
@@ -124,7 +125,7 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     assert "1 excluded recording left out" in page.locator("#counted-text").inner_text()
     assert "only the latest analysis counts" in page.locator("#counted-text").inner_text()
     table = page.locator("#rows tr[data-recording]")
-    assert table.count() == 5
+    assert table.count() == 6
     assert page.locator(f'#rows tr[data-recording="{museum}"]').first.inner_text().count("paper · minixception") == 1
     assert page.locator(f'#rows tr[data-recording="{test}"]').count() == 0
     # integer axis: whole scenes only
@@ -145,10 +146,10 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     assert page.locator("#mixed-methods").is_hidden()
     assert "read with method default · faceapi-ft+minixception-ft" in page.locator("#counted-text").inner_text()
     rows = page.locator("#rows tr[data-recording]")
-    assert rows.count() == 2
-    assert {rows.nth(i).get_attribute("data-recording") for i in range(2)} == {str(cafe)}
+    assert rows.count() == 3
+    assert {rows.nth(i).get_attribute("data-recording") for i in range(3)} == {str(cafe)}
     sites = page.evaluate("document.getElementById('sites-chart').data[0].y")
-    assert sites == ["Cafe (2 scenes)"]
+    assert sites == ["Cafe (3 scenes)"]
     shot(page, "history-default-method")
 
     page.check("#excluded")
@@ -159,8 +160,61 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     href = page.locator("#csv").get_attribute("href")
     rows_csv = list(csv.DictReader(io.StringIO(api(server, href).decode())))
     assert sorted((r["recording_id"], r["method"], r["excluded"]) for r in rows_csv) == sorted(
-        [(str(cafe), "default", "0")] * 2 + [(str(test), "default", "1")]
+        [(str(cafe), "default", "0")] * 3 + [(str(test), "default", "1")]
     )
+
+    # the site's frames with a face, each person once in the interval: a third each, 3 people
+    cafe_site = next(s for s in everything["sites"] if s["site"] == "Cafe")
+    assert cafe_site["shares"]["percent"] == {"positive": 33.3, "neutral": 33.3, "negative": 33.3}
+    assert cafe_site["shares"]["mixed"] is True and cafe_site["shares"]["interval"]["n"] == 3
+    assert (
+        cafe_site["interval"]["n"] == 3
+        and cafe_site["interval"]["positive"][0] < 33.3 < cafe_site["interval"]["positive"][1]
+    )
+
+
+def test_a_recording_of_equal_thirds_is_shown_mixed_with_its_three_shares(server: Server, page) -> None:  # type: ignore[no-untyped-def]
+    # a scene a third: positive, neutral, negative (a person each); and one scene of thirds itself
+    rid = seed(
+        server.data,
+        "Thirds",
+        "Lab",
+        "2026-12-16",
+        [analysis([[P] * 6, [U] * 6, [N] * 6, [P, U, N] * 2], DEFAULT)],
+    )
+    answer = api(server, f"/api/v1/recordings/{rid}")
+    assert answer["shares"]["mixed"] is True
+    people = api(server, f"/api/v1/recordings/{rid}/people")["data"]
+    assert [p["track"] for p in people] == [1, 2, 3, 4]
+
+    page.goto(f"{server.url}/recordings/{rid}")
+    headline = page.locator("#video-emotion .mood")
+    headline.wait_for()
+    assert headline.get_attribute("data-mixed") == "true"
+    assert headline.locator(".badge").inner_text() == "mixed"
+    assert headline.locator(".pct").inner_text() == "33% positive · 33% neutral · 33% negative"
+    page.wait_for_selector(".scene-card")
+    cards = page.locator(".scene-card")
+    assert [cards.nth(i).locator(".scene-title .badge").inner_text() for i in range(4)] == [
+        "positive",
+        "neutral",
+        "negative",
+        "mixed",
+    ]
+    assert cards.nth(0).locator(".scene-title .pct").inner_text() == "100% positive · 0% neutral · 0% negative"
+    # the people of each scene on its card, and a lane each under the timeline
+    assert [cards.nth(i).locator(".person").count() for i in range(4)] == [1, 1, 1, 1]
+    lanes = page.locator("#lanes .lane[data-lane^='person-']")
+    assert lanes.count() == 4
+    assert lanes.nth(3).locator(".lane-bar").get_attribute("class") == "lane-bar mixed"
+    shot(page, "timeline-thirds")
+
+    page.goto(server.url + "/")
+    row = page.locator(f'tr[data-id="{rid}"]')
+    row.wait_for()
+    assert row.locator(".mood .badge").inner_text() == "mixed"
+    assert row.locator(".mood .pct").inner_text() == "33% positive · 33% neutral · 33% negative"
+    shot(page, "recordings-thirds")
 
 
 def stream_test(server: Server, frames: int) -> int:
