@@ -46,12 +46,13 @@ const GMPeople = (() => {
         el("span", { class: "help", text: low.length ? `${low.length} scene${low.length === 1 ? "" : "s"}` : "none" })), lowTrack));
     for (const p of people) {
       const track = el("div", { class: "lane-track" });
-      const bar = spanBar(p.mixed ? "mixed" : (p.emotion || "none"), p.first_frame, p.last_frame,
-        `Person ${p.track}, ${when(p)}: ${p.mixed ? "mixed" : p.emotion || "no emotion"}`);
-      for (const v of ["positive", "neutral", "negative"]) {  // the person's shares, inside their span
-        const part = el("span", { class: v }); part.style.width = `${p.shares.percent[v]}%`; bar.append(part);
-      }
-      track.append(bar); bars.push(bar);
+      // their span, in the colour of their predominant valence (dashed: mixed); zoomed in to a few
+      // hundred frames, each frame they are seen in is drawn over it in its own colour (detail())
+      const bar = spanBar(`${p.emotion || "none"}${p.mixed ? " mixed" : ""}`, p.first_frame, p.last_frame,
+        `Person ${p.track}, ${when(p)}: ${p.mixed ? `mixed (${p.emotion} leads)` : p.emotion || "no emotion"}`);
+      const canvas = el("canvas", { class: "lane-frames", "aria-hidden": "true" });
+      canvas.dataset.track = String(p.track);
+      track.append(bar, canvas); bars.push(bar);
       rows.append(el("div", { class: "lane", "data-lane": `person-${p.track}` },
         el("div", { class: "lane-label" }, face(p, "small"), el("strong", { text: `Person ${p.track}` }),
           GM.mood(p.emotion, p.shares)), track));
@@ -63,11 +64,33 @@ const GMPeople = (() => {
       box.style.setProperty("--lane-left", `${margin.l}px`); box.style.setProperty("--lane-right", `${margin.r}px`);
       const [start, end] = (plot.dataset.view || `1-${total}`).split("-").map(Number);
       for (const bar of bars) place(bar, Number(bar.dataset.first), Number(bar.dataset.last), start, end);
+      for (const c of box.querySelectorAll("canvas.lane-frames")) c.hidden = c.dataset.view !== `${start}-${end}`;
     };
     follow();
     if (lanes.observer) lanes.observer.disconnect();
     lanes.observer = new MutationObserver(follow);
     lanes.observer.observe(plot, { attributes: true, attributeFilter: ["data-view"] });
+  }
+
+  // each person's own frames in the window [start, end], from frames with their faces (the
+  // /frames answer): a column a frame, in the colour of the person's face valence in it
+  function detail(box, frames, start, end) {
+    const span = end - start + 1;
+    const colours = getComputedStyle(document.documentElement);
+    for (const c of box.querySelectorAll("canvas.lane-frames")) {
+      const track = Number(c.dataset.track);
+      const w = c.clientWidth || c.parentElement.clientWidth, h = c.clientHeight || 14;
+      c.width = Math.round(w * devicePixelRatio); c.height = Math.round(h * devicePixelRatio);
+      const g = c.getContext("2d"); g.clearRect(0, 0, c.width, c.height);
+      const col = c.width / span;
+      for (const f of frames) {
+        const face = (f.faces || []).find((x) => x.track === track);
+        if (!face || f.number < start || f.number > end) continue;
+        g.fillStyle = colours.getPropertyValue(`--${face.valence}`).trim() || "#888";
+        g.fillRect(Math.floor((f.number - start) * col), 0, Math.ceil(col), c.height);
+      }
+      c.dataset.view = `${start}-${end}`; c.hidden = false;
+    }
   }
 
   // the people seen in scene `number`, for its card
@@ -81,5 +104,5 @@ const GMPeople = (() => {
     }
     return box;
   }
-  return { lanes, ofScene };
+  return { lanes, detail, ofScene };
 })();

@@ -31,7 +31,8 @@
       GM.api(`/api/v1/recordings/${id}/people`).then((p) => p.data).catch(() => []),
     ]);
     bins = first; total = first.frames; view = [1, Math.max(1, total)];
-    renderSummary(); setupCompare(); draw(); GMPeople.lanes($("lanes"), people, scenes, total, $("timeline")); renderScenes(); setupInspector(); setupReanalyse(); setupZoom();
+    renderSummary(); setupCompare(); draw(); GMPeople.lanes($("lanes"), people, scenes, total, $("timeline")); renderScenes();
+    if (total <= DETAIL_SPAN) prefetchFrames(view); setupInspector(); setupReanalyse(); setupZoom();
   }
 
   function showState() {
@@ -128,11 +129,17 @@
   }
 
   async function prefetchFrames([start, end]) {  // frame detail only for a window narrow enough to step through
-    if (frameCache.has(start) && frameCache.has(end)) return;
-    try {
-      const page = await GM.api(`/api/v1/recordings/${id}/frames?start=${start}&end=${end}`);
-      for (const f of page.data) remember(f);
-    } catch (err) { /* the inspector asks frame by frame then */ }
+    if (!(frameCache.has(start) && frameCache.has(end))) {
+      try {
+        const page = await GM.api(`/api/v1/recordings/${id}/frames?start=${start}&end=${end}`);
+        for (const f of page.data) remember(f);
+      } catch (err) { return; /* the inspector asks frame by frame then */ }
+    }
+    if (people.length && view && view[0] === start && view[1] === end) {  // each person's frames in their lane
+      const shown = [];
+      for (let n = start; n <= end; n++) if (frameCache.has(n)) shown.push(frameCache.get(n));
+      GMPeople.detail($("lanes"), shown, start, end);
+    }
   }
 
   function remember(f) {

@@ -206,7 +206,22 @@ def test_a_recording_of_equal_thirds_is_shown_mixed_with_its_three_shares(server
     assert [cards.nth(i).locator(".person").count() for i in range(4)] == [1, 1, 1, 1]
     lanes = page.locator("#lanes .lane[data-lane^='person-']")
     assert lanes.count() == 4
-    assert lanes.nth(3).locator(".lane-bar").get_attribute("class") == "lane-bar mixed"
+    assert "mixed" in lanes.nth(3).locator(".lane-bar").get_attribute("class").split()
+    # zoomed in this far, each person's own frames are drawn in their lane: person 4's scene is
+    # positive, neutral, negative, twice (frames 19-24), person 1 is seen in frames 1-6 only
+    page.wait_for_function("document.querySelector('#lanes canvas[data-track=\"4\"]').dataset.view === '1-24'")
+    colours = page.evaluate(
+        """() => { const out = {};
+             for (const c of document.querySelectorAll('#lanes canvas.lane-frames')) {
+               const g = c.getContext('2d'), col = c.width / 24;
+               out[c.dataset.track] = [...Array(24).keys()].map((i) => {
+                 const [r, gr, b, a] = g.getImageData(Math.floor((i + 0.5) * col), c.height / 2, 1, 1).data;
+                 return a ? `${r},${gr},${b}` : null; }); }
+             return out; }"""
+    )
+    blue, grey, orange = "0,114,178", "138,138,138", "213,94,0"
+    assert colours["1"] == [blue] * 6 + [None] * 18
+    assert colours["4"] == [None] * 18 + [blue, grey, orange] * 2
     shot(page, "timeline-thirds")
 
     page.goto(server.url + "/")
