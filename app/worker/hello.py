@@ -4,9 +4,14 @@ check it: a bad hello is one clear error message, never a crash of the live sess
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
+#: C0 controls (NUL, newline, tab, ...), DEL and C1 controls: no name, title or filter holds one
+#: (a NUL is a 500 on PostgreSQL); refused here and, by app/api/edge.py, in the REST API
+CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 #: the REST API's limits: titles are cut at 300 characters there, site and robot names at 200
 MAX_TITLE_CHARS = 300
 MAX_NAME_CHARS = 200
@@ -50,7 +55,7 @@ class Hello:
     method: str = "default"
     detector: str | None = None
     fusion: str | None = None
-    #: an emotion model by name (as ``--model``: bundled, registered, or an ensemble a+b)
+    #: an emotion model by name (bundled, registered, or an ensemble a+b; never a path)
     model: str | None = None
     #: the forward smoothing's time constant in seconds (0: off)
     smooth_tau_s: float | None = None
@@ -75,6 +80,9 @@ def _text(hello: dict[str, Any], key: str, limit: int) -> str | None:
         raise HelloError(f"{key} must be a string of at most {limit} characters, not {type(value).__name__}")
     if len(value) > limit:
         raise HelloError(f"{key} is {len(value)} characters long; at most {limit}")
+    control = CONTROL.search(value)
+    if control is not None:
+        raise HelloError(f"{key} contains a control character ({control.group()!r}); remove it")
     return value.strip() or None
 
 
@@ -104,14 +112,14 @@ def _beta(value: Any) -> int | None:
     return value
 
 
-def _model(hello: dict[str, Any]) -> str | None:
-    from app.pipeline.models import ModelError, resolve_model
+def _model(hello: dict[str, Any], registry: Path | None) -> str | None:
+    from app.pipeline.models import ModelError, check_model_name
 
     name = _text(hello, "model", MAX_NAME_CHARS)
     if name is None:
         return None
     try:
-        resolve_model(name)
+        check_model_name(name, registry)
     except ModelError as exc:
         raise HelloError(f"model: {exc}") from None
     return name
@@ -140,7 +148,9 @@ def _flag(hello: dict[str, Any], key: str) -> bool:
     return value
 
 
-def check_hello(hello: Any) -> Hello:
+def check_hello(hello: Any, registry: Path | None = None) -> Hello:
+    """The hello's fields checked; ``model`` by name only (bundled, or registered in ``registry``,
+    default the data folder's models/)."""
     if not isinstance(hello, dict):
         raise HelloError("the first message must be a JSON object")
     unknown = set(hello) - set(KEYS)
@@ -155,7 +165,7 @@ def check_hello(hello: Any) -> Hello:
         method=_choice(hello, "method", METHODS) or "default",
         detector=_choice(hello, "detector", DETECTORS),
         fusion=_choice(hello, "fusion", FUSIONS),
-        model=_model(hello),
+        model=_model(hello, registry),
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
         test=_flag(hello, "test"),
@@ -166,7 +176,7 @@ def _no_constant(name: str) -> Any:
     raise HelloError(f"{name} is not a JSON number")
 
 
-def parse_hello(text: str) -> Hello:
+def parse_hello(text: str, registry: Path | None = None) -> Hello:
     """The hello from its JSON text (NaN and Infinity, which Python's json takes, are refused)."""
     try:
         hello = json.loads(text, parse_constant=_no_constant)
@@ -174,7 +184,7 @@ def parse_hello(text: str) -> Hello:
         raise
     except (ValueError, RecursionError):
         raise HelloError("the first message must be JSON") from None
-    return check_hello(hello)
+    return check_hello(hello, registry)
 
 
 def finite_number(value: Any) -> float | None:

@@ -27,6 +27,7 @@ from app.api.deps import (
     Since,
     Until,
 )
+from app.api.edge import refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
 from app.api.frames import blurred_jpeg, face_jpeg, frame_jpeg
 from app.api.schemas import (
@@ -50,7 +51,7 @@ from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.export import FACES_CSV_COLUMNS, face_rows, faces_csv_name, person_document, recording_fields
-from app.pipeline.models import ModelError, resolve_model
+from app.pipeline.models import ModelError, check_model_name
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
 #: the errors of a route that reads one recording
@@ -105,25 +106,30 @@ def _public(session: Any, rec: Recording) -> RecordingPublic:
     )
 
 
-def _check_model(chosen: dict[str, Any]) -> None:
+def _check_model(chosen: dict[str, Any], registry: Path) -> None:
+    """A model by name only (bundled or registered), never a path into the server."""
     if "model" in chosen:
         try:
-            resolve_model(chosen["model"])
+            check_model_name(chosen["model"], registry)
         except ModelError as exc:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
 
-def _check_names(fields: dict[str, str]) -> None:
+def _check_names(fields: dict[str, str], filename: str) -> None:
+    for name, value in [("the file name", filename), *fields.items()]:
+        reason = refuse_control(name, value)
+        if reason is not None:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, reason)
     for name in ("site", "robot"):
         if len(fields.get(name) or "") > MAX_NAME_CHARS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"{name}: at most {MAX_NAME_CHARS} characters")
 
 
-def _settings(fields: dict[str, str]) -> dict[str, Any]:
+def _settings(fields: dict[str, str], registry: Path) -> dict[str, Any]:
     raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
     try:
         chosen = AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
-        _check_model(chosen)
+        _check_model(chosen, registry)
         return chosen
     except ValidationError as exc:
         first = exc.errors()[0]
@@ -157,8 +163,8 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
                 f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...) "
                 "or a ROS bag (.bag, .db3, .mcap)",
             )
-        _check_names(upload.fields)
-        engine_settings = _settings(upload.fields)
+        _check_names(upload.fields, upload.filename)
+        engine_settings = _settings(upload.fields, settings.registry)
         topic = upload.fields.get("topic", "").strip()
         if topic and kind not in BAG_KINDS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
@@ -169,19 +175,23 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         upload.path.unlink(missing_ok=True)
         raise
     name = Path(upload.filename).name[:300]
-    rec = repo.create_recording(
-        session,
-        title=(upload.fields.get("title") or name or "recording")[:300],
-        kind="upload",
-        status=RecordingStatus.QUEUED,
-        site=upload.fields.get("site"),
-        robot=upload.fields.get("robot"),
-        original_name=name,
-        source_path=str(final),
-        settings=engine_settings,
-    )
-    job = repo.create_job(session, recording=rec, settings=engine_settings)
-    session.commit()
+    try:
+        rec = repo.create_recording(
+            session,
+            title=(upload.fields.get("title") or name or "recording")[:300],
+            kind="upload",
+            status=RecordingStatus.QUEUED,
+            site=upload.fields.get("site"),
+            robot=upload.fields.get("robot"),
+            original_name=name,
+            source_path=str(final),
+            settings=engine_settings,
+        )
+        job = repo.create_job(session, recording=rec, settings=engine_settings)
+        session.commit()
+    except BaseException:  # no video left in uploads/ without its recording
+        final.unlink(missing_ok=True)
+        raise
     queue.enqueue(job.id)
     return _public(session, rec)
 
@@ -286,9 +296,9 @@ def get_analyses(
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic, responses=ONE)
 def get_scenes(recording_id: RecordingId, session: SessionDep) -> Any:
-    _get(session, recording_id)
+    rec = _get(session, recording_id)
     rows = repo.scenes(session, recording_id=recording_id)
-    return ScenesPublic(data=[scene_public(r) for r in rows], count=len(rows))
+    return ScenesPublic(data=[scene_public(r, rec) for r in rows], count=len(rows))
 
 
 def _finished(rec: Recording) -> None:
@@ -482,14 +492,16 @@ def get_frame(recording_id: RecordingId, number: FrameNumber, session: SessionDe
     response_model=RecordingPublic,
     responses=error_responses(404, 409, 422),
 )
-def reanalyze(recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
+def reanalyze(
+    recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, settings: SettingsDep, queue: QueueDep
+) -> Any:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} has no stored video to analyse again")
     if rec.status in (RecordingStatus.QUEUED, RecordingStatus.RUNNING):
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
-    _check_model(engine_settings)
+    _check_model(engine_settings, settings.registry)
     if rec.settings.get("topic"):  # a bag's image topic is part of the recording, not of the method
         engine_settings["topic"] = rec.settings["topic"]
     rec.settings = engine_settings

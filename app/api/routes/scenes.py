@@ -24,7 +24,7 @@ def scene_history(
     rows, count = history.scenes(session, f, offset=offset, limit=limit)
     data = [
         SceneHistoryItem(
-            **scene_public(h.scene).model_dump(),
+            **scene_public(h.scene, h.recording).model_dump(),
             recording_id=h.recording.id,
             recording_title=h.recording.title,
             site=h.recording.site.name if h.recording.site else None,
