@@ -64,6 +64,8 @@ const GMPeople = (() => {
       box.style.setProperty("--lane-left", `${margin.l}px`); box.style.setProperty("--lane-right", `${margin.r}px`);
       const [start, end] = (plot.dataset.view || `1-${total}`).split("-").map(Number);
       for (const bar of bars) place(bar, Number(bar.dataset.first), Number(bar.dataset.last), start, end);
+      const last = detail.last;  // drawn before the lanes had a width (the chart library still loading)?
+      if (last && last.box === box && last.start === start && last.end === end) paint(box, last.frames, start, end);
       for (const c of box.querySelectorAll("canvas.lane-frames")) c.hidden = c.dataset.view !== `${start}-${end}`;
     };
     follow();
@@ -75,11 +77,16 @@ const GMPeople = (() => {
   // each person's own frames in the window [start, end], from frames with their faces (the
   // /frames answer): a column a frame, in the colour of the person's face valence in it
   function detail(box, frames, start, end) {
+    detail.last = { box, frames, start, end };
+    paint(box, frames, start, end);
+  }
+  function paint(box, frames, start, end) {
     const span = end - start + 1;
     const colours = getComputedStyle(document.documentElement);
     for (const c of box.querySelectorAll("canvas.lane-frames")) {
       const track = Number(c.dataset.track);
       const w = c.clientWidth || c.parentElement.clientWidth, h = c.clientHeight || 14;
+      if (!w) { delete c.dataset.view; continue; }  // not laid out yet: follow() paints it once it is
       c.width = Math.round(w * devicePixelRatio); c.height = Math.round(h * devicePixelRatio);
       const g = c.getContext("2d"); g.clearRect(0, 0, c.width, c.height);
       const col = c.width / span;

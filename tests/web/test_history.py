@@ -120,7 +120,7 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     assert "Browser camera" not in {s["site"] for s in everything["sites"]}
 
     page.goto(server.url + "/history")
-    page.wait_for_function("document.body.dataset.loaded !== undefined")
+    page.wait_for_function("() => document.body.dataset.loaded !== undefined")
     assert "2 methods or models" in page.locator("#mixed-methods").inner_text()
     assert "1 excluded recording left out" in page.locator("#counted-text").inner_text()
     assert "only the latest analysis counts" in page.locator("#counted-text").inner_text()
@@ -142,7 +142,7 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     shot(page, "history-all")
 
     page.select_option("#method", "default")
-    page.wait_for_function("document.body.dataset.loaded.includes('method=default')")
+    page.wait_for_function("() => document.body.dataset.loaded.includes('method=default')")
     assert page.locator("#mixed-methods").is_hidden()
     assert "read with method default · faceapi-ft+minixception-ft" in page.locator("#counted-text").inner_text()
     rows = page.locator("#rows tr[data-recording]")
@@ -153,7 +153,7 @@ def test_history_counts_latest_analysis_filters_by_method_and_leaves_excluded_ou
     shot(page, "history-default-method")
 
     page.check("#excluded")
-    page.wait_for_function("document.body.dataset.loaded.includes('excluded=true')")
+    page.wait_for_function("() => document.body.dataset.loaded.includes('excluded=true')")
     assert page.locator(f'#rows tr[data-recording="{test}"]').count() == 1
 
     # the CSV link exports the table as filtered
@@ -209,7 +209,7 @@ def test_a_recording_of_equal_thirds_is_shown_mixed_with_its_three_shares(server
     assert "mixed" in lanes.nth(3).locator(".lane-bar").get_attribute("class").split()
     # zoomed in this far, each person's own frames are drawn in their lane: person 4's scene is
     # positive, neutral, negative, twice (frames 19-24), person 1 is seen in frames 1-6 only
-    page.wait_for_function("document.querySelector('#lanes canvas[data-track=\"4\"]').dataset.view === '1-24'")
+    page.wait_for_function("() => document.querySelector('#lanes canvas[data-track=\"4\"]').dataset.view === '1-24'")
     colours = page.evaluate(
         """() => { const out = {};
              for (const c of document.querySelectorAll('#lanes canvas.lane-frames')) {
@@ -257,7 +257,9 @@ def test_recordings_list_excludes_and_deletes_after_asking(server: Server, page)
     page.set_input_files("#file", str(VIDEOS / "single_face.mp4"))
     page.fill("#site", "Rehearsal")
     page.click("#upload-button")
-    page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=120_000)
+    page.wait_for_function(
+        "() => document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=120_000
+    )
     row = page.locator("tr[data-status]").first
     rid = int(row.get_attribute("data-id"))
     uploads = [p for p in (server.data / "uploads").iterdir() if p.is_file()]
@@ -281,7 +283,7 @@ def test_recordings_list_excludes_and_deletes_after_asking(server: Server, page)
     assert (history["scenes"], history["excluded"]) == (0, 2)
     assert api(server, "/api/v1/history?excluded=true")["recordings"] == 2
     page.goto(server.url + "/history")
-    page.wait_for_function("document.body.dataset.loaded !== undefined")
+    page.wait_for_function("() => document.body.dataset.loaded !== undefined")
     assert page.locator("#empty").is_visible()
     assert "2 excluded recordings left out" in page.locator("#counted-text").inner_text()
     shot(page, "history-only-excluded")
