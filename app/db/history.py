@@ -112,11 +112,10 @@ class SceneFact:
     site: str | None
     emotion: str | None
     mix: dict[str, Any]
+    people: int
     method: str
     model: str
     analyses: int
-    #: people seen in the scene (its shares' interval counts them)
-    people: int = 0
 
 
 def facts(session: Session, f: HistoryFilter, *, ignore: tuple[str, ...] = ()) -> list[SceneFact]:
@@ -127,7 +126,7 @@ def facts(session: Session, f: HistoryFilter, *, ignore: tuple[str, ...] = ()) -
         query = query.outerjoin(Site, Recording.site_id == Site.id)
     rows = session.execute(query.order_by(Recording.created_at, SceneRow.recording_id, SceneRow.number))
     return [
-        SceneFact(rid, at, site, emo, mix or {}, m, mo, n, people or 0)
+        SceneFact(rid, at, site, emo, mix or {}, people, m, mo, n)
         for rid, at, site, emo, mix, people, _aid, m, mo, n in rows
     ]
 

@@ -33,6 +33,7 @@ KEYS = (
     "model",
     "smooth_tau_s",
     "resume",
+    "test",
 )
 
 
@@ -68,6 +69,8 @@ class Hello:
     smooth_tau_s: float | None = None
     #: the recording id of an earlier ``ready``: continue that recording after the stream broke
     resume: int | None = None
+    #: a test stream (the camera page's try-out): stored excluded from history and site comparisons
+    test: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -146,6 +149,13 @@ def _resume(value: Any) -> int | None:
     return value
 
 
+def _flag(hello: dict[str, Any], key: str) -> bool:
+    value = hello.get(key, False)
+    if not isinstance(value, bool):
+        raise HelloError(f"{key} must be true or false, not {type(value).__name__}")
+    return value
+
+
 def check_hello(hello: Any, registry: Path | None = None) -> Hello:
     """The hello's fields checked; ``model`` by name only (bundled, or registered in ``registry``,
     default the data folder's models/)."""
@@ -166,6 +176,7 @@ def check_hello(hello: Any, registry: Path | None = None) -> Hello:
         model=_model(hello, registry),
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
+        test=_flag(hello, "test"),
     )
 
 
