@@ -14,32 +14,41 @@ LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="GROUPMOOD_", env_file=None, extra="ignore")
 
+    #: the SQLite database, queue, uploads, key frames, API token and session secret (`serve --data`)
     data_dir: Path = Path("groupmood-data")
     #: any SQLAlchemy URL; empty = SQLite at DATA_DIR/groupmood.db
     database_url: str = ""
     #: empty = SqliteHuey at DATA_DIR/queue.db; or redis://host:port/db for RedisHuey
     queue_url: str = ""
+    #: address the web server binds (`serve --host`); anything but loopback needs the API token
     host: str = "127.0.0.1"
+    #: the web server's port (`serve --port`)
     port: int = 8000
     #: required for any bind other than loopback; generated and printed at first start if empty
     api_token: str = ""
     #: Origins the live websocket accepts (besides same-origin and clients sending none)
     allowed_origins: list[str] = Field(default_factory=list)
+    #: largest upload, in MB: a bigger body is cut with 413 as soon as it passes this
     max_upload_mb: int = 2048
     #: a running job whose heartbeat is older than this is re-queued by the reaper
     stale_after_s: float = 60.0
+    #: how often a worker beats (its job's heartbeat, and its live registration)
     heartbeat_s: float = 5.0
+    #: how often the reaper looks for jobs whose worker is gone
     reaper_every_s: float = 60.0
     #: frames written to the database per transaction
     frame_batch: int = 200
     #: largest accepted websocket message (one JPEG frame)
     ws_max_message_bytes: int = 4 * 1024 * 1024
-    #: frames waiting for analysis per live stream; older ones are dropped
+    #: frames waiting for analysis per live stream with their picture; older ones are answered from
+    #: their tracks without it (every frame is answered, app/api/routes/stream.py)
     ws_queue_frames: int = 2
+    #: frames waiting for an answer per live stream, at most: a client that sends past it is cut off
+    ws_waiting_max: int = 512
     #: SIGTERM: how long a running job may take to finish before it is re-queued
     shutdown_grace_s: float = 20.0
 
-    # -- self-healing and hostile input (the access/limits paragraph of the README) --
+    # -- self-healing and hostile input (docs/guides/access.md) --
     #: added to the worker's CPU niceness: the web process keeps answering while a job runs
     worker_nice: int = Field(10, ge=0, le=19)
     #: malloc arenas of the worker process (glibc; 0: its default of 8 per core): each live stream
@@ -47,6 +56,7 @@ class Settings(BaseSettings):
     worker_malloc_arenas: int = Field(2, ge=0, le=64)
     #: `serve` restarts a worker that died after this back-off, doubled at each death in a row
     worker_restart_min_s: float = Field(1.0, gt=0)
+    #: the longest back-off between restarts of a worker that keeps dying
     worker_restart_max_s: float = Field(60.0, gt=0)
     #: a worker that stayed up this long is healthy again: the back-off starts over
     worker_stable_s: float = Field(60.0, gt=0)
@@ -82,7 +92,7 @@ class Settings(BaseSettings):
     def max_pixels(self) -> int:
         return int(self.max_megapixels * 1_000_000)
 
-    # ---- access and privacy (README: "Access" and "Privacy") ----
+    # ---- access and privacy (docs/guides/access.md and privacy.md) ----
     #: how long a browser stays logged in after /login
     session_hours: float = 12.0
     #: wrong tokens or cookies one client address may send per minute before it gets 429
@@ -101,7 +111,7 @@ class Settings(BaseSettings):
     #: how often the worker looks for recordings past their retention
     retention_every_s: float = 3600.0
 
-    # ---- several machines (README "Deploy on several machines") ----
+    # ---- several machines (docs/guides/deployment.md) ----
     #: uploads and key frames; a folder every web and worker process mounts at the same path
     #: (NFS, a shared volume). Empty = DATA_DIR
     media_dir: Path | None = None
