@@ -360,7 +360,7 @@ def main() -> int:
                 lambda: case_truncated(serve, tmp),
             ),
             ("8 --json to a FIFO", "still a FIFO", lambda: case_fifo(tmp)),
-            ("10 PUT /recordings/1", "405 Allow: DELETE, GET", lambda: case_allow(serve)),
+            ("10 PUT /recordings/1", "405 Allow: DELETE, GET, PATCH", lambda: case_allow(serve)),
         ]
         try:
             print(f"{'case':<46} {'expected':<34} got")

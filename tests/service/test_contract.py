@@ -43,7 +43,7 @@ def test_a_timeline_ending_before_it_starts_is_a_documented_422(client: TestClie
 @pytest.mark.parametrize(
     ("method", "path", "allow"),
     [
-        ("PUT", "/api/v1/recordings/1", "DELETE, GET"),
+        ("PUT", "/api/v1/recordings/1", "DELETE, GET, PATCH"),
         ("PATCH", "/api/v1/recordings", "GET, POST"),
         ("GET", "/api/v1/recordings/1/reanalyze", "POST"),
         ("DELETE", "/api/v1/recordings/1/frames", "GET"),
