@@ -20,6 +20,7 @@ FER2013 has no licence from its authors: it is trained on and scored on here, ne
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import pickle
 import resource
@@ -101,13 +102,34 @@ def rates(probs: np.ndarray, y: np.ndarray) -> dict[str, float]:
     }
 
 
-def model_probs(model: str, crops: list[Image]) -> np.ndarray:
-    """Probabilities of a model (a name, a file, or an ensemble a+b) on crops, as the engine reads them."""
+def model_probs(model: str, crops: list[Image], cache: Path | None = None, key: str = "") -> np.ndarray:
+    """Probabilities of a model (a name, a file, or an ensemble a+b) on crops, as the engine reads
+    them; an ensemble combines its members' as EnsembleClassifier does (normalised geometric mean),
+    each member's probabilities cached under ``cache`` (by model file and ``key``)."""
     from app.pipeline.classify import make_classifier
+    from app.pipeline.classify.ensemble import JOIN
 
+    if JOIN in model:
+        logp = np.mean([np.log(np.maximum(model_probs(m, crops, cache, key), 1e-6)) for m in model.split(JOIN)], 0)
+        p = np.exp(logp - logp.max(axis=1, keepdims=True))
+        return np.asarray(p / p.sum(axis=1, keepdims=True))
+    stored = None
+    if cache is not None:
+        from app.pipeline.models import resolve_model
+
+        path = resolve_model(model)
+        stamp = f"{path.stat().st_mtime_ns}" if path is not None and path.exists() else "bundled"
+        digest = hashlib.sha1(f"{model}:{path}:{stamp}:{key}:{len(crops)}".encode()).hexdigest()[:16]
+        stored = cache / "probs" / f"{Path(model).stem}-{digest}.npy"
+        if stored.is_file():
+            return np.load(stored)
     classifier = make_classifier(model)
     size = classifier.batch_size
-    return np.concatenate([classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)])
+    probs = np.concatenate([classifier.predict(crops[i : i + size]) for i in range(0, len(crops), size)])
+    if stored is not None:
+        stored.parent.mkdir(parents=True, exist_ok=True)
+        np.save(stored, probs)
+    return probs
 
 
 def score_models(models: list[str], cache: Path) -> dict[str, dict[str, dict[str, float]]]:
@@ -122,10 +144,10 @@ def score_models(models: list[str], cache: Path) -> dict[str, dict[str, dict[str
     y = np.array([EMOTIONS.index(photos[i][1].label) for i in range(len(photos))])
     table: dict[str, dict[str, dict[str, float]]] = {}
     for model in models:
-        probs = model_probs(model, [photos[i][2] for i in test_i])
+        probs = model_probs(model, [photos[i][2] for i in test_i], cache, "held-out photos")
         by_index = dict(zip(test_i, probs, strict=True))
         row = {name: rates(np.array([by_index[i] for i in idx]), y[idx]) for name, idx in parts.items()}
-        row["fer2013-test"] = rates(model_probs(model, fer_crops), fer.test[1])
+        row["fer2013-test"] = rates(model_probs(model, fer_crops, cache, "fer2013 test"), fer.test[1])
         table[model] = row
         print(
             f"{model}: "
