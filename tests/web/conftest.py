@@ -4,6 +4,7 @@ On SQLite, or on PostgreSQL + Redis when GROUPMOOD_TEST_DATABASE_URL / _QUEUE_UR
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -21,6 +22,30 @@ ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "artifacts" / "screenshots"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"]
+
+
+#: a JavaScript function expression (as opposed to a bare expression)
+FUNCTION_EXPRESSION = re.compile(r"\s*(async\s+)?(function\b|\([^()]*\)\s*=>|[A-Za-z_$][\w$]*\s*=>)")
+
+
+def _csp_safe_waits() -> None:
+    """The pages run under a CSP without 'unsafe-eval'. Playwright's ``wait_for_function`` evals a bare
+    expression in the page each time it polls, which that CSP refuses; a function expression it does not.
+    So a bare expression is wrapped as ``() => (expression)``: tests keep writing expressions, the pages
+    keep their policy (and a page that needed eval would still fail)."""
+    from playwright.sync_api import Page
+
+    original = Page.wait_for_function
+    if getattr(original, "csp_safe", False):
+        return
+
+    def wait_for_function(self, expression: str, **kwargs):  # type: ignore[no-untyped-def]
+        if not FUNCTION_EXPRESSION.match(expression):
+            expression = f"() => ({expression})"
+        return original(self, expression, **kwargs)
+
+    wait_for_function.csp_safe = True  # type: ignore[attr-defined]
+    Page.wait_for_function = wait_for_function  # type: ignore[method-assign]
 
 
 def free_port() -> int:
@@ -74,6 +99,7 @@ def server(tmp_path: Path) -> Iterator[Server]:
 def browser():  # type: ignore[no-untyped-def]
     from playwright.sync_api import sync_playwright
 
+    _csp_safe_waits()
     if not Path(CHROMIUM).exists():
         pytest.fail("Debian's chromium is missing: apt-get install chromium (scripts/test does this)")
     with sync_playwright() as p:

@@ -101,7 +101,7 @@ def test_failed_job_shows_its_reason(server: Server, page, tmp_path: Path) -> No
     page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'failed'", timeout=60_000)
     page.locator("tr[data-status] a").click()
     page.get_by_text("The analysis failed").wait_for()
-    assert "decode" in page.locator("#state").inner_text()
+    assert "looks cut short" in page.locator("#state").inner_text()  # a truncated MP4 says so
     shot(page, "timeline-failed")
 
 
