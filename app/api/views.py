@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
-from app.api.schemas import JobPublic, RecordingPublic, ScenePublic
+from collections.abc import Sequence
+from typing import Any
+
+from app.api.schemas import JobPublic, RecordingPublic, ScenePublic, SharesPublic
 from app.db.models import Job, Recording, SceneRow
+from app.pipeline.export import span_fields
+from app.pipeline.shares import Shares, combine, from_mix
 from app.pipeline.types import decode_warning
 
 
-def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingPublic:
+def scene_shares(row: SceneRow) -> Shares:
+    """A stored scene's shares (its label counts are kept in ``mix["labels"]``; none before they were)."""
+    mix: dict[str, Any] = row.mix or {}
+    labels = mix.get("labels")
+    return from_mix(mix, labels if isinstance(labels, dict) else None, row.people)
+
+
+def span_public(shares: Shares, emotion: str | None) -> dict[str, Any]:
+    """``shares``, ``confidence`` and ``low_confidence`` of a scene or recording answer."""
+    fields = span_fields(shares, emotion)
+    return {**fields, "shares": SharesPublic.model_validate(fields["shares"])}
+
+
+def recording_public(rec: Recording, job: Job | None, scenes: Sequence[SceneRow]) -> RecordingPublic:
+    """The recording with its shares: its scenes' together (None before it has scenes)."""
+    span = span_public(combine(scene_shares(r) for r in scenes), rec.emotion) if scenes else {}
     progress = 1.0 if rec.status == "done" else (job.progress if job else 0.0)
     return RecordingPublic(
         id=rec.id,
@@ -31,15 +51,23 @@ def recording_public(rec: Recording, job: Job | None, scenes: int) -> RecordingP
         emotion=rec.emotion,  # type: ignore[arg-type]
         error=rec.error,
         progress=progress,
-        scenes=scenes,
+        scenes=len(scenes),
+        **span,
         created_at=rec.created_at,
         finished_at=rec.finished_at,
         job=JobPublic.model_validate(job) if job else None,
+        version=analysis_version(rec),
+        excluded=rec.excluded,
     )
 
 
-def scene_public(row: SceneRow) -> ScenePublic:
-    url = f"/api/v1/recordings/{row.recording_id}/scenes/{row.number}/keyframe.jpg" if row.keyframe_path else None
+def analysis_version(rec: Recording) -> str:
+    """The end of the recording's latest analysis (committed with its scenes and key frames), in ms."""
+    return str(round(rec.finished_at.timestamp() * 1000)) if rec.finished_at else "0"
+
+
+def scene_public(row: SceneRow, rec: Recording) -> ScenePublic:
+    url = f"/api/v1/recordings/{row.recording_id}/scenes/{row.number}/keyframe.jpg?v={analysis_version(rec)}"
     return ScenePublic(
         number=row.number,
         start_frame=row.start_frame,
@@ -47,8 +75,28 @@ def scene_public(row: SceneRow) -> ScenePublic:
         emotion=row.emotion,  # type: ignore[arg-type]
         key_frame=row.key_frame,
         people=row.people,
-        mix=row.mix,
+        mix={k: v for k, v in (row.mix or {}).items() if isinstance(v, int)},
+        **span_public(scene_shares(row), row.emotion),
         start_s=row.start_s,
         end_s=row.end_s,
-        keyframe_url=url,
+        keyframe_url=url if row.keyframe_path else None,
     )
+
+
+def keyframe_jpeg(session: Any, row: SceneRow, *, blur: bool) -> bytes | None:
+    """A scene's stored key frame, its faces blurred when ``blur`` (also key frames stored before
+    blurring was turned on); None when it has none."""
+    from pathlib import Path
+
+    from app.api.frames import blurred_jpeg
+    from app.db import repository as repo
+    from app.db.chunks import frame_result
+
+    if not row.keyframe_path or not Path(row.keyframe_path).is_file():
+        return None
+    data = Path(row.keyframe_path).read_bytes()
+    if not blur:
+        return data
+    packed = repo.frames(session, recording_id=row.recording_id, start=row.key_frame, end=row.key_frame)
+    boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
+    return blurred_jpeg(data, [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import date, datetime, time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -26,8 +27,11 @@ from app.pipeline.config import PipelineConfig
 from app.pipeline.models import available_models
 from app.resources import templates_dir
 from app.settings import Settings
+from app.web.compressed import compressed_response
+from app.web.glossary import term
 
 templates = Jinja2Templates(directory=str(templates_dir()))
+templates.env.globals["term"] = term  # {{ term("valence") }}: a word with its definition on hover
 router = APIRouter(include_in_schema=False)
 #: the defaults the analysis forms show
 DEFAULTS = PipelineConfig()
@@ -36,7 +40,15 @@ DEFAULTS = PipelineConfig()
 def _page(request: Request, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
     token_mode = request.app.state.settings.token_mode
     return templates.TemplateResponse(
-        request, name, {"version": __version__, "token_mode": token_mode, **context}, status_code=status_code
+        request,
+        name,
+        {
+            "version": __version__,
+            "token_mode": token_mode,
+            "docs_site": getattr(request.app.state, "docs_site", False),
+            **context,
+        },
+        status_code=status_code,
     )
 
 
@@ -102,7 +114,13 @@ async def logout(request: Request) -> Response:
 
 @router.get("/", response_class=HTMLResponse)
 def recordings_page(request: Request) -> HTMLResponse:
-    return _page(request, "recordings.html", page="recordings", models=available_models(), defaults=DEFAULTS)
+    return _page(
+        request,
+        "recordings.html",
+        page="recordings",
+        models=available_models(request.app.state.settings.registry),
+        defaults=DEFAULTS,
+    )
 
 
 @router.get("/recordings/{recording_id}", response_class=HTMLResponse)
@@ -112,9 +130,15 @@ def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
         "timeline.html",
         page="recordings",
         recording_id=recording_id,
-        models=available_models(),
+        models=available_models(request.app.state.settings.registry),
         defaults=DEFAULTS,
     )
+
+
+@router.get("/compare", response_class=HTMLResponse)
+def compare_page(request: Request) -> HTMLResponse:
+    """Two analyses side by side: ?a=REC[:ANALYSIS]&b=REC[:ANALYSIS] (static/js/compare.js reads them)."""
+    return _page(request, "compare.html", page="recordings")
 
 
 @router.get("/history", response_class=HTMLResponse)
@@ -140,11 +164,61 @@ def live_streams(request: Request) -> dict[str, Any]:
 
 
 @router.get("/vendor/plotly.min.js")
-def plotly_js() -> FileResponse:
-    """plotly.js from the plotly wheel: served by the app itself, no CDN (robots run on closed networks)."""
+def plotly_js(request: Request) -> Response:
+    """plotly.js from the plotly wheel: served by the app itself, no CDN (robots run on closed networks),
+    gzipped (4.8 MB raw, 1.4 MB compressed)."""
     try:
         import plotly
     except ImportError:
         raise HTTPException(404, "plotly is not installed") from None
     path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-    return FileResponse(path, media_type="text/javascript", headers={"Cache-Control": "max-age=86400"})
+    stat = path.stat()
+    response = FileResponse(
+        path, media_type="text/javascript", headers={"Cache-Control": "max-age=86400"}, stat_result=stat
+    )
+    return compressed_response(response, path, stat, request.headers)
+
+
+# ---- reports (app/report/): pages that print on A4, the same document `groupmood report` writes ------
+
+
+def _report(html: str, filename: str, download: bool) -> HTMLResponse:
+    from app.api.edge import private_image_headers
+
+    headers = private_image_headers()  # it shows people's faces
+    if download:
+        headers["Content-Disposition"] = f'attachment; filename="{filename}"'
+    return HTMLResponse(html, headers=headers)
+
+
+@router.get("/recordings/{recording_id}/report", response_class=HTMLResponse)
+def recording_report(request: Request, recording_id: int, download: bool = False) -> HTMLResponse:
+    from app.report import load
+    from app.report.render import render_recording
+
+    settings: Settings = request.app.state.settings
+    with request.app.state.sessions() as session:
+        try:
+            facts, keyframes = load.recording(session, recording_id, blur=settings.blur_faces)
+        except load.ReportError as exc:
+            raise HTTPException(404, str(exc)) from None
+    return _report(render_recording(facts, keyframes), f"report-recording-{recording_id}.html", download)
+
+
+@router.get("/reports/site", response_class=HTMLResponse)
+def site_report(
+    request: Request, site: str, start: date | None = None, end: date | None = None, download: bool = False
+) -> HTMLResponse:
+    from app.report import load
+    from app.report.render import render_site
+
+    if start and end and end < start:
+        raise HTTPException(422, f"end ({end}) is before start ({start})")
+    since = datetime.combine(start, time()) if start else None
+    until = datetime.combine(end, time()) if end else None
+    with request.app.state.sessions() as session:
+        try:
+            facts = load.site(session, site, since, until)
+        except load.ReportError as exc:
+            raise HTTPException(404, str(exc)) from None
+    return _report(render_site(facts), "report-site.html", download)

@@ -1,13 +1,16 @@
-"""/api/v1/recordings: upload, list, read, frames, timeline, export, delete, re-analyse."""
+"""/api/v1/recordings: upload, list, read, frames, timeline, export, re-analyse (change and delete:
+``app/api/routes/history.py``)."""
 
 from __future__ import annotations
 
-import shutil
+import csv
+import io
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
@@ -24,14 +27,17 @@ from app.api.deps import (
     Since,
     Until,
 )
+from app.api.edge import private_image_headers, refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
-from app.api.frames import blurred_jpeg, frame_jpeg
+from app.api.frames import face_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
     AnalysisSettings,
     FramePublic,
     FramesPublic,
+    PeoplePublic,
+    PersonPublic,
     RecordingPublic,
     RecordingsPublic,
     ScenesPublic,
@@ -40,11 +46,12 @@ from app.api.schemas import (
 )
 from app.api.timeline import timeline
 from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
-from app.api.views import recording_public, scene_public
+from app.api.views import keyframe_jpeg, recording_public, scene_public
 from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
-from app.pipeline.models import ModelError, resolve_model
+from app.pipeline.export import FACES_CSV_COLUMNS, face_rows, faces_csv_name, person_document, recording_fields
+from app.pipeline.models import ModelError, check_model_name
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
 #: the errors of a route that reads one recording
@@ -74,11 +81,14 @@ UPLOAD_BODY = {
                     "model": {"type": "string", "maxLength": 200},
                     "smooth_tau_s": {"type": "number", "minimum": 0, "maximum": 30},
                     "smooth_change_penalty": {"type": "number", "minimum": 0, "maximum": 100},
+                    "scene_rule": {"type": "string", "enum": ["frames", "weighted"]},
                 },
             }
         }
     },
 }
+#: a person: their face track's number
+TrackNumber = Annotated[int, PathParam(ge=0, le=MAX_INT, description="the person's track (GET .../people)")]
 #: longest site or robot name (the title is cut at 300 characters)
 MAX_NAME_CHARS = 200
 
@@ -92,29 +102,34 @@ def _get(session: Any, recording_id: int) -> Recording:
 
 def _public(session: Any, rec: Recording) -> RecordingPublic:
     return recording_public(
-        rec, repo.latest_job(session, recording_id=rec.id), repo.count_scenes(session, recording_id=rec.id)
+        rec, repo.latest_job(session, recording_id=rec.id), repo.scenes(session, recording_id=rec.id)
     )
 
 
-def _check_model(chosen: dict[str, Any]) -> None:
+def _check_model(chosen: dict[str, Any], registry: Path) -> None:
+    """A model by name only (bundled or registered), never a path into the server."""
     if "model" in chosen:
         try:
-            resolve_model(chosen["model"])
+            check_model_name(chosen["model"], registry)
         except ModelError as exc:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
 
-def _check_names(fields: dict[str, str]) -> None:
+def _check_names(fields: dict[str, str], filename: str) -> None:
+    for name, value in [("the file name", filename), *fields.items()]:
+        reason = refuse_control(name, value)
+        if reason is not None:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, reason)
     for name in ("site", "robot"):
         if len(fields.get(name) or "") > MAX_NAME_CHARS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"{name}: at most {MAX_NAME_CHARS} characters")
 
 
-def _settings(fields: dict[str, str]) -> dict[str, Any]:
+def _settings(fields: dict[str, str], registry: Path) -> dict[str, Any]:
     raw = {k: v for k, v in fields.items() if k in AnalysisSettings.model_fields and v.strip() != ""}
     try:
         chosen = AnalysisSettings.model_validate(raw).model_dump(exclude_none=True)
-        _check_model(chosen)
+        _check_model(chosen, registry)
         return chosen
     except ValidationError as exc:
         first = exc.errors()[0]
@@ -130,7 +145,17 @@ def _settings(fields: dict[str, str]) -> dict[str, Any]:
     summary="Upload a recording or a ROS bag (multipart: file; optional site, robot, title, topic, and the "
     "engine settings of a re-analysis: beta, detector, fusion, method, model, smooth_tau_s, smooth_change_penalty)",
     openapi_extra={"requestBody": UPLOAD_BODY},
-    responses=error_responses(400, 408, 413, 415, 422),
+    responses=error_responses(
+        400,
+        408,
+        413,
+        415,
+        422,
+        reasons={
+            422: "also: the file is empty; the model is not a bundled or registered name (a request names a "
+            "model, never a file); a name holds a control character"
+        },
+    ),
 )
 async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     upload = await receive_upload(
@@ -138,6 +163,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         tmp_dir=settings.uploads_dir,
         limit_bytes=settings.max_upload_mb * 1024 * 1024,
         timeout_s=settings.body_timeout_s,
+        total_s=settings.upload_timeout_s,
     )
     assert upload.path is not None
     try:
@@ -148,8 +174,8 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
                 f"{upload.filename or 'the file'} is not a video (mp4, mov, mkv, webm, avi, ...) "
                 "or a ROS bag (.bag, .db3, .mcap)",
             )
-        _check_names(upload.fields)
-        engine_settings = _settings(upload.fields)
+        _check_names(upload.fields, upload.filename)
+        engine_settings = _settings(upload.fields, settings.registry)
         topic = upload.fields.get("topic", "").strip()
         if topic and kind not in BAG_KINDS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
@@ -160,19 +186,23 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         upload.path.unlink(missing_ok=True)
         raise
     name = Path(upload.filename).name[:300]
-    rec = repo.create_recording(
-        session,
-        title=(upload.fields.get("title") or name or "recording")[:300],
-        kind="upload",
-        status=RecordingStatus.QUEUED,
-        site=upload.fields.get("site"),
-        robot=upload.fields.get("robot"),
-        original_name=name,
-        source_path=str(final),
-        settings=engine_settings,
-    )
-    job = repo.create_job(session, recording=rec, settings=engine_settings)
-    session.commit()
+    try:
+        rec = repo.create_recording(
+            session,
+            title=(upload.fields.get("title") or name or "recording")[:300],
+            kind="upload",
+            status=RecordingStatus.QUEUED,
+            site=upload.fields.get("site"),
+            robot=upload.fields.get("robot"),
+            original_name=name,
+            source_path=str(final),
+            settings=engine_settings,
+        )
+        job = repo.create_job(session, recording=rec, settings=engine_settings)
+        session.commit()
+    except BaseException:  # no video left in uploads/ without its recording
+        final.unlink(missing_ok=True)
+        raise
     queue.enqueue(job.id)
     return _public(session, rec)
 
@@ -233,7 +263,7 @@ def get_frames(
     "/{recording_id}/timeline",
     response_model=TimelinePublic,
     summary="Per-bin aggregates of frames start..end for a timeline of `bins` columns (the zoom level shown)",
-    responses=ONE,
+    responses=error_responses(404, 422, reasons={422: "also: end is before start"}),
 )
 def get_timeline(
     recording_id: RecordingId,
@@ -277,9 +307,9 @@ def get_analyses(
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic, responses=ONE)
 def get_scenes(recording_id: RecordingId, session: SessionDep) -> Any:
-    _get(session, recording_id)
+    rec = _get(session, recording_id)
     rows = repo.scenes(session, recording_id=recording_id)
-    return ScenesPublic(data=[scene_public(r) for r in rows], count=len(rows))
+    return ScenesPublic(data=[scene_public(r, rec) for r in rows], count=len(rows))
 
 
 def _finished(rec: Recording) -> None:
@@ -293,7 +323,7 @@ def _attachment(rec: Recording, ext: str) -> dict[str, str]:
 
 @router.get(
     "/{recording_id}/export.json",
-    summary="The analysis as the engine's groupmood.analysis/1 document (streamed)",
+    summary="The analysis as the engine's groupmood.analysis/2 document (streamed)",
     response_class=StreamingResponse,
     responses=error_responses(404, 409, 422),
 )
@@ -302,9 +332,8 @@ def export_json(recording_id: RecordingId, request: Request, session: SessionDep
     _finished(rec)
     scenes = repo.scenes(session, recording_id=rec.id)
     spans = [(s.number, s.start_frame, s.end_frame) for s in scenes]
-    body = stream_document(
-        document_head(rec), document_tail(rec, scenes), _stream_frames(request, rec.id, None, None), spans
-    )
+    tail = document_tail(rec, scenes, repo.people(session, recording_id=rec.id))
+    body = stream_document(document_head(rec), tail, _stream_frames(request, rec.id, None, None), spans)
     return StreamingResponse(body, media_type="application/json", headers=_attachment(rec, "json"))
 
 
@@ -323,6 +352,83 @@ def export_csv(recording_id: RecordingId, request: Request, session: SessionDep)
 
 
 @router.get(
+    "/{recording_id}/people",
+    response_model=PeoplePublic,
+    summary="Each face track that lasts, as a person: time span, face sizes, shares, emotion, key face",
+    responses=ONE,
+)
+def get_people(recording_id: RecordingId, session: SessionDep) -> Any:
+    rec = _get(session, recording_id)
+    has_video = rec.kind == "upload" and bool(rec.source_path) and Path(rec.source_path).is_file()
+    data = []
+    for p in repo.people(session, recording_id=rec.id):
+        doc = person_document(p)
+        url = f"/api/v1/recordings/{rec.id}/people/{p.track}/face.jpg" if has_video else None
+        doc["key_face"] = {**doc["key_face"], "url": url}
+        data.append(PersonPublic.model_validate(doc))
+    return PeoplePublic(data=data, count=len(data))
+
+
+@router.get(
+    "/{recording_id}/people/{track}/face.jpg",
+    response_class=Response,
+    summary="A person's key face (their biggest), cropped from the video; blurred when the service blurs faces",
+    responses={200: {"content": {"image/jpeg": {}}}, **ONE},
+)
+def person_face(recording_id: RecordingId, track: TrackNumber, session: SessionDep, settings: SettingsDep) -> Response:
+    rec = _get(session, recording_id)
+    found = [p for p in repo.people(session, recording_id=rec.id) if p.track == track]
+    if not found:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} has no person {track} (GET .../people)")
+    if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"recording {rec.id} keeps no video to crop a face from")
+    data = face_jpeg(Path(rec.source_path), found[0].key_frame, found[0].key_box, blur=settings.blur_faces)
+    if data is None:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"frame {found[0].key_frame} could not be decoded from the video"
+        )
+    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+
+
+@router.get(
+    "/{recording_id}/faces.csv",
+    summary="One row per face per frame: frame, time, scene, person, box, label, the 7 probabilities, "
+    "reliability, and the recording's title, site, robot, method and model (streamed)",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/csv": {}}}, **error_responses(404, 409, 422)},
+)
+def export_faces_csv(recording_id: RecordingId, request: Request, session: SessionDep) -> StreamingResponse:
+    rec = _get(session, recording_id)
+    _finished(rec)
+    fields = recording_fields(
+        title=rec.title,
+        method=rec.settings.get("method") or "default",
+        model=rec.settings.get("model"),
+        site=rec.site.name if rec.site else None,
+        robot=rec.robot.name if rec.robot else None,
+    )
+    headers = {"Content-Disposition": f'attachment; filename="{faces_csv_name(fields)}"'}
+    return StreamingResponse(_faces_csv(request, rec.id, fields), media_type="text/csv", headers=headers)
+
+
+def _faces_csv(request: Request, recording_id: int, fields: dict[str, str]) -> Iterator[bytes]:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(FACES_CSV_COLUMNS)
+    with request.app.state.sessions() as session:
+        pending = 0
+        for row in face_rows(repo.iter_results(session, recording_id=recording_id), fields):
+            writer.writerow(row)
+            pending += 1
+            if pending >= 2000:
+                yield out.getvalue().encode()
+                out.seek(0)
+                out.truncate()
+                pending = 0
+    yield out.getvalue().encode()
+
+
+@router.get(
     "/{recording_id}/scenes/{number}/keyframe.jpg",
     response_class=FileResponse,
     responses={200: {"content": {"image/jpeg": {}}}, **ONE},
@@ -332,12 +438,10 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
     if settings.blur_faces:  # also key frames stored before blurring was turned on
-        packed = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
-        boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
-        faces = [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes]
-        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces)
-        return Response(data, media_type="image/jpeg")
-    return FileResponse(row.keyframe_path, media_type="image/jpeg")
+        return Response(
+            keyframe_jpeg(session, row, blur=True), media_type="image/jpeg", headers=private_image_headers()
+        )
+    return FileResponse(row.keyframe_path, media_type="image/jpeg", headers=private_image_headers())
 
 
 @router.get(
@@ -361,7 +465,7 @@ def frame_image(
     )
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
-    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+    return Response(data, media_type="image/jpeg", headers=private_image_headers())
 
 
 def _one_frame(session: Any, rec: Recording, number: int) -> Packed:
@@ -391,34 +495,22 @@ def get_frame(recording_id: RecordingId, number: FrameNumber, session: SessionDe
     return Response(body, media_type="application/json")
 
 
-@router.delete("/{recording_id}", status_code=status.HTTP_204_NO_CONTENT, responses=error_responses(404, 409, 422))
-def delete_recording(recording_id: RecordingId, session: SessionDep, settings: SettingsDep) -> Response:
-    rec = _get(session, recording_id)
-    if rec.status in (RecordingStatus.RUNNING, RecordingStatus.LIVE):
-        raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is {rec.status}; wait until it ends")
-    source = Path(rec.source_path) if rec.source_path else None
-    repo.delete_recording(session, recording=rec)
-    session.commit()
-    if source is not None and source.is_file() and settings.uploads_dir.resolve() in source.resolve().parents:
-        source.unlink()
-    shutil.rmtree(settings.keyframes_dir / str(recording_id), ignore_errors=True)
-    return Response(status_code=status.HTTP_204_NO_CONTENT)
-
-
 @router.post(
     "/{recording_id}/reanalyze",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=RecordingPublic,
-    responses=error_responses(404, 409, 422),
+    responses=error_responses(404, 409, 422, reasons={422: "also: the model is not a bundled or registered name"}),
 )
-def reanalyze(recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, queue: QueueDep) -> Any:
+def reanalyze(
+    recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, settings: SettingsDep, queue: QueueDep
+) -> Any:
     rec = _get(session, recording_id)
     if rec.kind != "upload" or not rec.source_path or not Path(rec.source_path).is_file():
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} has no stored video to analyse again")
     if rec.status in (RecordingStatus.QUEUED, RecordingStatus.RUNNING):
         raise HTTPException(status.HTTP_409_CONFLICT, f"recording {rec.id} is already {rec.status}")
     engine_settings = body.model_dump(exclude_none=True)
-    _check_model(engine_settings)
+    _check_model(engine_settings, settings.registry)
     if rec.settings.get("topic"):  # a bag's image topic is part of the recording, not of the method
         engine_settings["topic"] = rec.settings["topic"]
     rec.settings = engine_settings
