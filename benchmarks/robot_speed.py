@@ -14,7 +14,8 @@ in a fresh process; the table gives, per video:
   and loading, as ``time groupmood analyze`` would see it), and CPU-seconds per frame (user + system,
   all threads: steadier than wall time when the machine is shared);
 - a time per stage in ms per frame: decode, detect (the detector at its own scale plus tracking and
-  cropping), far (the far-face search), look (the second look around tracks), classify, fuse (per
+  cropping), far (the far-face search of the whole frame), regions (the far search around tracked
+  small faces), look (the second look around tracks), classify, fuse (per
   frame fusion and the forward filter), smooth (the two-sided pass), store (the JSON document);
 - how many far searches and second looks ran, and how many crops were read, per frame.
 
@@ -43,7 +44,7 @@ from benchmarks.speed import OUT, make_video, settings
 
 FER_PYTHON = Path("/work/fer-venv/bin/python")
 T = TypeVar("T")
-STAGES = ("decode", "detect", "far", "look", "classify", "fuse", "smooth", "store")
+STAGES = ("decode", "detect", "far", "regions", "look", "classify", "fuse", "smooth", "store")
 
 
 def cpu_s(who: int = resource.RUSAGE_SELF) -> float:
@@ -123,7 +124,7 @@ def child_recording(video: Path, method: str, overrides: list[str], *, stages: b
         return predict(crops)  # type: ignore[arg-type]
 
     classifier.predict = prof.wrap("classify", counted)  # type: ignore[method-assign]
-    for name, stage in (("_far", "far"), ("detect_near", "look")):
+    for name, stage in (("_far", "far"), ("detect_regions", "regions"), ("detect_near", "look")):
         if hasattr(detector, name):
             setattr(detector, name, prof.wrap(stage, getattr(detector, name)))
     wall0, cpu0 = time.perf_counter(), cpu_s()
@@ -150,6 +151,7 @@ def child_recording(video: Path, method: str, overrides: list[str], *, stages: b
         out |= {s: prof.wall[s] for s in STAGES} | {f"{s}_cpu": prof.cpu[s] for s in STAGES}
     out |= {
         "far_calls": prof.calls["far"] / n,
+        "region_calls": prof.calls["regions"] / n,
         "look_calls": prof.calls["look"] / n,
         "reads": reads / n,
         "faces": sum(len(f.faces) for f in analysis.frames) / n,
@@ -249,7 +251,7 @@ def total(rows: list[dict[str, float]]) -> dict[str, float]:
     for key in rows[0]:
         if key.endswith("_ms"):
             out[key] = max(r[key] for r in rows) if key == "max_ms" else statistics.median(r[key] for r in rows)
-        elif key in ("far_calls", "look_calls", "reads", "faces"):
+        elif key in ("far_calls", "region_calls", "look_calls", "reads", "faces"):
             out[key] = sum(r[key] * r["frames"] for r in rows) / frames
         else:
             out[key] = sum(r[key] for r in rows)
