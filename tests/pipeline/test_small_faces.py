@@ -81,3 +81,28 @@ def test_recordings_search_far_faces_wider_than_a_live_stream_and_the_paper_not_
     assert PipelineConfig.for_method("default", far_search_scale=1.2).for_live().far_search_scale == 1.2
     assert PipelineConfig.for_method("paper").for_live().far_search_scale == 0.0
     assert default.for_live().for_live() == default.for_live()
+
+
+@pytest.mark.parametrize("face_px", [20, 24])
+def test_the_far_search_around_tracked_faces_finds_what_the_whole_frame_search_finds(
+    shared: Path, face_px: int
+) -> None:
+    """Between whole-frame far searches only the regions around the tracks' small faces are
+    searched scaled up (schedule.far_regions): there it finds the same faces, in frame pixels."""
+    from app.pipeline.schedule import far_regions
+
+    frame = group_at(face_px)
+    detector = make_detector(PipelineConfig())
+    whole = detector.detect_far(frame)  # type: ignore[attr-defined]
+    assert len(whole) >= 3
+    shifted = [FaceBox(b.x + 3, b.y - 2, b.w, b.h, b.score) for b in whole]  # a track's prediction is off a little
+    regions = far_regions(shifted, 640, 480, 1.5, below_px=40)
+    assert sum(r.area for r in regions) < 640 * 480 / 3  # a fraction of the frame
+    found = detector.detect_regions(frame, regions)  # type: ignore[attr-defined]
+
+    def same(a: FaceBox, b: FaceBox) -> bool:
+        return abs(a.x - b.x) < 0.3 * a.h and abs(a.y - b.y) < 0.3 * a.h and abs(a.h - b.h) < 0.3 * a.h
+
+    kept = [w for w in whole if any(same(w, b) for b in found)]
+    assert len(kept) >= len(whole) - 1  # the faces found on the whole frame, found again in place
+    assert len(found) <= 5 and all(b.h < 2 * face_px for b in found)  # five people, no big false face
