@@ -101,11 +101,16 @@ def measure(url: str, recording: int, runs: int, slowdown: float) -> list[dict[s
             context = browser.new_context(viewport={"width": 1366, "height": 900})
             context.add_init_script(PROBE)
             page = context.new_page()
+            cdp = context.new_cdp_session(page)
+            cdp.send("Performance.enable")  # the renderer main thread's task time (TaskDuration)
             if slowdown > 1:
-                cdp = context.new_cdp_session(page)
                 cdp.send("Emulation.setCPUThrottlingRate", {"rate": slowdown})
             page.goto(f"{url}/recordings/{recording}", wait_until="commit")
-            page.wait_for_function("window.__marks && window.__marks.chart !== undefined", timeout=120_000)
+            deadline = time.monotonic() + 120  # polled from here: the page's CSP forbids wait_for_function's eval
+            while not page.evaluate("window.__marks && window.__marks.chart !== undefined"):
+                if time.monotonic() > deadline:
+                    raise SystemExit("the chart was not drawn within 2 minutes")
+                time.sleep(0.05)
             paint = page.evaluate(
                 "performance.getEntriesByType('paint').find(e => e.name === 'first-contentful-paint')?.startTime"
             )
@@ -114,8 +119,16 @@ def measure(url: str, recording: int, runs: int, slowdown: float) -> list[dict[s
                 "performance.getEntriesByType('resource').filter(e => e.name.includes('plotly'))"
                 ".map(e => e.transferSize)[0] || 0"
             )
+            metrics = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
             out.append(
-                {"first_paint_ms": paint, "facts_ms": marks["facts"], "chart_ms": marks["chart"], "plotly_bytes": sent}
+                {
+                    "first_paint_ms": paint,
+                    "facts_ms": marks["facts"],
+                    "chart_ms": marks["chart"],
+                    "plotly_bytes": sent,
+                    "main_thread_task_ms": 1000 * metrics.get("TaskDuration", 0.0),
+                    "script_cpu_ms": 1000 * metrics.get("ScriptDuration", 0.0),
+                }
             )
             context.close()
         browser.close()
@@ -145,18 +158,19 @@ def main() -> int:
         shutil.rmtree(copy.parent, ignore_errors=True)
     summary = {
         key: round(statistics.median(r[key] for r in rows), 1)
-        for key in ("first_paint_ms", "facts_ms", "chart_ms", "plotly_bytes")
+        for key in ("first_paint_ms", "facts_ms", "chart_ms", "plotly_bytes", "main_thread_task_ms", "script_cpu_ms")
     }
     summary.update(root=str(args.root), runs=args.runs, cpu_slowdown=args.cpu_slowdown, load=os.getloadavg()[0])
-    print(f"{'run':>4} {'first paint':>12} {'facts':>8} {'chart':>8} {'plotly sent':>12}")
+    print(f"{'run':>4} {'first paint':>12} {'facts':>8} {'chart':>8} {'plotly sent':>12} {'main-thread tasks':>16}")
     for i, r in enumerate(rows, 1):
         print(
             f"{i:>4} {r['first_paint_ms']:>10.0f}ms {r['facts_ms']:>6.0f}ms {r['chart_ms']:>6.0f}ms "
-            f"{r['plotly_bytes'] / 1e6:>10.2f}MB"
+            f"{r['plotly_bytes'] / 1e6:>10.2f}MB {r['main_thread_task_ms']:>14.0f}ms"
         )
     print(
         f"median: first paint {summary['first_paint_ms']:.0f} ms, facts {summary['facts_ms']:.0f} ms, "
-        f"chart {summary['chart_ms']:.0f} ms (load average {summary['load']:.1f})"
+        f"chart {summary['chart_ms']:.0f} ms, renderer main-thread tasks {summary['main_thread_task_ms']:.0f} ms "
+        f"(load average {summary['load']:.1f})"
     )
     if args.json:
         args.json.write_text(json.dumps({"summary": summary, "runs": rows}, indent=1))

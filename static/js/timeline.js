@@ -30,7 +30,9 @@
       GM.api(`/api/v1/recordings/${id}/analyses?frame_emotions=false`).then((p) => p.data),
     ]);
     bins = first; total = first.frames; view = [1, Math.max(1, total)];
-    renderSummary(); setupCompare(); draw(); renderScenes(); setupInspector(); setupReanalyse(); setupZoom();
+    renderSummary(); setupCompare(); draw(); setupReanalyse(); setupZoom();
+    // the key frames and the inspector's frame once the chart is drawn: they would slow plotly's start
+    GM.plotly().catch(() => {}).finally(() => { renderScenes(); setupInspector(); });
   }
 
   function showState() {

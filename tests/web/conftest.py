@@ -97,3 +97,14 @@ def page(browser):  # type: ignore[no-untyped-def]
 def shot(page, name: str) -> None:  # type: ignore[no-untyped-def]
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+
+
+def wait_js(page, expression: str, timeout_s: float = 30.0) -> None:  # type: ignore[no-untyped-def]
+    """Wait until ``expression`` is true in the page. Playwright's ``wait_for_function`` re-evaluates a
+    string with eval() inside the page, which the dashboard's CSP (script-src 'self', no 'unsafe-eval')
+    refuses; ``page.evaluate`` goes through the debugger protocol, which the CSP does not govern."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"not true within {timeout_s:g} s: {expression}")
+        time.sleep(0.2)

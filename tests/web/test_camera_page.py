@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 
 from tests.conftest import VIDEOS
-from tests.web.conftest import ARGS, CHROMIUM, Server, shot
+from tests.web.conftest import ARGS, CHROMIUM, Server, shot, wait_js
 
 #: how many pixels of the frame canvas are drawn exactly in one of the three valence colours
 COLOURED = """() => {
@@ -54,7 +54,7 @@ def test_the_camera_page_draws_boxes(server: Server, tmp_path: Path) -> None:
         page.goto(server.url + "/live/camera")
         page.fill("#fps", "5")
         page.click("#start")
-        page.wait_for_function("Number(document.getElementById('frame').dataset.faces) > 0", timeout=60_000)
+        wait_js(page, "Number(document.getElementById('frame').dataset.faces) > 0", 60)
         assert page.locator("#stats").inner_text().startswith("frame ")
         assert "Scene" in page.locator("#scene").inner_text()
         assert page.locator("#frame-emotion .badge").count() == 1

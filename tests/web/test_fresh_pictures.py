@@ -6,7 +6,7 @@ import json
 import urllib.request
 
 from tests.conftest import VIDEOS
-from tests.web.conftest import Server, shot
+from tests.web.conftest import Server, shot, wait_js
 
 #: a digest of a picture's pixels as this browser decodes it: the <img> shown, or a fresh download
 PIXELS = """async (what) => {
@@ -46,8 +46,9 @@ def test_the_inspector_shows_the_new_analysis_after_a_reanalysis(server: Server,
     rid = upload(server, "single_face.mp4", model="minixception")  # YuNet faces, one small network: quick
     page.goto(f"{server.url}/recordings/{rid}")
     page.wait_for_selector(".scene-card", timeout=90_000)
-    page.wait_for_function(
-        "document.getElementById('frame-image').complete && document.getElementById('frame-image').naturalWidth > 0"
+    wait_js(
+        page,
+        "document.getElementById('frame-image').complete && document.getElementById('frame-image').naturalWidth > 0",
     )
     number = int(page.locator("#frame-number").inner_text().split()[0])
     before = page.evaluate(PIXELS, "shown")
@@ -61,10 +62,11 @@ def test_the_inspector_shows_the_new_analysis_after_a_reanalysis(server: Server,
         f"(() => {{ const s = document.getElementById('frame-slider'); s.value = '{number}'; "
         "s.dispatchEvent(new Event('input')); })()"
     )
-    page.wait_for_function(
+    wait_js(
+        page,
         f"document.getElementById('frame-number').textContent.startsWith('{number} of') && "
         f"document.getElementById('frame-image').getAttribute('src') !== {json.dumps(first_src)} && "
-        "document.getElementById('frame-image').complete && document.getElementById('frame-image').naturalWidth > 0"
+        "document.getElementById('frame-image').complete && document.getElementById('frame-image').naturalWidth > 0",
     )
     shown = page.evaluate(PIXELS, "shown")
     current = page.evaluate(PIXELS, f"/api/v1/recordings/{rid}/frames/{number}.jpg?fresh=1")

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from app.report.facts import Meta, recording_facts
-from tests.web.conftest import ROOT, Server, shot
+from tests.web.conftest import ROOT, Server, shot, wait_js
 from tests.web.test_fresh_pictures import upload
 
 
@@ -28,7 +28,7 @@ def test_a_report_prints_with_its_pictures_and_its_file_is_self_contained(server
     rid = upload(server, "single_face.mp4", model="minixception", site="Museum")
     wait_done(server, rid)
     page.goto(f"{server.url}/recordings/{rid}/report")
-    page.wait_for_function("[...document.images].every((i) => i.complete && i.naturalWidth > 0)")
+    wait_js(page, "[...document.images].every((i) => i.complete && i.naturalWidth > 0)")
     assert page.locator("img").count() == 2  # the timeline and scene 1's key frame
     assert page.locator(".scene").count() == 1 and page.locator("h2", has_text="Caveats").count() == 1
     assert "Only 1 person seen" in page.locator(".caveats").inner_text()
