@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from datetime import date, datetime, time
 from pathlib import Path
 
@@ -132,7 +133,7 @@ def _from_database(args: argparse.Namespace) -> str | None:
                 return render_site(load.site(session, args.site, start, end))
             facts, keyframes = load.recording(session, args.recording, blur=settings.blur_faces)
             if args.title:
-                facts.meta = type(facts.meta)(**{**facts.meta.__dict__, "title": args.title})
+                facts.meta = replace(facts.meta, title=args.title)
             return render_recording(facts, keyframes)
     except load.ReportError as exc:
         print(f"groupmood report: error: {exc}", file=sys.stderr)

@@ -7,6 +7,7 @@ import re
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 from app.report.facts import Meta, recording_facts
@@ -64,6 +65,16 @@ def test_a_report_prints_with_its_pictures_and_its_file_is_self_contained(server
     proc = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "single_face.mp4" in site.read_text() and "https://" not in site.read_text()
+    # an analysis document made elsewhere (analyze --json writes the same one), no database
+    document = tmp_path / "analysis.json"
+    with urllib.request.urlopen(f"{server.url}/api/v1/recordings/{rid}/export.json", timeout=30) as r:
+        document.write_bytes(r.read())
+    cli = [sys.executable, "-m", "app.cli", "report", "--json", str(document), "--title", "Offline", "--out", str(out)]
+    proc = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    html = out.read_text()
+    assert "<h1>Offline</h1>" in html and "https://" not in html and html.count('src="data:image/png') == 1
+
     page.goto(f"{server.url}/reports/site?site=Museum")
     assert page.locator(".recordings tbody tr").count() == 1
     page.goto(f"{server.url}/reports/site?site=Nowhere")
