@@ -16,11 +16,13 @@ from collections.abc import Callable, Iterator
 import uvicorn
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.connections import server_options
 from app.db import repository as repo
 from app.db.migrate import upgrade
 from app.db.models import RecordingStatus
 from app.db.session import make_engine, make_sessionmaker, session_scope
 from app.pipeline.assets import DEMO_VIDEO
+from app.resources import docs_site_dir
 from app.settings import Settings
 from app.worker.ledger import reap_without_worker
 from app.worker.queue import make_queue
@@ -206,16 +208,17 @@ def serve(settings: Settings, *, demo: bool = False, start_worker_process: bool 
     supervisor = WorkerSupervisor(settings).start() if start_worker_process else None
     try:
         app = create_app(settings)
-        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs)", flush=True)
+        docs = ", the user guide at /docs-site/" if docs_site_dir() else ""
+        print(f"groupmood: dashboard at http://{settings.host}:{settings.port}/  (API docs at /docs{docs})", flush=True)
         if settings.token_mode:  # after the migration and worker log lines, framed: it must not be missed
             print(token_banner(settings, new=new_token is not None), flush=True)
         config = uvicorn.Config(
             app,
             host=settings.host,
             port=settings.port,
-            ws_max_size=settings.ws_max_message_bytes,
             log_level="info",
             timeout_graceful_shutdown=5,
+            **server_options(settings),  # time-outs, per-client cap, trusted proxies
         )
         _Server(config).run()
     finally:

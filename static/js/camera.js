@@ -40,7 +40,7 @@
     const canvas = document.createElement("canvas"), fps = Math.max(1, Math.min(30, Number($("fps").value) || 10));
     seq = 0; sent.clear(); $("scenes").replaceChildren();
     socket.onopen = () => {
-      socket.send(JSON.stringify({ site: $("site").value, robot: "browser", fps }));
+      socket.send(JSON.stringify({ site: $("site").value, robot: "browser", fps, test: $("test").checked }));
       timer = setInterval(() => snapshot(canvas), 1000 / fps);
     };
     socket.onmessage = answer;
