@@ -193,7 +193,9 @@
       hovertemplate: "%{text}<extra></extra>", showlegend: false,
     };
     const beta = b.beta;
-    const size = { type: "scattergl", mode: "lines", x: b.biggest_frame.map((f, i) => f ?? x[i]), y: b.biggest_area,
+    // SVG, not WebGL: plotly's WebGL traces compile code at run time, which the CSP (no 'unsafe-eval')
+    // refuses; the server sends at most a point per pixel anyway
+    const size = { type: "scatter", mode: "lines", x: b.biggest_frame.map((f, i) => f ?? x[i]), y: b.biggest_area,
                    name: one ? "biggest face (px²)" : `biggest face per ${b.bin_frames} frames (px²)`, xaxis: "x", yaxis: "y2",
                    line: { color: "#444", width: 1.2 }, hovertemplate: "frame %{x}: %{y:.0f} px²<extra></extra>" };
     const maxima = b.blocks || { frame: [], area: [] };
