@@ -7,10 +7,11 @@ import re
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 from app.report.facts import Meta, recording_facts
-from tests.web.conftest import ROOT, Server, shot
+from tests.web.conftest import ROOT, Server, shot, wait_js
 from tests.web.test_fresh_pictures import upload
 
 
@@ -28,7 +29,7 @@ def test_a_report_prints_with_its_pictures_and_its_file_is_self_contained(server
     rid = upload(server, "single_face.mp4", model="minixception", site="Museum")
     wait_done(server, rid)
     page.goto(f"{server.url}/recordings/{rid}/report")
-    page.wait_for_function("[...document.images].every((i) => i.complete && i.naturalWidth > 0)")
+    wait_js(page, "[...document.images].every((i) => i.complete && i.naturalWidth > 0)")
     assert page.locator("img").count() == 2  # the timeline and scene 1's key frame
     assert page.locator(".scene").count() == 1 and page.locator("h2", has_text="Caveats").count() == 1
     assert "Only 1 person seen" in page.locator(".caveats").inner_text()
@@ -64,6 +65,16 @@ def test_a_report_prints_with_its_pictures_and_its_file_is_self_contained(server
     proc = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "single_face.mp4" in site.read_text() and "https://" not in site.read_text()
+    # an analysis document made elsewhere (analyze --json writes the same one), no database
+    document = tmp_path / "analysis.json"
+    with urllib.request.urlopen(f"{server.url}/api/v1/recordings/{rid}/export.json", timeout=30) as r:
+        document.write_bytes(r.read())
+    cli = [sys.executable, "-m", "app.cli", "report", "--json", str(document), "--title", "Offline", "--out", str(out)]
+    proc = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    html = out.read_text()
+    assert "<h1>Offline</h1>" in html and "https://" not in html and html.count('src="data:image/png') == 1
+
     page.goto(f"{server.url}/reports/site?site=Museum")
     assert page.locator(".recordings tbody tr").count() == 1
     page.goto(f"{server.url}/reports/site?site=Nowhere")
