@@ -9,15 +9,16 @@ import urllib.request
 
 from tests.conftest import VIDEOS
 from tests.web.conftest import Server, shot
-from tests.web.test_labels import api, upload_and_wait
+from tests.web.test_labels import api, upload, wait_done
 
 
 def test_compare_page_shows_both(server: Server, page) -> None:  # type: ignore[no-untyped-def]
-    a = upload_and_wait(server, VIDEOS / "single_face.mp4")  # 72 frames at 30 fps, a face throughout
-    b = upload_and_wait(server, VIDEOS / "no_face.mp4")  # 98 frames at 23.7 fps, nobody
+    a = upload(server, VIDEOS / "single_face.mp4")  # 72 frames at 30 fps, a face throughout
+    b = upload(server, VIDEOS / "no_face.mp4")  # 98 frames at 23.7 fps, nobody
+    wait_done(server, a), wait_done(server, b)
     page.goto(f"{server.url}/compare?a={a}&b={b}")
     page.wait_for_selector("#compare-result:not([hidden])")
-    page.wait_for_function("document.getElementById('strips').data !== undefined")
+    page.wait_for_function("() => document.getElementById('strips').data !== undefined")
 
     for side, rid in (("a", a), ("b", b)):
         analysis = api(server, f"/api/v1/recordings/{rid}/analyses")["data"][0]
@@ -37,7 +38,7 @@ def test_compare_page_shows_both(server: Server, page) -> None:  # type: ignore[
     )
     # the analyses shown now keep their faces and people: A's label shares, and its interval over one person
     assert "Faces read (" in page.locator("#summaries article[data-side=a] .label-shares").inner_text()
-    assert "(1 person)" in page.locator("#summaries article[data-side=a] thead").inner_text()
+    assert "(1 person)" in page.locator("#summaries article[data-side=a] thead").text_content()
 
     # one axis in seconds: A's strip ends at 72 / 30 s, B's at 98 / 23.7 s; four rows, A above B
     traces = page.evaluate("document.getElementById('strips').data.map(t => [t.type, t.y[0]])")

@@ -24,11 +24,14 @@ def api(server: Server, path: str):  # type: ignore[no-untyped-def]
         return json.loads(r.read())
 
 
-def upload_and_wait(server: Server, path: Path) -> int:
+def upload(server: Server, path: Path) -> int:
     body, ctype = multipart(path.name, path.read_bytes())
     request = urllib.request.Request(server.url + "/api/v1/recordings", data=body, headers={"Content-Type": ctype})
     with urllib.request.urlopen(request, timeout=30) as r:
-        rid = int(json.loads(r.read())["id"])
+        return int(json.loads(r.read())["id"])
+
+
+def wait_done(server: Server, rid: int) -> int:
     deadline = time.monotonic() + 120
     while (status := api(server, f"/api/v1/recordings/{rid}")["status"]) != "done":
         assert status in {"queued", "running"} and time.monotonic() < deadline, status
@@ -36,11 +39,15 @@ def upload_and_wait(server: Server, path: Path) -> int:
     return rid
 
 
+def upload_and_wait(server: Server, path: Path) -> int:
+    return wait_done(server, upload(server, path))
+
+
 def open_labelling(server: Server, page, rid: int) -> int:  # type: ignore[no-untyped-def]
     """The recording page, ready to label; returns the frame the inspector shows."""
     page.goto(f"{server.url}/recordings/{rid}")
     page.wait_for_selector("#labels-section:not([hidden])")
-    page.wait_for_function("document.getElementById('label-counter').textContent.startsWith('0 labels')")
+    page.wait_for_function("() => document.getElementById('label-counter').textContent.startsWith('0 labels')")
     page.fill("#label-author", "Ann")
     page.locator("#label-author").dispatch_event("change")
     page.locator("#labels-title").click()  # the keys go to the page, not to the name field
@@ -50,9 +57,9 @@ def open_labelling(server: Server, page, rid: int) -> int:  # type: ignore[no-un
 def press(page, key: str, labels: int, frame: int | None = None) -> None:  # type: ignore[no-untyped-def]
     """Press a key and wait until the page holds ``labels`` labels (and shows ``frame``)."""
     page.keyboard.press(key)
-    page.wait_for_function(f"document.getElementById('label-counter').textContent.startsWith('{labels} label')")
+    page.wait_for_function(f"() => document.getElementById('label-counter').textContent.startsWith('{labels} label')")
     if frame is not None:
-        page.wait_for_function(f"document.getElementById('frame-number').textContent.startsWith('{frame} of')")
+        page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{frame} of')")
 
 
 def evaluate_cli(video: Path, labels: Path) -> str:
@@ -84,7 +91,7 @@ def test_labelling_by_keyboard_stores_labels_scored_as_evaluate_scores(server: S
     page.keyboard.press("f")
     press(page, "7", 7, n + 5)  # neutral, frame n + 4 ...
     page.keyboard.press("ArrowLeft")
-    page.wait_for_function(f"document.getElementById('frame-number').textContent.startsWith('{n + 4} of')")
+    page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{n + 4} of')")
     press(page, "Delete", 6)  # ... taken back
 
     stored = api(server, f"/api/v1/recordings/{rid}/labels")["data"]
@@ -135,7 +142,7 @@ def test_labels_survive_a_reanalysis_and_both_analyses_are_scored(server: Server
     page.fill("#re-beta", "20")
     page.fill("#re-smooth", "0")
     page.click("#reanalyze button[type=submit]")
-    page.wait_for_function("document.querySelectorAll('.agreement-card').length === 2", timeout=120_000)
+    page.wait_for_function("() => document.querySelectorAll('.agreement-card').length === 2", timeout=120_000)
     assert api(server, f"/api/v1/recordings/{rid}/labels")["data"] == before  # the same labels, untouched
     got = api(server, f"/api/v1/recordings/{rid}/agreement")
     assert [a["frames_labelled"] for a in got["data"]] == [1, 1]
@@ -146,10 +153,10 @@ def test_labels_survive_a_reanalysis_and_both_analyses_are_scored(server: Server
         f"Analysis {got['data'][1]['id']}",
     ]
     # the new analysis' inspector shows the face label on its face
-    page.wait_for_function(f"document.getElementById('frame-number').textContent.startsWith('{n} of')")
+    page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{n} of')")
     page.locator("#labels-title").click()
     page.keyboard.press("ArrowRight")
-    page.wait_for_function(f"document.getElementById('frame-number').textContent.startsWith('{n + 1} of')")
-    page.wait_for_function("document.querySelector('.label-box:not(.lost) .tag')?.textContent === 'disgust'")
-    assert page.locator("#label-current").inner_text().endswith("face 1: disgust")
+    page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{n + 1} of')")
+    page.wait_for_function("() => document.querySelector('.label-box:not(.lost) .tag')?.textContent === 'disgust'")
+    assert " ".join(page.locator("#label-current").text_content().split()).endswith("· face 1: disgust")
     shot(page, "timeline-labels-reanalysed")
