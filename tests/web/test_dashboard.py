@@ -42,12 +42,14 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     page.get_by_text("Uploaded. Analysing").wait_for(timeout=30_000)
     row = page.locator("tr[data-status]").first
     page.wait_for_function(
-        "document.querySelector('tr[data-status]')?.dataset.status === 'running' || "
+        "() => document.querySelector('tr[data-status]')?.dataset.status === 'running' || "
         "document.querySelector('tr[data-status]')?.dataset.status === 'done'",
         timeout=60_000,
     )
     shot(page, "recordings-running")
-    page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=180_000)
+    page.wait_for_function(
+        "() => document.querySelector('tr[data-status]')?.dataset.status === 'done'", timeout=180_000
+    )
     assert row.locator(".mood .badge").inner_text() in {"positive", "neutral", "negative", "mixed"}
     shot(page, "recordings-done")
 
@@ -56,7 +58,7 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     frames = api(server, f"/api/v1/recordings/{rid}/frames")["data"]
     row.locator("a").click()
     page.wait_for_selector(".scene-card")
-    page.wait_for_function("document.getElementById('timeline').data !== undefined")
+    page.wait_for_function("() => document.getElementById('timeline').data !== undefined")
     assert page.locator(".scene-card").count() == len(scenes)
     strip = page.evaluate("document.getElementById('timeline').data.find(t => t.type === 'heatmap').z[0]")
     code = {"negative": 0, "neutral": 1, "positive": 2}
@@ -77,10 +79,10 @@ def test_upload_through_the_page_then_timeline(server: Server, page) -> None:  #
     box = plot_area.bounding_box()
     page.mouse.move(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
     page.mouse.click(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
-    page.wait_for_function("document.getElementById('frame-number').textContent.startsWith('1 of') === false")
+    page.wait_for_function("() => document.getElementById('frame-number').textContent.startsWith('1 of') === false")
     number = int(page.locator("#frame-number").inner_text().split()[0])
     assert 150 < number < 330
-    page.wait_for_function("document.getElementById('frame-image').naturalWidth > 0")
+    page.wait_for_function("() => document.getElementById('frame-image').naturalWidth > 0")
     assert page.locator("#face-list li").count() == max(1, len(frames[number - 1]["faces"]))
     page.keyboard.press("ArrowRight")
     assert page.locator("#frame-number").inner_text().startswith(f"{number + 1} of")
@@ -98,7 +100,9 @@ def test_failed_job_shows_its_reason(server: Server, page, tmp_path: Path) -> No
     page.goto(server.url + "/")
     page.set_input_files("#file", str(broken))
     page.click("#upload-button")
-    page.wait_for_function("document.querySelector('tr[data-status]')?.dataset.status === 'failed'", timeout=60_000)
+    page.wait_for_function(
+        "() => document.querySelector('tr[data-status]')?.dataset.status === 'failed'", timeout=60_000
+    )
     page.locator("tr[data-status] a").click()
     page.get_by_text("The analysis failed").wait_for()
     assert "decode" in page.locator("#state").inner_text()
@@ -146,8 +150,10 @@ def test_live_page_follows_a_stream(server: Server, page) -> None:  # type: igno
     thread.start()
     try:
         page.goto(server.url + "/live")
-        page.wait_for_function("document.getElementById('stats').textContent.startsWith('frame')", timeout=30_000)
-        page.wait_for_function("document.getElementById('frame').width > 640", timeout=10_000)  # 960x540 frames drawn
+        page.wait_for_function("() => document.getElementById('stats').textContent.startsWith('frame')", timeout=30_000)
+        page.wait_for_function(
+            "() => document.getElementById('frame').width > 640", timeout=10_000
+        )  # 960x540 frames drawn
         assert "Scene" in page.locator("#scene").inner_text()
         shot(page, "live")
     finally:
@@ -198,7 +204,9 @@ def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) 
     assert len(options) == 2 and "β=10" in options[1] and "faceapi-ft+minixception-ft" in options[1]
     assert "smoothing 2 s" in options[1] and "no smoothing" in page.locator("#facts").inner_text()
     page.select_option("#compare", index=1)
-    page.wait_for_function("document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')")
+    page.wait_for_function(
+        "() => document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')"
+    )
     earlier = page.evaluate(
         "document.getElementById('timeline').data.find(t => t.y && t.y[0] === 'earlier valence').z[0]"
     )
