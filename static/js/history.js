@@ -102,7 +102,7 @@
     const i = shares.interval;
     if (i && shares.predominant) {
       const [low, high] = i[shares.predominant];
-      td.append(GM.el("div", { class: "help interval", text: `${shares.predominant}: 95% interval over ${plural(i.n, "person")} ${Math.round(low)}–${Math.round(high)}%` }));
+      td.append(GM.el("div", { class: "help interval", text: `${shares.predominant}: 95% interval over ${i.n === 1 ? "1 person" : `${i.n} people`} ${Math.round(low)}–${Math.round(high)}%` }));
     }
     return td;
   }
