@@ -27,9 +27,9 @@ from app.api.deps import (
     Since,
     Until,
 )
-from app.api.edge import refuse_control
+from app.api.edge import private_image_headers, refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
-from app.api.frames import blurred_jpeg, face_jpeg, frame_jpeg
+from app.api.frames import face_jpeg, frame_jpeg
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
@@ -46,7 +46,7 @@ from app.api.schemas import (
 )
 from app.api.timeline import timeline
 from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
-from app.api.views import recording_public, scene_public
+from app.api.views import keyframe_jpeg, recording_public, scene_public
 from app.db import repository as repo
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
@@ -145,7 +145,17 @@ def _settings(fields: dict[str, str], registry: Path) -> dict[str, Any]:
     summary="Upload a recording or a ROS bag (multipart: file; optional site, robot, title, topic, and the "
     "engine settings of a re-analysis: beta, detector, fusion, method, model, smooth_tau_s, smooth_change_penalty)",
     openapi_extra={"requestBody": UPLOAD_BODY},
-    responses=error_responses(400, 408, 413, 415, 422),
+    responses=error_responses(
+        400,
+        408,
+        413,
+        415,
+        422,
+        reasons={
+            422: "also: the file is empty; the model is not a bundled or registered name (a request names a "
+            "model, never a file); a name holds a control character"
+        },
+    ),
 )
 async def upload_recording(request: Request, session: SessionDep, settings: SettingsDep, queue: QueueDep) -> Any:
     upload = await receive_upload(
@@ -153,6 +163,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
         tmp_dir=settings.uploads_dir,
         limit_bytes=settings.max_upload_mb * 1024 * 1024,
         timeout_s=settings.body_timeout_s,
+        total_s=settings.upload_timeout_s,
     )
     assert upload.path is not None
     try:
@@ -252,7 +263,7 @@ def get_frames(
     "/{recording_id}/timeline",
     response_model=TimelinePublic,
     summary="Per-bin aggregates of frames start..end for a timeline of `bins` columns (the zoom level shown)",
-    responses=ONE,
+    responses=error_responses(404, 422, reasons={422: "also: end is before start"}),
 )
 def get_timeline(
     recording_id: RecordingId,
@@ -427,12 +438,10 @@ def keyframe(recording_id: RecordingId, number: SceneNumber, session: SessionDep
     if row is None or not row.keyframe_path or not Path(row.keyframe_path).is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key frame for scene {number} of recording {recording_id}")
     if settings.blur_faces:  # also key frames stored before blurring was turned on
-        packed = repo.frames(session, recording_id=recording_id, start=row.key_frame, end=row.key_frame)
-        boxes = [face.box for face in frame_result(packed, 0).faces] if len(packed) else []
-        faces = [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "score": b.score} for b in boxes]
-        data = blurred_jpeg(Path(row.keyframe_path).read_bytes(), faces)
-        return Response(data, media_type="image/jpeg")
-    return FileResponse(row.keyframe_path, media_type="image/jpeg")
+        return Response(
+            keyframe_jpeg(session, row, blur=True), media_type="image/jpeg", headers=private_image_headers()
+        )
+    return FileResponse(row.keyframe_path, media_type="image/jpeg", headers=private_image_headers())
 
 
 @router.get(
@@ -456,7 +465,7 @@ def frame_image(
     )
     if data is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"frame {number} could not be decoded from the video")
-    return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+    return Response(data, media_type="image/jpeg", headers=private_image_headers())
 
 
 def _one_frame(session: Any, rec: Recording, number: int) -> Packed:
@@ -490,7 +499,7 @@ def get_frame(recording_id: RecordingId, number: FrameNumber, session: SessionDe
     "/{recording_id}/reanalyze",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=RecordingPublic,
-    responses=error_responses(404, 409, 422),
+    responses=error_responses(404, 409, 422, reasons={422: "also: the model is not a bundled or registered name"}),
 )
 def reanalyze(
     recording_id: RecordingId, body: AnalysisSettings, session: SessionDep, settings: SettingsDep, queue: QueueDep
