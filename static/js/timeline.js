@@ -31,8 +31,13 @@
       GM.api(`/api/v1/recordings/${id}/people`).then((p) => p.data).catch(() => []),
     ]);
     bins = first; total = first.frames; view = [1, Math.max(1, total)];
-    renderSummary(); setupCompare(); draw(); GMPeople.lanes($("lanes"), people, scenes, total, $("timeline")); renderScenes();
-    if (total <= DETAIL_SPAN) prefetchFrames(view); setupInspector(); setupReanalyse(); setupZoom();
+    renderSummary(); setupCompare(); draw(); setupReanalyse(); setupZoom();
+    // the people's lanes, the key frames and the inspector's frame once the chart is drawn: they would
+    // slow plotly's start (docs/benchmarks/dashboard.md)
+    GM.plotly().catch(() => {}).finally(() => {
+      GMPeople.lanes($("lanes"), people, scenes, total, $("timeline")); renderScenes();
+      if (total <= DETAIL_SPAN) prefetchFrames(view); setupInspector();
+    });
   }
 
   function showState() {
@@ -188,7 +193,9 @@
       hovertemplate: "%{text}<extra></extra>", showlegend: false,
     };
     const beta = b.beta;
-    const size = { type: "scattergl", mode: "lines", x: b.biggest_frame.map((f, i) => f ?? x[i]), y: b.biggest_area,
+    // SVG, not WebGL: plotly's WebGL traces compile code at run time, which the CSP (no 'unsafe-eval')
+    // refuses; the server sends at most a point per pixel anyway
+    const size = { type: "scatter", mode: "lines", x: b.biggest_frame.map((f, i) => f ?? x[i]), y: b.biggest_area,
                    name: one ? "biggest face (px²)" : `biggest face per ${b.bin_frames} frames (px²)`, xaxis: "x", yaxis: "y2",
                    line: { color: "#444", width: 1.2 }, hovertemplate: "frame %{x}: %{y:.0f} px²<extra></extra>" };
     const maxima = b.blocks || { frame: [], area: [] };
