@@ -395,9 +395,6 @@ class HistoryGroup(BaseModel):
     interval: SceneInterval
     shares: SharesPublic
     methods: list[MethodCount] = Field(description="the methods and models of the analyses counted here")
-    frame_shares: SharesPublic | None = Field(
-        None, description="the frames' valence and label shares (each frame once), the interval over its people"
-    )
 
 
 class HistoryDay(HistoryGroup):
