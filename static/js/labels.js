@@ -80,6 +80,7 @@
       if (lab) parts.push(GM.el("span", { text: ` · face ${i + 1}: ` }), labelBadge(lab.label));
     });
     $("label-current").replaceChildren(...parts);
+    $("label-current").dataset.frame = String(n);  // the frame these labels are of
     drawBoxes();
     decorateFaceList();
     renderCounter();

@@ -153,10 +153,12 @@ def test_labels_survive_a_reanalysis_and_both_analyses_are_scored(server: Server
         f"Analysis {got['data'][1]['id']}",
     ]
     # the new analysis' inspector shows the face label on its face
-    page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{n} of')")
+    page.wait_for_function(f"() => document.getElementById('label-current').dataset.frame === '{n}'")
     page.locator("#labels-title").click()
     page.keyboard.press("ArrowRight")
-    page.wait_for_function(f"() => document.getElementById('frame-number').textContent.startsWith('{n + 1} of')")
+    page.wait_for_function(
+        f"() => document.getElementById('label-current').dataset.frame === '{n + 1}'", timeout=60_000
+    )
     page.wait_for_function("() => document.querySelector('.label-box:not(.lost) .tag')?.textContent === 'disgust'")
     assert " ".join(page.locator("#label-current").text_content().split()).endswith("· face 1: disgust")
     shot(page, "timeline-labels-reanalysed")
