@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import cv2
@@ -39,15 +40,15 @@ def y4m(video: Path, out: Path, frames: int = 40) -> Path:
     return out
 
 
-def test_the_camera_page_draws_boxes(server: Server, tmp_path: Path) -> None:
-    from playwright.sync_api import sync_playwright
-
+def test_the_camera_page_draws_boxes(server: Server, browser, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     clip = y4m(VIDEOS / "WolfgangLanger_Pexels.mp4", tmp_path / "camera.y4m")
     camera = ["--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream"]
-    with sync_playwright() as p:
-        browser = p.chromium.launch(
+    # a browser of its own (the camera is a launch option), from the session's Playwright (one per process)
+    with contextlib.closing(
+        browser.browser_type.launch(
             executable_path=CHROMIUM, args=[*ARGS, *camera, f"--use-file-for-fake-video-capture={clip}"]
         )
+    ) as browser:
         page = browser.new_page(viewport={"width": 1366, "height": 800})
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
@@ -64,5 +65,4 @@ def test_the_camera_page_draws_boxes(server: Server, tmp_path: Path) -> None:
         assert page.locator("#frame").evaluate("c => c.width") == 640
         shot(page, "camera")
         page.click("#stop")
-        browser.close()
     assert errors == []
