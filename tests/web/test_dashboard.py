@@ -102,7 +102,7 @@ def test_failed_job_shows_its_reason(server: Server, page, tmp_path: Path) -> No
     wait_js(page, "document.querySelector('tr[data-status]')?.dataset.status === 'failed'", 60)
     page.locator("tr[data-status] a").click()
     page.get_by_text("The analysis failed").wait_for()
-    assert "decode" in page.locator("#state").inner_text()
+    assert "looks cut short" in page.locator("#state").inner_text()  # a truncated MP4 says so
     shot(page, "timeline-failed")
 
 
