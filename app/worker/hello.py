@@ -33,6 +33,7 @@ KEYS = (
     "model",
     "smooth_tau_s",
     "resume",
+    "test",
 )
 
 
@@ -46,13 +47,21 @@ class HelloError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class Hello:
+    #: where the robot is (the dashboard's site filter and History group by it)
     site: str | None = None
+    #: which robot streams (shown on the Live page and stored with the recording)
     robot: str | None = None
+    #: the recording's title
     title: str | None = None
+    #: the camera's frame rate, for the frame times (default: the times the frames arrive)
     fps: float | None = None
+    #: frames per block of the scene algorithm (the paper's β; default 10)
     beta: int | None = None
+    #: the engine's method: default, or paper (Quiroz et al. 2022)
     method: str = "default"
+    #: the face detector: yunet, or haar (Viola-Jones)
     detector: str | None = None
+    #: how a frame's faces make its emotion: predominant, area or mean
     fusion: str | None = None
     #: an emotion model by name (bundled, registered, or an ensemble a+b; never a path)
     model: str | None = None
@@ -60,6 +69,8 @@ class Hello:
     smooth_tau_s: float | None = None
     #: the recording id of an earlier ``ready``: continue that recording after the stream broke
     resume: int | None = None
+    #: a test stream (the camera page's try-out): stored excluded from history and site comparisons
+    test: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -138,6 +149,13 @@ def _resume(value: Any) -> int | None:
     return value
 
 
+def _flag(hello: dict[str, Any], key: str) -> bool:
+    value = hello.get(key, False)
+    if not isinstance(value, bool):
+        raise HelloError(f"{key} must be true or false, not {type(value).__name__}")
+    return value
+
+
 def check_hello(hello: Any, registry: Path | None = None) -> Hello:
     """The hello's fields checked; ``model`` by name only (bundled, or registered in ``registry``,
     default the data folder's models/)."""
@@ -158,6 +176,7 @@ def check_hello(hello: Any, registry: Path | None = None) -> Hello:
         model=_model(hello, registry),
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
+        test=_flag(hello, "test"),
     )
 
 

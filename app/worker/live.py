@@ -29,6 +29,7 @@ from app.pipeline.detect import make_detector
 from app.pipeline.export import face_document
 from app.pipeline.run import build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
+from app.pipeline.schedule import LiveAnswer
 from app.pipeline.sources import SourceError, decode_image
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo, Valence
 from app.settings import LOOPBACK
@@ -37,6 +38,7 @@ from app.worker.hello import Hello, HelloError, check_hello
 from app.worker.live_client import ensure_key
 from app.worker.live_final import forget_sources, key_frame_path, redraw_key_frames, two_sided_pass, write_key_frame
 from app.worker.live_resume import ResumePoint
+from app.worker.memory import give_back
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.live")
@@ -102,6 +104,8 @@ class LiveSession:
         self.last_flush = time.monotonic()
         self.size = (0, 0)
         self.started = time.monotonic()
+        #: the number and time of the last frame read (not answered from tracks)
+        self.last_read: tuple[int, float] = (0, 0.0)
         #: the running group emotion (the current scene's so far), for ``emotion_changed``
         self.emotion: Valence | None = None
         if resume is not None:
@@ -111,7 +115,13 @@ class LiveSession:
         settings = {**self.config.summary()}
         title = hello.title or f"Live {hello.robot or 'stream'}"
         self.recording_id: int = ctx.writer.call(
-            _create_live, title=title, site=hello.site, robot=hello.robot, settings=settings, fps=self.fps
+            _create_live,
+            title=title,
+            site=hello.site,
+            robot=hello.robot,
+            settings=settings,
+            fps=self.fps,
+            excluded=hello.test,
         )
 
     def _replay(self, frames: tuple[FrameResult, ...]) -> None:
@@ -129,6 +139,7 @@ class LiveSession:
                 )
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
+        self.last_read = (len(frames), last or 0.0)
         if last is not None and not self.fps:  # the clock goes on from the last stored frame
             self.started = time.monotonic() - last - 1e-3
 
@@ -147,20 +158,34 @@ class LiveSession:
         start = self._time(start_frame)
         return {"type": "scene_started", "scene": scene, "start_frame": start_frame, "start_s": start}
 
-    def process(self, jpeg: bytes, client_ts: float | None, seq: int | None = None) -> dict[str, Any]:
-        try:  # the size is read from the header first: a decompression bomb is never decoded
-            image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {len(self.frames) + 1}")
-        except SourceError as exc:
-            return {"type": "error", "seq": seq, "message": f"{exc}; it was skipped"}
+    def process(
+        self, jpeg: bytes, client_ts: float | None, seq: int | None = None, mode: str = "read"
+    ) -> dict[str, Any]:
+        """Answer one frame. ``mode`` "tracks" (the web side could not have it read in time:
+        app/pipeline/schedule.py ``live_answer``): answered from the tracks, its picture not even
+        decoded; the answer says so, and how stale its readings are."""
         number = len(self.frames) + 1
-        self.size = (image.shape[1], image.shape[0])
+        read = mode != LiveAnswer.TRACKS or number == 1  # the first frame has no tracks to answer from
+        if read and not jpeg:
+            return {"type": "error", "seq": seq, "message": f"frame {number} came without a picture; it was skipped"}
+        if read:
+            try:  # the size is read from the header first: a decompression bomb is never decoded
+                image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {number}")
+            except SourceError as exc:
+                return {"type": "error", "seq": seq, "message": f"{exc}; it was skipped"}
+            self.size = (image.shape[1], image.shape[0])
         time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
-        result = self.analyzer.process([Frame(number, image, time_s)])[0]
+        if read:
+            result = self.analyzer.process([Frame(number, image, time_s)])[0]
+            self.last_read = (number, time_s)
+        else:
+            result = self.analyzer.from_tracks(number, time_s)
         self.frames.append(result)
         events: list[dict[str, Any]] = []
         if number == 1:
             events.append(self._scene_started(1, 1))
-        self.keyframes.push(result.biggest_face_area, number, jpeg)
+        if jpeg:
+            self.keyframes.push(result.biggest_face_area, number, jpeg)
         for span in self.segmenter.push(result.biggest_face_area):
             events += self._close(span)
             events.append(self._scene_started(span.number + 1, span.end_frame + 1))
@@ -186,8 +211,11 @@ class LiveSession:
             "frame": number,
             "time_s": round(time_s, 3),
             "client_ts": client_ts,
-            "width": image.shape[1],
-            "height": image.shape[0],
+            "width": self.size[0],
+            "height": self.size[1],
+            "answer": str(LiveAnswer.READ if read else LiveAnswer.TRACKS),
+            "stale_frames": number - self.last_read[0],
+            "stale_s": round(time_s - self.last_read[1], 3),
             "faces": [face_document(f) for f in result.faces],
             "emotion": None if result.emotion is None else str(result.emotion),
             "scene": self.segmenter.current_scene,
@@ -253,9 +281,8 @@ class LiveSession:
         keyframes = {s.number: str(key_frame_path(self.ctx, self.recording_id, s.number)) for s in analysis.scenes}
         keyframes = {n: p for n, p in keyframes.items() if Path(p).exists()}
         self.ctx.writer.call(
-            persist.write_analysis, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, job_id=None
+            _end, recording_id=self.recording_id, analysis=analysis, keyframes=keyframes, dropped=dropped, abrupt=abrupt
         )
-        self.ctx.writer.call(_note_end, recording_id=self.recording_id, dropped=dropped, abrupt=abrupt)
         return {
             "type": "closed",
             "recording": self.recording_id,
@@ -267,12 +294,19 @@ class LiveSession:
 
 
 def _create_live(
-    session: Any, *, title: str, site: str | None, robot: str | None, settings: dict[str, Any], fps: float | None
+    session: Any,
+    *,
+    title: str,
+    site: str | None,
+    robot: str | None,
+    settings: dict[str, Any],
+    fps: float | None,
+    excluded: bool = False,
 ) -> int:
     rec = repo.create_recording(
         session, title=title, kind="live", status=RecordingStatus.LIVE, site=site, robot=robot, settings=settings
     )
-    rec.fps = fps
+    rec.fps, rec.excluded = fps, excluded
     return rec.id
 
 
@@ -280,6 +314,15 @@ def _add_scene(session: Any, *, recording_id: int, row: dict[str, Any]) -> None:
     from app.db.models import SceneRow
 
     session.merge(SceneRow(recording_id=recording_id, **row))
+
+
+def _end(
+    session: Any, *, recording_id: int, analysis: Any, keyframes: dict[int, str], dropped: int, abrupt: bool
+) -> None:
+    """The analysis and how the stream ended, in one transaction: a worker stopped between the two
+    left a broken stream's recording ``done`` without ``ended: abrupt``, and its resume was refused."""
+    persist.write_analysis(session, recording_id=recording_id, analysis=analysis, keyframes=keyframes, job_id=None)
+    _note_end(session, recording_id=recording_id, dropped=dropped, abrupt=abrupt)
 
 
 def _note_end(session: Any, *, recording_id: int, dropped: int, abrupt: bool) -> None:
@@ -334,7 +377,8 @@ def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
             message = conn.recv()
             if message[0] == "frame":
                 _, jpeg, client_ts, dropped, *rest = message
-                conn.send(session.process(jpeg, client_ts, rest[0] if rest else None))
+                seq, mode = (rest + [None, "read"])[:2]
+                conn.send(session.process(jpeg, client_ts, seq, mode))
             elif message[0] == "end":
                 dropped = message[1]
                 ended = True
@@ -408,6 +452,7 @@ class LiveServer:
             _serve_connection(self.ctx, conn)
         finally:
             self._add(-1)
+            give_back()  # the stream's frames and buffers go back to the system (app/worker/memory.py)
 
     def _add(self, n: int) -> None:
         with self._count:

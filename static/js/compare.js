@@ -5,7 +5,7 @@
   const $ = (x) => document.getElementById(x);
   const params = new URLSearchParams(location.search);
   const KEYS = ["positive", "neutral", "negative"];
-  const CODE = { negative: 0, neutral: 1, positive: 2 };
+  const CODE = { none: 0, negative: 1, neutral: 2, positive: 3 };  // a bin past a recording's end stays empty
   const SIDES = ["a", "b"];
 
   function showError(message) { const box = $("error"); box.hidden = false; box.textContent = message; }
@@ -69,6 +69,8 @@
 
   function sideName(i) { return SIDES[i].toUpperCase(); }
 
+  const noFace = (sh) => sh.frames - sh.with_face;
+
   function summary(side, i) {
     const r = side.recording, a = side.analysis, sh = side.shares;
     const card = GM.el("article", { class: "card", "data-side": SIDES[i] });
@@ -77,23 +79,37 @@
     card.append(GM.el("div", { class: "kv", text: `recording ${r.id}${r.site ? ` · ${r.site}` : ""} · ${GM.date(r.created_at)} · ${sh.frames} frames` +
       (r.fps ? ` · ${GM.duration(sh.frames / r.fps)}` : "") }));
     card.append(GM.el("div", { class: "kv", text: `analysis ${a.id}${a.current ? " (the one shown)" : ""}: ${settingsLine(a.settings)}` }));
-    card.append(GM.el("div", { class: "kv" }, GM.el("span", { text: "Group emotion of the whole recording: " }), GM.badge(a.emotion)));
+    card.append(GM.el("div", { class: "kv" }, GM.el("span", { text: "Group emotion of the whole recording: " }), GM.badge(a.emotion),
+      GM.el("span", { text: sh.mixed ? " · mixed (no valence holds half the frames, or two are within 10 points)" : "" })));
     const mix = GM.el("div", { class: "mix", "aria-hidden": "true" });
-    for (const k of ["positive", "neutral", "negative", "none"]) {
+    for (const k of KEYS) {
       const part = GM.el("span", { class: k }); part.style.width = `${sh.frames ? (100 * sh.counts[k]) / sh.frames : 0}%`; mix.append(part);
     }
     card.append(mix);
+    const iv = sh.interval;
     const table = GM.el("table", { class: "shares" });
-    table.append(GM.el("thead", {}, GM.el("tr", {}, ...["valence", "frames", "share of frames with a face"].map((t) => GM.el("th", { scope: "col", text: t })))));
+    const heads = ["valence", "frames", "% of frames with a face"];
+    if (iv) heads.push(`${Math.round(100 * iv.level)}% interval (${iv.n} ${iv.n === 1 ? "person" : "people"})`);
+    table.append(GM.el("thead", {}, GM.el("tr", {}, ...heads.map((t) => GM.el("th", { scope: "col", text: t })))));
     const body = GM.el("tbody");
     for (const k of KEYS) {
-      body.append(GM.el("tr", { "data-valence": k }, GM.el("td", {}, GM.badge(k)), GM.el("td", { class: "num", text: String(sh.counts[k]) }),
-                        GM.el("td", { class: "num share", text: pct(sh.share[k]) })));
+      const row = GM.el("tr", { "data-valence": k }, GM.el("td", {}, GM.badge(k)), GM.el("td", { class: "num", text: String(sh.counts[k]) }),
+                        GM.el("td", { class: "num share", text: sh.with_face ? `${sh.percent[k].toFixed(1)}%` : "–" }));
+      if (iv) row.append(GM.el("td", { class: "num", text: `${iv[k][0].toFixed(0)}–${iv[k][1].toFixed(0)}%` }));
+      body.append(row);
     }
-    body.append(GM.el("tr", { "data-valence": "none" }, GM.el("td", {}, GM.badge(null)), GM.el("td", { class: "num", text: String(sh.counts.none) }),
-                      GM.el("td", { class: "num", text: `${pct(sh.no_face_share)} of all frames` })));
+    const none = GM.el("tr", { "data-valence": "none" }, GM.el("td", {}, GM.badge(null)), GM.el("td", { class: "num", text: String(noFace(sh)) }),
+                       GM.el("td", { class: "num", text: sh.frames ? `${(100 * noFace(sh) / sh.frames).toFixed(1)}% of all frames` : "–" }));
+    if (iv) none.append(GM.el("td"));
+    body.append(none);
     table.append(body);
     card.append(table);
+    if (sh.faces) {
+      const top = Object.entries(sh.label_percent).filter(([, v]) => v > 0).sort((x, y) => y[1] - x[1]);
+      card.append(GM.el("div", { class: "kv label-shares", text: `Faces read (${sh.faces}): ` + top.map(([k, v]) => `${k} ${v.toFixed(1)}%`).join(", ") }));
+    } else if (!a.current) {
+      card.append(GM.el("div", { class: "kv", text: "An earlier analysis keeps its frames' valences only: no face labels or people." }));
+    }
     return card;
   }
 
@@ -106,7 +122,9 @@
     for (const s of side.scenes) {
       const when = axis === "s" ? `${s.start_s.toFixed(1)}–${s.end_s.toFixed(1)} s` : `${s.start_frame}–${s.end_frame}`;
       body.append(GM.el("tr", { "data-scene": String(s.number) }, GM.el("td", { text: String(s.number) }), GM.el("td", { text: when }),
-        GM.el("td", {}, GM.badge(s.emotion)), ...["positive", "neutral", "negative", "none"].map((k) => GM.el("td", { class: "num", text: String(s.mix[k]) }))));
+        GM.el("td", {}, GM.badge(s.emotion), GM.el("span", { class: "kv", text: s.shares.mixed ? " mixed" : "" })),
+        ...KEYS.map((k) => GM.el("td", { class: "num", text: s.shares.with_face ? `${s.shares.counts[k]} (${s.shares.percent[k].toFixed(0)}%)` : "0" })),
+        GM.el("td", { class: "num", text: String(noFace(s.shares)) })));
     }
     table.append(body);
     card.append(table);
@@ -122,7 +140,8 @@
   function drawStrips(got) {
     const w = got.bin_width, unit = got.axis === "s" ? "s" : "frame";
     const x = Array.from({ length: got.bins }, (_, j) => (j + 0.5) * w);
-    const colorscale = [[0, GM.COLORS.negative], [0.33, GM.COLORS.negative], [0.34, GM.COLORS.neutral], [0.66, GM.COLORS.neutral], [0.67, GM.COLORS.positive], [1, GM.COLORS.positive]];
+    const colorscale = [[0, GM.COLORS.none], [0.24, GM.COLORS.none], [0.25, GM.COLORS.negative], [0.49, GM.COLORS.negative],
+                        [0.5, GM.COLORS.neutral], [0.74, GM.COLORS.neutral], [0.75, GM.COLORS.positive], [1, GM.COLORS.positive]];
     const traces = [];
     const rows = [];  // top to bottom: A's scenes, A's valence, B's valence, B's scenes
     got.sides.forEach((side, i) => {
@@ -130,14 +149,14 @@
       const inside = x.map((xj) => xj <= side.length);
       const hover = x.map((_, j) => `${name}: ${(j * w).toFixed(unit === "s" ? 1 : 0)}–${((j + 1) * w).toFixed(unit === "s" ? 1 : 0)} ${unit}: ` +
         `${side.counts.positive[j]} positive, ${side.counts.neutral[j]} neutral, ${side.counts.negative[j]} negative, ${side.counts.none[j]} without face`);
-      const strip = { type: "heatmap", x, y: [`${name} valence`], z: [emo.map((e, j) => (inside[j] && e ? CODE[e] : null))], zmin: 0, zmax: 2,
+      const strip = { type: "heatmap", x, y: [`${name} valence`], z: [emo.map((e, j) => (inside[j] ? CODE[e || "none"] : null))], zmin: 0, zmax: 3,
                       showscale: false, hoverongaps: false, colorscale, customdata: [hover], hovertemplate: "%{customdata}<extra></extra>" };
       const per = got.axis === "s" ? side.recording.fps : 1;
       const sc = side.scenes;
       const bands = { type: "bar", orientation: "h", y: sc.map(() => `${name} scenes`), base: sc.map((s) => (s.start_frame - 1) / per),
         x: sc.map((s) => (s.end_frame - s.start_frame + 1) / per), marker: { color: sc.map((s) => GM.COLORS[s.emotion || "none"]), line: { color: "#fff", width: 2 } },
         text: sc.map((s) => `${name} scene ${s.number}: ${s.emotion || "no face"}`), textposition: "inside", insidetextanchor: "middle",
-        textfont: { color: "#fff" }, hovertemplate: "%{text}<extra></extra>", showlegend: false };
+        textfont: { color: sc.map((s) => (s.emotion ? "#fff" : "#1d1d1f")) }, hovertemplate: "%{text}<extra></extra>", showlegend: false };
       if (i === 0) rows.push(bands, strip); else rows.push(strip, bands);
     });
     const n = rows.length, layout = { margin: { l: 100, r: 20, t: 10, b: 45 }, showlegend: false, bargap: 0,
