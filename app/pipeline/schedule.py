@@ -149,32 +149,47 @@ def far_regions(
     expected: list[FaceBox], width: int, height: int, pad: float, *, below_px: float, align: int = 32
 ) -> list[Region]:
     """Where to search for far faces between whole-frame searches: each expected face under
-    ``below_px`` grown by ``pad`` face heights on each side, overlapping ones merged (a group is
-    one region), clipped to the frame, sides rounded up to ``align`` px (a few distinct input
-    sizes for the detector)."""
+    ``below_px`` grown by ``pad`` face heights on each side and clipped to the frame, overlapping ones
+    merged (a group is one region), sides rounded up to ``align`` px (a few distinct input sizes for
+    the detector). Regions never overlap: two that would after rounding are merged too."""
     boxes = []
     for b in expected:
         if b.h >= below_px:
             continue
         m = pad * max(b.h, 1.0)
-        boxes.append([b.x - m, b.y - m, b.x + b.w + m, b.y + b.h + m])
-    merged: list[list[float]] = []
-    for box in sorted(boxes):
-        for other in merged:
-            if box[0] <= other[2] and other[0] <= box[2] and box[1] <= other[3] and other[1] <= box[3]:
-                other[:] = [min(box[0], other[0]), min(box[1], other[1]), max(box[2], other[2]), max(box[3], other[3])]
-                break
-        else:
-            merged.append(list(box))
-    regions = []
-    for x0, y0, x1, y1 in _merge_all(merged):
-        w = min(width, -(-max(1, round(x1 - x0)) // align) * align)
-        h = min(height, -(-max(1, round(y1 - y0)) // align) * align)
-        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-        x = int(min(max(0, round(cx - w / 2)), width - w))
-        y = int(min(max(0, round(cy - h / 2)), height - h))
-        regions.append(Region(x, y, w, h))
-    return regions
+        x0, y0 = max(0.0, b.x - m), max(0.0, b.y - m)
+        x1, y1 = min(float(width), b.x + b.w + m), min(float(height), b.y + b.h + m)
+        if x1 > x0 and y1 > y0:  # a face expected wholly outside the frame has nothing to search
+            boxes.append([x0, y0, x1, y1])
+    merged = _merge_all(boxes)
+    while True:
+        regions = [_aligned_region(box, width, height, align) for box in merged]
+        pair = _overlapping_pair(regions)
+        if pair is None:
+            return regions
+        i, j = pair
+        one, two = merged[i], merged[j]
+        merged[i] = [min(one[0], two[0]), min(one[1], two[1]), max(one[2], two[2]), max(one[3], two[3])]
+        del merged[j]
+
+
+def _aligned_region(box: list[float], width: int, height: int, align: int) -> Region:
+    x0, y0, x1, y1 = box
+    w = min(width, -(-max(1, round(x1 - x0)) // align) * align)
+    h = min(height, -(-max(1, round(y1 - y0)) // align) * align)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    x = int(min(max(0, round(cx - w / 2)), width - w))
+    y = int(min(max(0, round(cy - h / 2)), height - h))
+    return Region(x, y, w, h)
+
+
+def _overlapping_pair(regions: list[Region]) -> tuple[int, int] | None:
+    for i, a in enumerate(regions):
+        for j in range(i + 1, len(regions)):
+            b = regions[j]
+            if a.x < b.x + b.w and b.x < a.x + a.w and a.y < b.y + b.h and b.y < a.y + a.h:
+                return i, j
+    return None
 
 
 def _merge_all(boxes: list[list[float]]) -> list[list[float]]:

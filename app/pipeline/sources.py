@@ -12,6 +12,7 @@ file announcing a huge picture (a decompression bomb) never reaches the decoder.
 from __future__ import annotations
 
 import io
+import os
 import queue
 import re
 import struct
@@ -417,9 +418,14 @@ def mp4_cut_short(path: Path) -> bool:
 
 
 def without_paths(text: str) -> str:
-    """``text`` with each absolute path shortened to its last part (a failure reason a user sees
-    names the file, never the server's folders)."""
-    return _ABSOLUTE_PATH.sub(lambda m: m.group(1), text)
+    """``text`` with each absolute path of this machine shortened to its last part (a failure reason a
+    user sees names the file, never the server's folders). Only a path whose folder exists here is a
+    server path: a ROS topic (``/pepper/camera/front/image_raw``) looks like one and is kept whole."""
+
+    def shorten(m: re.Match[str]) -> str:
+        return m.group(1) if os.path.isdir(os.path.dirname(m.group(0))) else m.group(0)
+
+    return _ABSOLUTE_PATH.sub(shorten, text)
 
 
 _ABSOLUTE_PATH = re.compile(r"(?<![\w.:/])/(?:[^\s/'\":]+/)+([^\s/'\":]+)")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app.pipeline.baseline import Baseline, OnlineBaseline
@@ -93,6 +93,10 @@ def biased_then_changed(n_rest: int, n_change: int, lean: float, seed: int) -> n
 def test_a_resting_lean_is_corrected_and_a_real_change_survives(
     n_rest: int, n_change: int, lean: float, seed: int
 ) -> None:
+    # a resting expression is what a person shows most of the time: the model takes its level at the
+    # 0.3 quantile, so a track whose change outlasts its rest has no resting level to find
+    # (n_rest=20, n_change=47 found that: nothing shifts, rightly)
+    assume(n_rest >= n_change)
     readings = biased_then_changed(n_rest, n_change, lean, seed)
     weights = np.ones(len(readings))
     corrected, shift = MODEL.correct_track(readings, weights)

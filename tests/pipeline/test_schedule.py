@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from app.pipeline import schedule
@@ -135,14 +135,15 @@ def test_far_regions_cover_each_small_face_and_merge_a_group() -> None:
         max_size=12,
     )
 )
+@example([(700.0, -50.0, 39.0), (700.0, -50.0, 8.0)])  # beyond the frame's corner: they nested once clipped
 def test_far_regions_stay_in_the_frame_and_never_overlap(faces: list[tuple[float, float, float]]) -> None:
     boxes = [FaceBox(x, y, h * 0.8, h, 0.9) for x, y, h in faces]
     regions = far_regions(boxes, 640, 480, 1.5, below_px=40)
     for r in regions:
         assert r.x >= 0 and r.y >= 0 and r.x + r.w <= 640 and r.y + r.h <= 480 and r.w > 0 and r.h > 0
     for i, a in enumerate(regions):
-        for b in regions[i + 1 :]:  # merged before rounding: rounded regions may touch, not nest
-            assert not (a.x >= b.x and a.y >= b.y and a.x + a.w <= b.x + b.w and a.y + a.h <= b.y + b.h)
+        for b in regions[i + 1 :]:  # rounded regions may touch, never overlap (nor nest)
+            assert not (a.x < b.x + b.w and b.x < a.x + a.w and a.y < b.y + b.h and b.y < a.y + a.h)
 
 
 def test_live_answer_reads_the_newest_frame_and_answers_the_others_from_tracks() -> None:

@@ -40,7 +40,7 @@ def test_image_folder_in_file_name_order(tmp_path: Path) -> None:
         (lambda d: d / "missing.mp4", "no such file"),
         (lambda d: _write(d / "empty.mp4", b""), "empty"),
         (lambda d: _write(d / "notes.mp4", b"hello, this is text, not a video\n" * 50), "decode"),
-        (lambda d: _truncated(d), "decode"),
+        (lambda d: _truncated(d), "looks cut short"),
         (lambda d: _mkdir(d / "nothing"), "no images"),
         (lambda d: _write(d / "broken.jpg", b"\xff\xd8\xff garbage"), "not an image"),
     ],

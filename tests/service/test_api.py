@@ -135,7 +135,7 @@ def test_an_undecodable_video_fails_its_job_with_the_reason(
     created = upload(client, broken)
     failed = wait_for(client, created["id"], {"done", "failed"})
     assert failed["status"] == "failed"
-    assert "decode" in failed["error"] and failed["job"]["status"] == "failed"
+    assert "looks cut short" in failed["error"] and failed["job"]["status"] == "failed"
     assert client.get("/api/v1/health").json()["worker"] is True  # the service keeps serving
     assert client.get(f"/api/v1/recordings/{created['id']}/export.json").status_code == 409
 

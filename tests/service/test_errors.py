@@ -44,14 +44,21 @@ def test_a_truncated_mp4_says_it_looks_cut_short(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "shown"),
     [
-        ("internal error: [Errno 2] No such file or directory: '/srv/gm/data/uploads/ab12.mp4'", "'ab12.mp4'"),
-        ("/var/lib/groupmood/models/mine.pt: not a groupmood model file", "mine.pt: not a"),
+        ("internal error: [Errno 2] No such file or directory: '{root}/data/uploads/ab12.mp4'", "'ab12.mp4'"),
+        ("{root}/models/mine.pt: not a groupmood model file", "mine.pt: not a"),
         ("see http://example.org/a/b and 3/4 of it", "see http://example.org/a/b and 3/4 of it"),
     ],
 )
-def test_failure_reasons_lose_the_server_s_folders(text: str, shown: str) -> None:
-    assert shown in without_paths(text)
-    assert "/srv/" not in without_paths(text) and "/var/" not in without_paths(text)
+def test_failure_reasons_lose_the_server_s_folders(text: str, shown: str, tmp_path: Path) -> None:
+    (tmp_path / "data" / "uploads").mkdir(parents=True)  # the server's folders exist on the server
+    (tmp_path / "models").mkdir()
+    reason = without_paths(text.format(root=tmp_path))
+    assert shown in reason and str(tmp_path) not in reason
+
+
+def test_a_ros_topic_is_no_server_path() -> None:
+    text = "2 image topics, choose one with --topic: /pepper/camera/front/image_raw, /cam/image_raw"
+    assert without_paths(text) == text
 
 
 def test_a_failed_job_s_reason_names_no_server_path(

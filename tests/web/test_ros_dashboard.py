@@ -27,7 +27,7 @@ def test_upload_a_bag_with_its_topic(server: Server, page, tmp_path: Path) -> No
     page.set_input_files("#file", str(bag))
     page.fill("#topic", TOPIC)
     page.click("#upload-button")
-    page.get_by_text("Uploaded. Analysing").wait_for(timeout=30_000)
+    page.locator("#analysis-status a").wait_for(timeout=30_000)  # uploaded: the analysis step links its timeline
     page.wait_for_function(
         "[...document.querySelectorAll('tr[data-status]')].some(r => r.dataset.status === 'done')", timeout=120_000
     )
