@@ -68,10 +68,10 @@ def test_zoom_and_pan_ask_for_the_bins_in_view(server: Server, page) -> None:  #
     page.wait_for_function("document.getElementById('face-list').children.length > 0")
 
     # opening: a handful of small requests, each once, no frame list: the recording, its timeline bins,
-    # scenes, analyses, people, the inspector's one frame, the staff labels and their agreement
+    # scenes, analyses, people, the inspector's one frame and its picture, the staff labels and their agreement
     paths = [urlparse(u).path for u in urls]
-    small = {"", "/timeline", "/scenes", "/analyses", "/people", "/frame", "/labels", "/agreement"}
-    kinds = [re.sub(r"/frames/\d+$", "/frame", p.removeprefix(f"/api/v1/recordings/{rid}")) for p in paths]
+    small = {"", "/timeline", "/scenes", "/analyses", "/people", "/frame", "/frame.jpg", "/labels", "/agreement"}
+    kinds = [re.sub(r"/frames/\d+", "/frame", p.removeprefix(f"/api/v1/recordings/{rid}")) for p in paths]
     assert sorted(kinds) == sorted(set(kinds)) and set(kinds) <= small, urls
     assert not any(p.endswith("/frames") for p in paths), paths
     assert sum(re.search(r"/frames/\d+$", p) is not None for p in paths) == 1  # the inspector's one frame
