@@ -129,14 +129,7 @@ class LiveSession:
         for frame in frames:
             self.frames.append(frame)
             for span in self.segmenter.push(frame.biggest_face_area):
-                self.scenes += build_scenes(
-                    self.frames,
-                    [span],
-                    self.config.polar_weight,
-                    by_confidence=self.config.weigh_frames_by_confidence,
-                    rule=self.config.scene_rule,
-                    calibration=self.config.span_calibration,
-                )
+                self.scenes += self._scenes_of([span])
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
         self.last_read = (len(frames), last or 0.0)
@@ -223,15 +216,19 @@ class LiveSession:
             "events": events,
         }
 
-    def _close(self, span: SceneSpan) -> list[dict[str, Any]]:
-        (scene,) = build_scenes(
+    def _scenes_of(self, spans: list[SceneSpan]) -> list[Scene]:
+        """The scenes of ``spans`` by this stream's rule (the scene rule, weights and calibration)."""
+        return build_scenes(
             self.frames,
-            [span],
+            spans,
             self.config.polar_weight,
             by_confidence=self.config.weigh_frames_by_confidence,
             rule=self.config.scene_rule,
             calibration=self.config.span_calibration,
         )
+
+    def _close(self, span: SceneSpan) -> list[dict[str, Any]]:
+        (scene,) = self._scenes_of([span])
         self.scenes.append(scene)
         best = self.keyframes.close(span.end_frame)
         path = None
