@@ -77,7 +77,21 @@ def _heartbeat(ctx: WorkerContext, job_id: int, done: threading.Event) -> None:
             log.exception("heartbeat failed for job %s", job_id)
 
 
+#: how long a stopping worker waits after handing a message back, so that Huey's stop flag (set
+#: within 0.1 s of the signal, later on a crowded machine) ends its loop before it takes the message again
+HAND_BACK_PAUSE_S = 0.5
+
+
 def run_job(ctx: WorkerContext, job_id: int) -> None:
+    if ctx.stop.is_set():
+        # The worker is stopping, and Huey's thread may still take one more message before its own
+        # stop flag is set: often the very job that has just re-queued itself. Claiming it would
+        # count an attempt that never ran (a restart then says attempt 3 for a job that ran twice).
+        # The message goes back to the queue for another worker; the ledger still says queued.
+        log.debug("job %s: worker stopping, message handed back unclaimed", job_id)
+        ctx.queue.enqueue(job_id)
+        time.sleep(HAND_BACK_PAUSE_S)
+        return
     stale_before = utcnow() - timedelta(seconds=ctx.settings.stale_after_s)
     claim = ctx.writer.call(persist.start, job_id=job_id, worker=ctx.worker_id, stale_before=stale_before)
     if claim is None:
