@@ -141,6 +141,44 @@ def compare_page(request: Request) -> HTMLResponse:
     return _page(request, "compare.html", page="recordings")
 
 
+@router.get("/sites/{site}/label", response_class=HTMLResponse)
+def label_site_page(request: Request, site: str) -> HTMLResponse:
+    """Label a site's faces, then adapt the reader to the site (static/js/label_site.js). An unknown
+    site answers 404 with the sites there are."""
+    from app.db import repository as repo
+
+    with request.app.state.sessions() as session:
+        sites = [s.name for s in repo.list_sites(session)]
+    known = site in sites
+    return _page(
+        request,
+        "label_site.html",
+        200 if known else 404,
+        page="recordings",
+        site=site,
+        known=known,
+        sites=sites,
+        models=available_models(request.app.state.settings.registry),
+    )
+
+
+@router.get("/models", response_class=HTMLResponse)
+def models_page(request: Request) -> HTMLResponse:
+    """The emotion models: bundled and registered, their scores, export, removal, sites' defaults
+    (static/js/models.js)."""
+    from app.db import repository as repo
+
+    with request.app.state.sessions() as session:
+        sites = [(s.name, getattr(s, "model", None)) for s in repo.list_sites(session)]
+    return _page(
+        request,
+        "models.html",
+        page="models",
+        sites=sites,
+        models=available_models(request.app.state.settings.registry),
+    )
+
+
 @router.get("/history", response_class=HTMLResponse)
 def history_page(request: Request) -> HTMLResponse:
     return _page(request, "history.html", page="history")

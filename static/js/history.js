@@ -91,9 +91,15 @@
     for (const s of h.sites) {
       const cells = EMOTIONS.map((e) => GM.el("td", { text: `${Math.round(s.percent[e])}% (${s.counts[e]})` },
         GM.el("div", { class: "help interval", text: `${Math.round(s.interval[e][0])}–${Math.round(s.interval[e][1])}%` })));
-      rows.append(GM.el("tr", { "data-site": siteName(s) }, GM.el("td", { text: siteName(s) }), GM.el("td", { text: String(s.scenes) }),
+      rows.append(GM.el("tr", { "data-site": siteName(s) }, siteCell(s), GM.el("td", { text: String(s.scenes) }),
         GM.el("td", { text: String(s.recordings) }), ...cells, framesCell(s.shares), GM.el("td", { text: s.methods.map(methodText).join("; ") })));
     }
+  }
+
+  function siteCell(s) {  // the site, and its label page (teach the reader its faces)
+    if (!s.site) return GM.el("td", { text: siteName(s) });
+    return GM.el("td", {}, s.site, GM.el("div", { class: "help" },
+      GM.el("a", { class: "label-site", href: `/sites/${encodeURIComponent(s.site)}/label`, text: "label its faces" })));
   }
 
   // a group's frames with a face, all its scenes together, and the interval over its people

@@ -163,7 +163,7 @@
       const link = GM.el("a", { href: `/recordings/${rec.id}`, text: rec.title || `recording ${rec.id}` });
       const tr = GM.el("tr", { "data-id": String(rec.id), "data-status": rec.status });
       tr.append(GM.el("td", {}, link, GM.el("div", { class: "help", text: rec.kind === "live" ? "live stream" : rec.original_name })));
-      tr.append(GM.el("td", { text: rec.site || "–" }), GM.el("td", { text: GM.date(rec.created_at) }),
+      tr.append(siteCell(rec.site), GM.el("td", { text: GM.date(rec.created_at) }),
                 GM.el("td", { text: GM.duration(rec.duration_s) }), statusCell(rec));
       tr.append(GM.el("td", {}, rec.status === "done" ? GM.mood(rec.emotion, rec.shares, { low: rec.low_confidence }) : GM.el("span", { class: "help", text: "–" })));
       tr.append(historyCell(rec), deleteCell(rec));
@@ -172,6 +172,11 @@
     const busy = page.data.some((r) => ["queued", "running", "live"].includes(r.status));
     clearTimeout(refresh.timer);
     refresh.timer = setTimeout(refresh, busy ? 1500 : 10000);
+  }
+  function siteCell(site) {  // the site, and a way to teach the reader its faces (/sites/{site}/label)
+    if (!site) return GM.el("td", { text: "–" });
+    return GM.el("td", {}, site, GM.el("div", { class: "help" },
+      GM.el("a", { class: "label-site", href: `/sites/${encodeURIComponent(site)}/label`, text: "label its faces" })));
   }
   async function loadSites() {
     const page = await GM.api("/api/v1/recordings?limit=500");

@@ -71,6 +71,9 @@
         "Scenes and emotions cover the decoded frames only.";
     }
     $("facts").textContent = facts.join(" · ");
+    if (recording.site) {  // teach the reader this site's faces (/sites/{site}/label)
+      $("facts").append(" · ", GM.el("a", { id: "label-site", href: `/sites/${encodeURIComponent(recording.site)}/label`, text: "label the site's faces" }));
+    }
     $("export-csv").href = `/api/v1/recordings/${id}/export.csv`;
     $("export-json").href = `/api/v1/recordings/${id}/export.json`;
     const faces = EMOTIONS.reduce((n, e) => n + bins.faces[e].reduce((a, b) => a + b, 0), 0);
