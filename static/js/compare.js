@@ -113,6 +113,44 @@
     return card;
   }
 
+  // how the side's analysis agrees with the recording's staff labels (/api/v1/recordings/{id}/agreement)
+  async function agreementOf(side, card) {
+    const r = side.recording, a = side.analysis;
+    const box = GM.el("div", { class: "compare-agreement", "data-analysis": String(a.id) });
+    box.append(GM.el("h4", { text: "Agreement with staff labels" }));
+    card.append(box);
+    let got;
+    try { got = await GM.api(`/api/v1/recordings/${r.id}/agreement`); }
+    catch (err) { box.append(GM.el("div", { class: "kv", text: `Could not score it: ${err.message}` })); return; }
+    const mine = got.data.find((x) => x.id === a.id);
+    if (!got.labels) {
+      box.append(GM.el("div", { class: "kv none", text: "No staff labels on this recording yet. " },
+        GM.el("a", { href: `/recordings/${r.id}`, text: "Label its frames" }),
+        GM.el("span", { text: r.site ? " or " : "." }),
+        ...(r.site ? [GM.el("a", { href: `/sites/${encodeURIComponent(r.site)}/label`, text: "its site's faces" }), GM.el("span", { text: "." })] : [])));
+      return;
+    }
+    const frames = GM.el("div", { class: "kv frames" });
+    if (mine && mine.frames_labelled) {
+      frames.append(GM.el("strong", { class: "frame-accuracy", text: pct(mine.accuracy) }),
+        GM.el("span", { text: ` of ${mine.frames_labelled} labelled frames agree (${mine.frames_correct})` }));
+    } else frames.textContent = "Frames: no frame or scene is labelled.";
+    box.append(frames);
+    const faces = GM.el("div", { class: "kv faces" });
+    if (got.faces && got.faces.labelled) {
+      const f = got.faces;
+      if (a.current) {
+        faces.append(GM.el("strong", { class: "face-accuracy", text: pct(f.valence_accuracy) }),
+          GM.el("span", { text: ` of ${f.matched} labelled faces found read with their valence` +
+            (f.emotions_labelled ? `, ${pct(f.emotion_accuracy)} of ${f.emotions_labelled} with their emotion` : "") +
+            (f.matched < f.labelled ? ` (${f.labelled - f.matched} of ${f.labelled} face labels match no face it found)` : "") }));
+      } else {
+        faces.textContent = `Faces: ${f.labelled} face labels, scored only against the analysis shown now (an earlier analysis keeps its frames' valences, not its faces).`;
+      }
+    } else faces.textContent = "Faces: no face is labelled.";
+    box.append(faces);
+  }
+
   function sceneTable(side, i, axis) {
     const card = GM.el("article", { class: "card", "data-side": SIDES[i] });
     card.append(GM.el("h3", {}, GM.el("span", { class: "side-tag", text: sideName(i) }), GM.el("span", { text: `${side.scenes.length} scene${side.scenes.length === 1 ? "" : "s"}` })));
@@ -179,7 +217,9 @@
     catch (err) { showError(`Could not compare: ${err.message}`); return; }
     $("compare-result").hidden = false;
     $("axis-name").textContent = got.axis === "s" ? "time" : "frame number (a recording without a frame rate)";
-    $("summaries").replaceChildren(...got.sides.map(summary));
+    const cards = got.sides.map(summary);
+    $("summaries").replaceChildren(...cards);
+    got.sides.forEach((side, i) => agreementOf(side, cards[i]));
     $("scene-tables").replaceChildren(...got.sides.map((s, i) => sceneTable(s, i, got.axis)));
     drawStrips(got);
     document.title = `Compare ${got.sides.map((s) => s.recording.title).join(" and ")} · groupmood`;

@@ -397,7 +397,10 @@
   }
 
   async function loadSiteModel() {
-    try { const got = await GM.api(`${siteUrl}/model`); siteModel = got.model; } catch (err) { siteModel = undefined; }
+    try {
+      const found = (await GM.api("/api/v1/sites")).data.find((s) => s.name === site);
+      siteModel = found ? found.model : undefined;
+    } catch (err) { siteModel = undefined; }
     $("site-default").textContent = siteModel ? siteModel : siteModel === null ? "none (the standard model)" : "–";
   }
 

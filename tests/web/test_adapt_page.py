@@ -1,0 +1,185 @@
+"""Teach it a site, in a real chromium against a real server and worker: faces of a site's recording
+labelled by keyboard on the site's label page, the site adapted (a worker job), the recording
+analysed again with the site's model from its page, and both analyses compared side by side.
+
+The site's recording is made of the 26 face photos of tests/data/faces (26 people, each seen for a
+second, in turn in the four corners: one face track each). Its staff read it their own way, the same
+way every time: a face the parent model reads as neutral, they call sad (the other faces as the
+parent reads them). Most labels come through the labels import API; five are given on the page."""
+
+from __future__ import annotations
+
+import csv
+import json
+import urllib.parse
+import urllib.request
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.pipeline.labels import StaffLabel, to_csv
+from tests.conftest import FACES
+from tests.service.serve_process import multipart
+from tests.web.conftest import Server, shot, wait_js
+from tests.web.test_labels import api, wait_done
+
+SITE = "Hall 2"
+SITE_URL = urllib.parse.quote(SITE)
+KEY = {e: str(i + 1) for i, e in enumerate(("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"))}
+#: labels the page gives by keyboard; the rest of the site's faces are imported
+ON_THE_PAGE = 5
+
+
+def site_video(path: Path, fps: int = 3) -> Path:
+    """The 26 photos, one second each, 1.7 s apart (longer than a track waits for a face), in four
+    corners at four sizes: 26 people, 8 frames a person."""
+    rows = list(csv.DictReader((FACES / "labels.csv").open()))
+    size, spots = (640, 360), [(10, 10), (470, 190), (470, 10), (10, 190)]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
+    blank = np.full((size[1], size[0], 3), 90, np.uint8)
+    for i, row in enumerate(rows):
+        side = (150, 170, 160, 140)[i % 4]
+        frame = blank.copy()
+        x, y = spots[i % 4]
+        frame[y : y + side, x : x + side] = cv2.resize(cv2.imread(str(FACES / "images" / row["image"])), (side, side))
+        for _ in range(fps):
+            out.write(frame)
+        for _ in range(5):
+            out.write(blank)
+    out.release()
+    return path
+
+
+def site_label(suggestion: str) -> str:
+    """This site's staff: what the parent reads as neutral is sad here."""
+    return "sad" if suggestion == "neutral" else suggestion
+
+
+def send(server: Server, path: str, body: bytes, ctype: str = "application/json", method: str = "POST"):  # type: ignore[no-untyped-def]
+    request = urllib.request.Request(server.url + path, data=body, method=method, headers={"Content-Type": ctype})
+    with urllib.request.urlopen(request, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def upload_to_site(server: Server, video: Path) -> int:
+    body, ctype = multipart(video.name, video.read_bytes(), {"site": SITE})
+    return int(send(server, "/api/v1/recordings", body, ctype)["id"])
+
+
+def seed_labels(server: Server, rid: int, candidates: list[dict]) -> None:  # type: ignore[type-arg]
+    """The site's staff's labels of these faces, imported as a file, as the recording page imports one."""
+    labels = []
+    for c in candidates:
+        b = c["box"]
+        labels.append(
+            StaffLabel(
+                "face", c["frame"], c["frame"], site_label(c["suggestion"]), (b["x"], b["y"], b["w"], b["h"]), "seed"
+            )
+        )
+        labels.append(StaffLabel("frame", c["frame"], c["frame"], site_label(c["suggestion"]), None, "seed"))
+    got = send(server, f"/api/v1/recordings/{rid}/labels/import", to_csv(labels).encode(), "text/csv")
+    assert got["added"] == len(labels)
+
+
+def faces_labelled(page) -> int:  # type: ignore[no-untyped-def]
+    return int(page.locator("#label-total").inner_text().split()[0])
+
+
+def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    rid = wait_done(server, upload_to_site(server, site_video(tmp_path / "hall-2.mp4")))
+    picked = api(server, f"/api/v1/sites/{SITE_URL}/to-label?limit=500")["candidates"]
+    assert len({c["person"] for c in picked}) >= 20, picked  # one person a photo
+    seed_labels(server, rid, picked[ON_THE_PAGE:])
+
+    # the page shows the faces not labelled yet, the reader's suggestion under each
+    page.goto(f"{server.url}/sites/{SITE_URL}/label")
+    page.wait_for_selector("#faces li.face")
+    assert page.locator("#keys-help").is_visible() and "Backspace" in page.locator("#keys-help").inner_text()
+    wait_js(page, f"document.getElementById('label-total').textContent.startsWith('{len(picked) - ON_THE_PAGE} faces')")
+    cards = page.locator("#faces li.face")
+    assert cards.count() == ON_THE_PAGE
+    page.fill("#label-author", "Ann")
+    page.locator("#label-author").dispatch_event("change")
+    cards.first.focus()
+
+    # five faces by keyboard, each saved at once; the next face is chosen after each
+    for n in range(ON_THE_PAGE):
+        i = int(page.evaluate("document.activeElement.dataset.i"))
+        assert i == n
+        suggestion = page.evaluate("document.activeElement.dataset.suggestion")
+        page.keyboard.press(KEY[site_label(suggestion)])
+        wait_js(
+            page, f"document.querySelector('#faces li[data-i=\"{n}\"]').dataset.label === '{site_label(suggestion)}'"
+        )
+    assert faces_labelled(page) == len(picked)
+    # Backspace undoes the last; a valence key labels it again
+    last = page.locator(f"#faces li[data-i='{ON_THE_PAGE - 1}']")
+    given = last.get_attribute("data-label")
+    page.keyboard.press("Backspace")
+    wait_js(page, f"document.querySelector('#faces li[data-i=\"{ON_THE_PAGE - 1}\"]').dataset.label === ''")
+    assert faces_labelled(page) == len(picked) - 1
+    last.focus()
+    page.keyboard.press(KEY[given])
+    wait_js(page, f"document.querySelector('#faces li[data-i=\"{ON_THE_PAGE - 1}\"]').dataset.label === '{given}'")
+    stored = api(server, f"/api/v1/recordings/{rid}/labels")["data"]
+    mine = [lab for lab in stored if lab["author"] == "Ann"]
+    assert len(mine) == ON_THE_PAGE and {lab["kind"] for lab in mine} == {"face"}
+    for c in picked[:ON_THE_PAGE]:
+        box = c["box"]
+        assert any(
+            lab["frame_start"] == c["frame"] and lab["box"] == box and lab["label"] == site_label(c["suggestion"])
+            for lab in mine
+        )
+    shot(page, "adapt-label-page")
+
+    # adapt: progress, then the result; it reads this site better, so a model named after it is registered
+    page.click("#adapt-start")
+    wait_js(page, "document.getElementById('adapt-result').dataset.status === 'done'", timeout_s=120)
+    assert page.locator("#adapt-result").get_attribute("data-won") == "true", page.locator("#adapt-result").inner_text()
+    model = page.locator("#result-model").inner_text()
+    assert model.startswith("site-")
+    assert page.locator("#result-gain").inner_text().startswith("+")
+    row = page.locator("#result-scores tr.headline td")
+    parent_score, adapted_score = (float(t.rstrip("%")) for t in row.all_inner_texts())
+    assert adapted_score > parent_score
+    shot(page, "adapt-result")
+
+    # re-analyse the recording with the site's model, from the recording's page
+    before = api(server, f"/api/v1/recordings/{rid}/analyses?frame_emotions=false")["data"][0]["id"]
+    page.goto(f"{server.url}/recordings/{rid}")
+    page.wait_for_selector("#reanalyze-section:not([hidden])")
+    assert page.locator(f"#re-model option[value='{model}']").count() == 1
+    page.select_option("#re-model", model)
+    page.click("#reanalyze button[type=submit]")
+    done = f"r.status === 'done' && r.settings.model === '{model}'"
+    wait_js(page, f"fetch('/api/v1/recordings/{rid}').then(r => r.json()).then(r => {done})", 120)
+    after = api(server, f"/api/v1/recordings/{rid}/analyses?frame_emotions=false")["data"][0]["id"]
+    assert after != before
+
+    # both analyses side by side: shares, scenes, agreement with the staff labels
+    page.goto(f"{server.url}/compare?a={rid}:{before}&b={rid}:{after}")
+    page.wait_for_selector("#compare-result:not([hidden])")
+    page.wait_for_selector("#summaries article[data-side=b] .compare-agreement .frame-accuracy")
+    page.wait_for_selector("#summaries article[data-side=a] .compare-agreement .frame-accuracy")
+    card_a, card_b = (page.locator(f"#summaries article[data-side={s}]") for s in "ab")
+    assert model in card_b.inner_text() and model not in card_a.inner_text()
+    agreement = {a["id"]: a for a in api(server, f"/api/v1/recordings/{rid}/agreement")["data"]}
+    for card, aid in ((card_a, before), (card_b, after)):
+        shown = card.locator(".frame-accuracy").inner_text()
+        assert shown == f"{100 * agreement[aid]['accuracy']:.1f}%"
+        assert card.locator("tr[data-valence=positive]").count() == 1  # its shares
+    assert agreement[after]["accuracy"] > agreement[before]["accuracy"]  # the site's reading, learnt
+    assert (
+        "face-accuracy" in card_b.inner_html() and "scored only against the analysis shown now" in card_a.inner_text()
+    )
+    for s in "ab":
+        assert page.locator(f"#scene-tables article[data-side={s}] tbody tr").count() >= 1
+    shot(page, "adapt-compare")
+
+
+def test_label_page_of_an_unknown_site_says_so(server: Server, page) -> None:  # type: ignore[no-untyped-def]
+    response = page.goto(f"{server.url}/sites/Nowhere/label")
+    assert response.status == 404
+    text = page.locator("#error").inner_text()
+    assert "There is no site named “Nowhere”" in text and "No recording names a site yet" in text
