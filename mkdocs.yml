@@ -50,6 +50,7 @@ nav:
       - Login and the API token: guides/tokens.md
       - Several machines: guides/deployment.md
       - Training and site adaptation: guides/training.md
+      - Teach it a site: guides/adapt.md
   - Reference:
       - REST and websocket API: reference/api.md
       - JSON and CSV formats: reference/formats.md
