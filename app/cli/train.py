@@ -40,6 +40,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     import shutil
 
+    from app.pipeline.model_store import write_trained_sidecar
     from app.pipeline.models import BUNDLED, REGISTERED_NAME
     from app.settings import Settings
     from app.training.train import TrainConfig, train
@@ -70,5 +71,14 @@ def run(args: argparse.Namespace) -> int:
         target = Settings(**({"data_dir": args.data} if args.data else {})).registry / f"{args.register}.pt"
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(r.model, target)
+        write_trained_sidecar(
+            target.parent,
+            args.register,
+            parent=args.backbone,
+            meta={
+                "score": {"val_accuracy": round(r.val_accuracy, 4), "val_valence": round(r.val_valence_accuracy, 4)},
+                "classes": list(r.labels),
+            },
+        )
         print(f"registered as {args.register!r} ({target}); use --model {args.register}")
     return 0

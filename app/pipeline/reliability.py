@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.pipeline.assets import ASSETS
+from app.pipeline.model_store import sidecar
 from app.pipeline.models import models_dir
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
@@ -104,8 +105,14 @@ def reliability_path(model: str, folder: Path = ASSETS / "models") -> Path:
 
 
 def load_reliability(model: str) -> ReliabilityModel:
-    """The model's own reliability fit (beside the registered models, else shipped), else the default one."""
-    for path in (reliability_path(model, models_dir()), reliability_path(model), reliability_path("default")):
+    """The model's own reliability fit (beside the registered models, else shipped), else its
+    parent's (a site adapter's, named in its ``NAME.json``), else the default one."""
+    names = [model]
+    parent = (sidecar(models_dir(), model) or {}).get("parent")
+    if isinstance(parent, str) and parent != model:
+        names.append(parent)
+    paths = [p for name in names for p in (reliability_path(name, models_dir()), reliability_path(name))]
+    for path in [*paths, reliability_path("default")]:
         if path.is_file():
             return _read_reliability(path)
     raise FileNotFoundError(reliability_path("default"))

@@ -13,6 +13,13 @@ import torch
 from torch import nn
 
 from app.pipeline.assets import FACEAPI_MANIFEST, MINIXCEPTION_WEIGHTS
+from app.pipeline.classify.adapter import (
+    ADAPTER_FORMAT,
+    AdaptedClassifier,
+    AdapterFile,
+    holds_adapter,
+    parse_adapter,
+)
 from app.pipeline.classify.ensemble import JOIN, EnsembleClassifier
 from app.pipeline.classify.faceapi import FACEAPI_LABELS, FaceApiExpressionNet, faceapi_input, load_faceapi, normalise
 from app.pipeline.classify.minixception import MiniXception, fold_batchnorm
@@ -112,13 +119,10 @@ class TorchEmotionClassifier:
     @classmethod
     def from_file(cls, path: Path) -> TorchEmotionClassifier:
         """A model written by ``groupmood train`` (format groupmood.model/1)."""
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-        except FileNotFoundError:
-            raise ModelError(f"{path}: no such model file") from None
-        except Exception as exc:
-            raise ModelError(f"{path}: not a groupmood model file ({type(exc).__name__})") from None
-        if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
+        blob = load_blob(path)
+        if blob.get("format") == ADAPTER_FORMAT:
+            raise ModelError(f"{path}: a site adapter, not a network; load it by name (make_classifier)")
+        if blob.get("format") != MODEL_FORMAT:
             raise ModelError(
                 f"{path}: not a groupmood model file (no '{MODEL_FORMAT}' header); train one with `groupmood train`"
             )
@@ -160,6 +164,21 @@ class TorchEmotionClassifier:
         return out
 
 
+def load_blob(path: Path) -> dict[str, Any]:
+    """A model file's dict (loaded with ``weights_only``: tensors, strings, numbers, lists, dicts only)."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise ModelError(f"{path}: no such model file") from None
+    except Exception as exc:
+        raise ModelError(f"{path}: not a groupmood model file ({type(exc).__name__})") from None
+    if not isinstance(blob, dict):
+        raise ModelError(
+            f"{path}: not a groupmood model file (no '{MODEL_FORMAT}' header); train one with `groupmood train`"
+        )
+    return blob
+
+
 def padded_batch(n: int) -> int:
     """The batch size ``n`` crops run as: the next power of two (a small, fixed set of shapes)."""
     return 1 << max(n - 1, 0).bit_length()
@@ -196,4 +215,18 @@ def make_classifier(model: str, *, threads: int | None = 1) -> EmotionClassifier
         return TorchEmotionClassifier.minixception()
     if path == FACEAPI_MANIFEST:
         return TorchEmotionClassifier.faceapi(path)
+    blob = load_blob(path)
+    if blob.get("format") == ADAPTER_FORMAT:
+        return load_adapter(parse_adapter(blob, path), path)
     return TorchEmotionClassifier.from_file(path)
+
+
+def load_adapter(adapter: AdapterFile, path: Path) -> AdaptedClassifier:
+    """A site adapter over its parent, loaded by name; an adapter of an adapter is refused."""
+    parent = make_classifier(adapter.parent, threads=None)
+    if holds_adapter(parent):
+        raise ModelError(
+            f"{path}: adapter {adapter.name}'s parent {adapter.parent} is itself an adapter; adapt the site "
+            "again from a bundled or trained model (groupmood adapt --site NAME --parent MODEL)"
+        )
+    return AdaptedClassifier(parent, adapter.W, adapter.b, name=adapter.name)
