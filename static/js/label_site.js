@@ -288,9 +288,9 @@
         (r.p_no_gain != null ? ` (chance it is no gain: ${(100 * r.p_no_gain).toFixed(0)}%)` : "") })));
     $("result-scores").hidden = false;
     const facts = [];
-    if (r.n_labels != null) facts.push(`${plural(r.n_labels, "label")}`);
-    if (r.n_people != null) facts.push(`${plural(r.n_people, "person").replace("persons", "people")}`);
-    if (r.n_recordings != null) facts.push(`${plural(r.n_recordings, "recording")}`);
+    if (r.labels != null) facts.push(plural(r.labels, "label"));
+    if (r.people != null) facts.push(r.people === 1 ? "1 person" : `${r.people} people`);
+    if (r.recordings != null) facts.push(plural(r.recordings, "recording"));
     if (r.counts) facts.push(Object.entries(r.counts).filter(([, n]) => n).map(([l, n]) => `${l} ${n}`).join(", "));
     $("result-facts").textContent = facts.length ? `Scored on ${facts.join(" · ")}.` : "";
     if (won) {

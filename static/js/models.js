@@ -18,6 +18,10 @@
     return `${(bytes / 1024 / 1024).toFixed(1)} MB`;
   }
 
+  function when(iso) {  // an ISO time with or without its zone
+    return /(?:[zZ]|[+-]\d\d:?\d\d)$/.test(iso) ? new Date(iso).toLocaleString() : GM.date(iso);
+  }
+
   function scoreCell(m) {
     const td = GM.el("td", { class: "num score" });
     const s = m.score;
@@ -27,8 +31,8 @@
       td.append(GM.el("strong", { text: pct(adapted.balanced_valence) }));
       if (parent && parent.balanced_valence != null) td.append(GM.el("div", { class: "help", text: `parent ${pct(parent.balanced_valence)}` +
         (s.gain != null ? ` · gain ${s.gain >= 0 ? "+" : "−"}${Math.abs(100 * s.gain).toFixed(1)} points` : "") }));
-      const n = s.n_labels != null ? s.n_labels : adapted.n;
-      if (n != null) td.append(GM.el("div", { class: "help", text: `${n} labels${s.n_people != null ? `, ${s.n_people} people` : ""}` }));
+      const n = s.labels != null ? s.labels : adapted.n;
+      if (n != null) td.append(GM.el("div", { class: "help", text: `${n} labels${s.people != null ? `, ${s.people} people` : ""}` }));
     } else {  // a trained model's own figures
       const parts = Object.entries(s).filter(([, v]) => typeof v === "number").map(([k, v]) => `${k.replace(/_/g, " ")} ${v <= 1 ? pct(v) : v}`);
       td.textContent = parts.length ? parts.join(" · ") : "–";
@@ -65,10 +69,10 @@
       const kind = m.bundled ? "bundled" : m.kind || "registered";
       const site = m.site ? GM.el("a", { href: `/sites/${encodeURIComponent(m.site)}/label`, text: m.site }) : GM.el("span", { text: "–" });
       body.append(GM.el("tr", { "data-model": m.name, "data-kind": kind },
-        GM.el("td", {}, GM.el("code", { text: m.name })), GM.el("td", {}, GM.el("span", { class: `kind ${kind}`, text: kind })),
+        GM.el("td", {}, GM.el("code", { text: m.name }), m.description ? GM.el("div", { class: "help", text: m.description }) : ""), GM.el("td", {}, GM.el("span", { class: `kind ${kind}`, text: kind })),
         GM.el("td", { text: m.parent || "–" }), GM.el("td", {}, site), scoreCell(m),
-        GM.el("td", { class: "num", text: m.bundled ? "–" : size(m.size_bytes) }),
-        GM.el("td", { text: m.created_at ? GM.date(m.created_at) : "–" }), actions(m, sites)));
+        GM.el("td", { class: "num", text: size(m.size_bytes) }),
+        GM.el("td", { text: m.created_at ? when(m.created_at) : "–" }), actions(m, sites)));
     }
     for (const select of document.querySelectorAll("select.site-default")) {  // models registered since the page was made
       for (const m of rows) if (![...select.options].some((o) => o.value === m.name)) select.append(GM.el("option", { value: m.name, text: m.name }));
