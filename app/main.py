@@ -21,7 +21,7 @@ from app.api.auth import AuthMiddleware, FailureLimiter, install_log_redaction
 from app.api.deps import require_token
 from app.api.edge import SECURITY_HEADERS, EdgeMiddleware
 from app.api.live_hub import LiveHub
-from app.api.routes import compare, health, history, labels, recordings, scenes, stream
+from app.api.routes import compare, health, history, labels, models, recordings, scenes, sites, stream
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
 from app.resources import docs_site_dir, static_dir
@@ -69,6 +69,8 @@ def create_app(
     app.include_router(compare.router, prefix="/api/v1", dependencies=api)
     app.include_router(history.router, prefix="/api/v1", dependencies=api)
     app.include_router(history.recordings, prefix="/api/v1", dependencies=api)
+    app.include_router(sites.router, prefix="/api/v1", dependencies=api)  # sites, adaptations, face crops
+    app.include_router(models.router, prefix="/api/v1", dependencies=api)
     app.include_router(health.router, prefix="/api/v1")  # public; its details only with credentials
     app.include_router(stream.router, prefix="/api/v1")  # websockets: checked by AuthMiddleware too
     app.include_router(docs.router)

@@ -49,8 +49,9 @@ def frame_jpeg(
 FACE_CROP_MARGIN = 0.25
 
 
-def face_jpeg(path: Path, number: int, box: FaceBox, *, blur: bool = False) -> bytes | None:
-    """A person's key face: frame ``number`` cropped to ``box`` (plus a margin), blurred with ``blur``."""
+def face_jpeg(path: Path, number: int, box: FaceBox, *, blur: bool = False, max_px: int | None = None) -> bytes | None:
+    """A person's key face: frame ``number`` cropped to ``box`` (plus a margin), blurred with ``blur``,
+    scaled down to at most ``max_px`` a side."""
     image = read_frame(path, number)
     if image is None:
         return None
@@ -62,7 +63,12 @@ def face_jpeg(path: Path, number: int, box: FaceBox, *, blur: bool = False) -> b
     x1, y1 = min(w, int(box.x + box.w + mx) + 1), min(h, int(box.y + box.h + my) + 1)
     if x1 <= x0 or y1 <= y0:
         return None
-    ok, data = cv2.imencode(".jpg", image[y0:y1, x0:x1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+    crop = image[y0:y1, x0:x1]
+    if max_px is not None and max(crop.shape[:2]) > max_px:
+        scale = max_px / max(crop.shape[:2])
+        size = (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale)))
+        crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+    ok, data = cv2.imencode(".jpg", crop, [cv2.IMWRITE_JPEG_QUALITY, 90])
     return data.tobytes() if ok else None
 
 

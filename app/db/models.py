@@ -65,6 +65,9 @@ class Site(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    #: the emotion model (a bundled or registered name) of the site's uploads and live streams that
+    #: name none; null: the engine's default
+    model: Mapped[str | None] = mapped_column(String(200))
 
 
 class Robot(Base):
@@ -119,6 +122,34 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column()
     finished_at: Mapped[datetime | None] = mapped_column()
+
+
+class Adaptation(Base):
+    """A site adaptation (``groupmood adapt``, "Adapt to this site"): the parent model fitted to the
+    site's labelled faces, scored by person-wise cross-validation, registered only if it wins.
+
+    Its ledger columns (status, attempt, worker, heartbeat_at) are a job's: the worker claims,
+    beats and finishes it as it does analysis jobs, and the reaper re-queues it when its worker dies.
+    """
+
+    __tablename__ = "adaptation"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    site_id: Mapped[int] = mapped_column(ForeignKey("site.id", ondelete="CASCADE"), index=True)
+    parent: Mapped[str] = mapped_column(String(200))  # the model adapted: a bundled or registered name
+    status: Mapped[str] = mapped_column(String(12), default=JobStatus.QUEUED, index=True)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    attempt: Mapped[int] = mapped_column(Integer, default=0)
+    worker: Mapped[str | None] = mapped_column(String(100))
+    heartbeat_at: Mapped[datetime | None] = mapped_column()
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column()
+    finished_at: Mapped[datetime | None] = mapped_column()
+    error: Mapped[str | None] = mapped_column(Text)
+    log: Mapped[str] = mapped_column(Text, default="")  # its last lines, for the page and the API
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)  # both scores, the gain, the decision
+    model: Mapped[str | None] = mapped_column(String(200))  # the model it registered, if it won
+
+    site: Mapped[Site] = relationship(lazy="joined")
 
 
 class FrameChunk(Base):

@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session, defer
 from app.db import chunks
 from app.db.chunks import Packed
 from app.db.models import (
+    Adaptation,
     AnalysisRow,
     FrameChunk,
     Job,
@@ -358,19 +359,29 @@ def delete_frames(session: Session, *, recording_id: int) -> None:
     session.execute(delete(FrameChunk).where(FrameChunk.recording_id == recording_id))
 
 
-def claim_job(session: Session, *, job_id: int, worker: str, stale_before: datetime) -> Job | None:
-    """Mark a job running for this worker, if it is queued or its worker is gone. Atomic."""
+#: the ledgers the worker claims from and the reaper watches: analysis jobs and site adaptations
+#: (the same columns: status, attempt, progress, worker, heartbeat_at, error, started_at)
+Ledger = type[Job] | type[Adaptation]
+
+
+def claim_job(
+    session: Session, *, job_id: int, worker: str, stale_before: datetime, table: Ledger = Job
+) -> Job | Adaptation | None:
+    """Mark a job (of ``table``) running for this worker, if it is queued or its worker is gone. Atomic."""
     now = utcnow()
     result = session.execute(
-        update(Job)
+        update(table)
         .where(
-            Job.id == job_id,
-            (Job.status == JobStatus.QUEUED)
-            | ((Job.status == JobStatus.RUNNING) & ((Job.heartbeat_at.is_(None)) | (Job.heartbeat_at < stale_before))),
+            table.id == job_id,
+            (table.status == JobStatus.QUEUED)
+            | (
+                (table.status == JobStatus.RUNNING)
+                & ((table.heartbeat_at.is_(None)) | (table.heartbeat_at < stale_before))
+            ),
         )
         .values(
             status=JobStatus.RUNNING,
-            attempt=Job.attempt + 1,
+            attempt=table.attempt + 1,
             worker=worker,
             heartbeat_at=now,
             started_at=now,
@@ -380,33 +391,35 @@ def claim_job(session: Session, *, job_id: int, worker: str, stale_before: datet
     )
     if result.rowcount != 1:  # type: ignore[attr-defined]
         return None
-    job = session.get(Job, job_id)
+    job = session.get(table, job_id)
     if job is not None:
         session.refresh(job)
     return job
 
 
-def heartbeat(session: Session, *, job_id: int, worker: str, progress: float | None = None) -> None:
+def heartbeat(
+    session: Session, *, job_id: int, worker: str, progress: float | None = None, table: Ledger = Job
+) -> None:
     values: dict[str, Any] = {"heartbeat_at": utcnow()}
     if progress is not None:
         values["progress"] = progress
-    session.execute(update(Job).where(Job.id == job_id, Job.worker == worker).values(**values))
+    session.execute(update(table).where(table.id == job_id, table.worker == worker).values(**values))
 
 
-def jobs_to_reap(session: Session, *, stale_before: datetime) -> list[Job]:
+def jobs_to_reap(session: Session, *, stale_before: datetime, table: Ledger = Job) -> list[Any]:
     return list(
         session.scalars(
-            select(Job).where(
-                Job.status == JobStatus.RUNNING,
-                (Job.heartbeat_at.is_(None)) | (Job.heartbeat_at < stale_before),
+            select(table).where(
+                table.status == JobStatus.RUNNING,
+                (table.heartbeat_at.is_(None)) | (table.heartbeat_at < stale_before),
             )
         )
     )
 
 
-def running_jobs(session: Session) -> list[Job]:
-    return list(session.scalars(select(Job).where(Job.status == JobStatus.RUNNING)))
+def running_jobs(session: Session, *, table: Ledger = Job) -> list[Any]:
+    return list(session.scalars(select(table).where(table.status == JobStatus.RUNNING)))
 
 
-def queued_jobs(session: Session) -> list[Job]:
-    return list(session.scalars(select(Job).where(Job.status == JobStatus.QUEUED)))
+def queued_jobs(session: Session, *, table: Ledger = Job) -> list[Any]:
+    return list(session.scalars(select(table).where(table.status == JobStatus.QUEUED)))

@@ -15,6 +15,7 @@ from sqlalchemy import update
 from sqlalchemy.orm import Session
 
 from app.db.models import Job, JobStatus, utcnow
+from app.db.repository import Ledger
 from app.pipeline.analyzer import FrameAnalyzer
 from app.pipeline.config import SUMMARY_KEYS, PipelineConfig
 from app.pipeline.detect import make_detector
@@ -40,16 +41,18 @@ class Lost(Exception):
     """Another worker holds the job now (this one looked dead to a reaper): stop, write nothing."""
 
 
-def as_owner(session: Session, *, fn: Callable[..., Any], owner: str, job_id: int, **kwargs: Any) -> Any:
-    """Run ``fn`` in this transaction only while ``owner`` still holds the running job.
+def as_owner(
+    session: Session, *, fn: Callable[..., Any], owner: str, job_id: int, table: Ledger = Job, **kwargs: Any
+) -> Any:
+    """Run ``fn`` in this transaction only while ``owner`` still holds the running job (of ``table``).
 
     The check is a write (the heartbeat) on the job row: PostgreSQL keeps that row locked and
     SQLite the database until commit, so a reaper's conditional re-queue waits for this
     transaction and then finds the job no longer running, or runs first and this finds it lost.
     """
     held = session.execute(
-        update(Job)
-        .where(Job.id == job_id, Job.status == JobStatus.RUNNING, Job.worker == owner)
+        update(table)
+        .where(table.id == job_id, table.status == JobStatus.RUNNING, table.worker == owner)
         .values(heartbeat_at=utcnow())
     )
     if held.rowcount != 1:  # type: ignore[attr-defined]
@@ -57,9 +60,11 @@ def as_owner(session: Session, *, fn: Callable[..., Any], owner: str, job_id: in
     return fn(session, job_id=job_id, **kwargs)
 
 
-def write_as_owner(ctx: WorkerContext, fn: Callable[..., Any], job_id: int, **kwargs: Any) -> Any:
+def write_as_owner(
+    ctx: WorkerContext, fn: Callable[..., Any], job_id: int, *, table: Ledger = Job, **kwargs: Any
+) -> Any:
     """``fn(session, job_id=..., **kwargs)`` on the writer, if this worker still holds the job."""
-    return ctx.writer.call(as_owner, fn=fn, owner=ctx.worker_id, job_id=job_id, **kwargs)
+    return ctx.writer.call(as_owner, fn=fn, owner=ctx.worker_id, job_id=job_id, table=table, **kwargs)
 
 
 def pipeline_config(settings: dict[str, Any]) -> PipelineConfig:
@@ -67,14 +72,37 @@ def pipeline_config(settings: dict[str, Any]) -> PipelineConfig:
     return PipelineConfig.for_method(settings.get("method") or "default", **chosen)
 
 
-def _heartbeat(ctx: WorkerContext, job_id: int, done: threading.Event) -> None:
+def _heartbeat(ctx: WorkerContext, job_id: int, done: threading.Event, table: Ledger = Job) -> None:
     from app.db import repository as repo
 
     while not done.wait(ctx.settings.heartbeat_s):
         try:
-            ctx.writer.call(repo.heartbeat, job_id=job_id, worker=ctx.worker_id)
+            ctx.writer.call(repo.heartbeat, job_id=job_id, worker=ctx.worker_id, table=table)
         except Exception:  # a missed beat is not fatal; the next one may pass
-            log.exception("heartbeat failed for job %s", job_id)
+            log.exception("heartbeat failed for %s %s", table.__tablename__, job_id)
+
+
+def start_heartbeat(ctx: WorkerContext, job_id: int, table: Ledger = Job) -> threading.Event:
+    """Beat for the job from a thread until the returned event is set."""
+    done = threading.Event()
+    name = f"heartbeat-{table.__tablename__}-{job_id}"
+    threading.Thread(target=_heartbeat, args=(ctx, job_id, done, table), daemon=True, name=name).start()
+    return done
+
+
+def hand_back_if_stopping(ctx: WorkerContext, job_id: int, enqueue: Callable[[int], None]) -> bool:
+    """True when the worker is stopping: the message went back to the queue unclaimed.
+
+    Huey's thread may still take one more message before its own stop flag is set: often the very
+    job that has just re-queued itself. Claiming it would count an attempt that never ran (a
+    restart then says attempt 3 for a job that ran twice). The message goes back to the queue for
+    another worker; the ledger still says queued."""
+    if not ctx.stop.is_set():
+        return False
+    log.debug("job %s: worker stopping, message handed back unclaimed", job_id)
+    enqueue(job_id)
+    time.sleep(HAND_BACK_PAUSE_S)
+    return True
 
 
 #: how long a stopping worker waits after handing a message back, so that Huey's stop flag (set
@@ -83,14 +111,7 @@ HAND_BACK_PAUSE_S = 0.5
 
 
 def run_job(ctx: WorkerContext, job_id: int) -> None:
-    if ctx.stop.is_set():
-        # The worker is stopping, and Huey's thread may still take one more message before its own
-        # stop flag is set: often the very job that has just re-queued itself. Claiming it would
-        # count an attempt that never ran (a restart then says attempt 3 for a job that ran twice).
-        # The message goes back to the queue for another worker; the ledger still says queued.
-        log.debug("job %s: worker stopping, message handed back unclaimed", job_id)
-        ctx.queue.enqueue(job_id)
-        time.sleep(HAND_BACK_PAUSE_S)
+    if hand_back_if_stopping(ctx, job_id, ctx.queue.enqueue):
         return
     stale_before = utcnow() - timedelta(seconds=ctx.settings.stale_after_s)
     claim = ctx.writer.call(persist.start, job_id=job_id, worker=ctx.worker_id, stale_before=stale_before)
@@ -101,9 +122,7 @@ def run_job(ctx: WorkerContext, job_id: int) -> None:
         return
     recording_id = claim["recording_id"]
     log.info("job %s: recording %s, attempt %s", job_id, recording_id, claim["attempt"])
-    done = threading.Event()
-    beat = threading.Thread(target=_heartbeat, args=(ctx, job_id, done), daemon=True, name=f"heartbeat-{job_id}")
-    beat.start()
+    done = start_heartbeat(ctx, job_id)
     ctx.current_job = job_id
     try:
         try:

@@ -15,7 +15,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import AuthenticationError
 from multiprocessing.connection import Connection, Listener, answer_challenge, deliver_challenge
 from pathlib import Path
@@ -331,6 +331,17 @@ def _note_end(session: Any, *, recording_id: int, dropped: int, abrupt: bool) ->
         rec.settings = {**rec.settings, "dropped_frames": total, "ended": "abrupt" if abrupt else "end"}
 
 
+def with_site_model(ctx: WorkerContext, hello: Hello) -> Hello:
+    """A stream that names no model is read with its site's default model, if the site has one."""
+    if hello.model is not None or not hello.site:
+        return hello
+    from app.db.adaptations import site_default_model
+
+    with ctx.sessions() as session:
+        model = site_default_model(session, site=hello.site, method=hello.method, registry=ctx.settings.registry)
+    return hello if model is None else replace(hello, model=model)
+
+
 def _open_session(ctx: WorkerContext, hello: Hello) -> tuple[LiveSession, dict[str, Any]]:
     """A new session, or the continuation of ``hello.resume`` when that recording allows it."""
     resume_id = hello.resume
@@ -368,6 +379,7 @@ def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
         except HelloError as exc:
             conn.send({"type": "error", "message": f"bad first message: {exc}"})
             return
+        checked = with_site_model(ctx, checked)
         session, note = _open_session(ctx, checked)
         conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary(), **note})
         while True:

@@ -15,9 +15,15 @@ from app.settings import Settings
 class Queue:
     huey: Huey
     analyze_job: TaskWrapper
+    adapt_site: TaskWrapper
 
     def enqueue(self, job_id: int) -> None:
+        """An analysis job (``job`` table)."""
         self.analyze_job(job_id)
+
+    def enqueue_adaptation(self, adaptation_id: int) -> None:
+        """A site adaptation (``adaptation`` table)."""
+        self.adapt_site(adaptation_id)
 
 
 def make_queue(settings: Settings) -> Queue:
@@ -34,4 +40,11 @@ def make_queue(settings: Settings) -> Queue:
 
         run_job(current(), job_id)
 
-    return Queue(huey, analyze_job)
+    @huey.task(name="adapt_site")
+    def adapt_site(adaptation_id: int) -> None:
+        from app.worker.adapt_job import run_adaptation
+        from app.worker.runtime import current
+
+        run_adaptation(current(), adaptation_id)
+
+    return Queue(huey, analyze_job, adapt_site)

@@ -48,6 +48,7 @@ from app.api.timeline import timeline
 from app.api.upload import BAG_KINDS, receive_upload, sniff_video, store_upload
 from app.api.views import keyframe_jpeg, recording_public, scene_public
 from app.db import repository as repo
+from app.db.adaptations import site_default_model
 from app.db.chunks import Packed, frame_result
 from app.db.models import Recording, RecordingStatus
 from app.pipeline.export import FACES_CSV_COLUMNS, face_rows, faces_csv_name, person_document, recording_fields
@@ -176,6 +177,15 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
             )
         _check_names(upload.fields, upload.filename)
         engine_settings = _settings(upload.fields, settings.registry)
+        if "model" not in engine_settings:  # the site's default model, if it has one
+            default = site_default_model(
+                session,
+                site=upload.fields.get("site"),
+                method=engine_settings.get("method"),
+                registry=settings.registry,
+            )
+            if default is not None:
+                engine_settings["model"] = default
         topic = upload.fields.get("topic", "").strip()
         if topic and kind not in BAG_KINDS:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "topic: only ROS bags have topics; leave it out")
