@@ -62,7 +62,7 @@
   // ---- the grid -----------------------------------------------------------------------------------
 
   function card(c, i) {
-    const li = GM.el("li", { class: "face", tabindex: "0", "data-i": String(i), "data-recording": String(c.recording_id),
+    const li = GM.el("li", { class: "face-card", tabindex: "0", "data-i": String(i), "data-recording": String(c.recording_id),
       "data-frame": String(c.frame), "data-suggestion": c.suggestion || "" });
     const img = GM.el("img", { src: c.crop_url, alt: `A face in frame ${c.frame} of recording ${c.recording_id}`, loading: "lazy", width: "120", height: "120" });
     const said = GM.el("div", { class: "said" }, GM.el("span", { class: "kv", text: "reads " }), labelBadge(c.suggestion || "none"));
@@ -137,7 +137,7 @@
 
   function focused() {
     const li = document.activeElement;
-    return li && li.classList && li.classList.contains("face") ? Number(li.dataset.i) : null;
+    return li && li.classList && li.classList.contains("face-card") ? Number(li.dataset.i) : null;
   }
 
   function columns() {  // faces a row of the grid holds as laid out now

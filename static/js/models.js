@@ -43,7 +43,7 @@
 
   function actions(m, sites) {
     const td = GM.el("td", { class: "actions" });
-    if (m.bundled) { td.append(GM.el("span", { class: "kv", text: "bundled" })); return td; }
+    if (m.bundled) return td;
     td.append(GM.el("a", { class: "button secondary export", href: `/api/v1/models/${encodeURIComponent(m.name)}/file`, download: `${m.name}.pt`, text: "Export" }));
     if (m.site && sites.has(m.site)) {
       const use = GM.el("button", { type: "button", class: "secondary use-default", text: `Use as ${m.site}'s default` });
@@ -60,6 +60,15 @@
     return td;
   }
 
+  function nameCell(m) {
+    const td = GM.el("td", {}, GM.el("code", { text: m.name }));
+    const li = [...document.querySelectorAll("#model-what li")].find((x) => x.dataset.model === m.name);
+    const what = m.description || (li ? li.textContent : "");
+    if (what) td.append(GM.el("div", { class: "help", text: what }));
+    if (m.used_by && m.used_by.length) td.append(GM.el("div", { class: "help used-by", text: `default of ${m.used_by.join(", ")}` }));
+    return td;
+  }
+
   async function load() {
     let rows;
     try { rows = (await GM.api("/api/v1/models")).data; } catch (err) { say(`Could not list the models: ${err.message}`, true); return; }
@@ -69,7 +78,7 @@
       const kind = m.bundled ? "bundled" : m.kind || "registered";
       const site = m.site ? GM.el("a", { href: `/sites/${encodeURIComponent(m.site)}/label`, text: m.site }) : GM.el("span", { text: "–" });
       body.append(GM.el("tr", { "data-model": m.name, "data-kind": kind },
-        GM.el("td", {}, GM.el("code", { text: m.name }), m.description ? GM.el("div", { class: "help", text: m.description }) : ""), GM.el("td", {}, GM.el("span", { class: `kind ${kind}`, text: kind })),
+        nameCell(m), GM.el("td", {}, GM.el("span", { class: `kind ${kind}`, text: kind })),
         GM.el("td", { text: m.parent || "–" }), GM.el("td", {}, site), scoreCell(m),
         GM.el("td", { class: "num", text: size(m.size_bytes) }),
         GM.el("td", { text: m.created_at ? when(m.created_at) : "–" }), actions(m, sites)));

@@ -94,10 +94,10 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path) -> 
 
     # the page shows the faces not labelled yet, the reader's suggestion under each
     page.goto(f"{server.url}/sites/{SITE_URL}/label")
-    page.wait_for_selector("#faces li.face")
+    page.wait_for_selector("#faces li.face-card")
     assert page.locator("#keys-help").is_visible() and "Backspace" in page.locator("#keys-help").inner_text()
     wait_js(page, f"document.getElementById('label-total').textContent.startsWith('{len(picked) - ON_THE_PAGE} faces')")
-    cards = page.locator("#faces li.face")
+    cards = page.locator("#faces li.face-card")
     assert cards.count() == ON_THE_PAGE
     page.fill("#label-author", "Ann")
     page.locator("#label-author").dispatch_event("change")
