@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from app.pipeline.labels import LABELS as LABEL_NAMES
 from app.pipeline.types import EMOTIONS, VALENCE_OF, VALENCES
 
 Floats = npt.NDArray[np.float64]
@@ -22,7 +23,8 @@ Ints = npt.NDArray[np.int64]
 
 #: what a site label may be: an emotion, or (when staff can only tell that much) a valence
 VALENCE_NAMES: tuple[str, ...] = tuple(v.value for v in VALENCES)
-LABELS: tuple[str, ...] = EMOTIONS + VALENCE_NAMES
+#: "neutral" is both an emotion and a valence: it is taken as the emotion (as app.pipeline.labels does)
+LABELS: tuple[str, ...] = LABEL_NAMES
 #: the valence index (in VALENCES order) of each emotion, in EMOTIONS order
 EMOTION_VALENCE = np.asarray([VALENCES.index(VALENCE_OF[e]) for e in EMOTIONS], dtype=np.int64)
 

@@ -12,6 +12,7 @@ import torch
 
 from app.cli import main
 from app.pipeline.classify import MODEL_FORMAT, TorchEmotionClassifier, VGGFace, make_classifier
+from app.pipeline.model_store import model_info
 from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS
 from app.training.data import DatasetError, Sample, import_labels, read_folder, split
@@ -84,8 +85,12 @@ def test_train_one_epoch_writes_a_loadable_model_and_a_report(tmp_path: Path) ->
 def test_the_model_runs_in_analyze(tmp_path: Path) -> None:
     data = small_folder(tmp_path / "faces")
     out = tmp_path / "mine.pt"
-    assert main(["train", str(data), "--epochs", "1", "--out", str(out), "--quiet"]) == 0
+    args = ["train", str(data), "--epochs", "1", "--out", str(out), "--quiet", "--register", "mine"]
+    assert main([*args, "--data", str(tmp_path / "data")]) == 0
     assert main(["compare", str(VIDEOS / "single_face.mp4"), "--model", "minixception", "--model", str(out)]) == 0
+    registered = model_info(tmp_path / "data" / "models", "mine")  # with its NAME.json
+    assert (registered.kind, registered.parent, registered.bundled) == ("trained", "minixception", False)
+    assert registered.created_at and registered.score and registered.size_bytes == out.stat().st_size
 
 
 def test_training_on_a_bad_folder_writes_nothing(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
