@@ -40,6 +40,7 @@ class ModelPublic(BaseModel):
     score: dict[str, Any] | None = Field(description="an adapted model's cross-validated scores and gain")
     size_bytes: int
     bundled: bool = Field(description="shipped with groupmood: cannot be removed or exported")
+    description: str
     used_by: list[str] = Field(description="the sites whose default model it is")
 
 
@@ -50,7 +51,7 @@ class ModelsPublic(BaseModel):
 
 def _public(session: Any, info: Any) -> ModelPublic:
     used_by = [s.name for s in store.sites_using_model(session, model=info.name)]
-    fields = ("name", "kind", "parent", "site", "created_at", "score", "size_bytes", "bundled")
+    fields = ("name", "kind", "parent", "site", "created_at", "score", "size_bytes", "bundled", "description")
     return ModelPublic(**{k: getattr(info, k) for k in fields}, used_by=used_by)
 
 

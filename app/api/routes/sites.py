@@ -207,11 +207,11 @@ def check_parent(name: str, registry: Path) -> str:
 
     try:
         check_model_name(name, registry)
-        if "+" not in name:
-            info = model_store.model_info(registry, name)
+        for member in name.split("+"):
+            info = model_store.model_info(registry, member)
             if info.kind == "adapted":
                 raise ModelError(
-                    f"{name} is itself a site's adaptation (of {info.parent}): adapt {info.parent} instead"
+                    f"{member} is itself a site's adaptation (of {info.parent}): adapt {info.parent} instead"
                 )
     except ModelError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"parent: {exc}") from None
