@@ -222,7 +222,7 @@
   function renderJob(a) {
     job = a;
     const running = a.status === "queued" || a.status === "running";
-    $("adapt-run").hidden = !(running || (a.log && a.status !== "done"));
+    $("adapt-run").hidden = !running && a.status !== "cancelled";
     $("adapt-start").disabled = running;
     $("adapt-cancel").hidden = !running;
     const p = Math.round(100 * (a.progress || 0));
@@ -231,12 +231,14 @@
     bar.querySelector("span").style.width = `${p}%`;
     const state = { queued: "waiting for the worker", running: `adapting · ${p}%`, done: "done", failed: "failed", cancelled: "cancelled" };
     $("adapt-state").textContent = `${state[a.status] || a.status}${a.attempt > 1 ? ` (attempt ${a.attempt})` : ""}`;
-    const log = $("adapt-log");
-    log.textContent = Array.isArray(a.log) ? a.log.join("\n") : (a.log || "");
+    const log = $("adapt-log"), lines = Array.isArray(a.log) ? a.log.join("\n") : (a.log || "");
+    log.textContent = lines;
     log.scrollTop = log.scrollHeight;
+    $("adapt-log-box").hidden = !lines;
+    if (running || a.status === "failed") $("adapt-log-box").open = true;
     if (a.status === "done" && a.result) renderResult(a);
     else if (a.status === "failed") renderFailure(a);
-    else if (a.status === "cancelled") { $("adapt-result").hidden = true; $("adapt-run").hidden = false; }
+    else if (a.status === "cancelled") $("adapt-result").hidden = true;
     if (running) { clearTimeout(pollTimer); pollTimer = setTimeout(poll, POLL_MS); }
   }
 
@@ -313,6 +315,7 @@
     try {
       const a = await GM.api(`${siteUrl}/adaptations`, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
       $("adapt-log").textContent = "";
+      $("adapt-log-box").open = true;
       renderJob(a);
     } catch (err) {
       $("adapt-run").hidden = true;

@@ -34,7 +34,8 @@ ON_THE_PAGE = 5
 def site_video(path: Path, fps: int = 3) -> Path:
     """The 26 photos, one second each, 1.7 s apart (longer than a track waits for a face), in four
     corners at four sizes: 26 people, 8 frames a person."""
-    rows = list(csv.DictReader((FACES / "labels.csv").open()))
+    with (FACES / "labels.csv").open() as f:
+        rows = list(csv.DictReader(f))
     size, spots = (640, 360), [(10, 10), (470, 190), (470, 10), (10, 190)]
     out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
     blank = np.full((size[1], size[0], 3), 90, np.uint8)
