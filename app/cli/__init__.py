@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from app.cli import analyze, dataset, evaluate, faces, inspect, report, serve, stream, token, train
+from app.cli import adapt, analyze, dataset, evaluate, faces, inspect, models, report, serve, stream, token, train
 from app.cli.common import EXIT_USAGE
 from app.cli.faces import evaluate_model_on_faces
 
@@ -23,7 +23,7 @@ of the biggest face in each block of --beta frames (Quiroz et al., 2022).
 """
 
 #: in the order ``groupmood --help`` lists them
-COMMANDS = (analyze, inspect, evaluate, report, serve, token, stream, dataset, train, faces)
+COMMANDS = (analyze, inspect, evaluate, report, serve, token, stream, dataset, train, adapt, models, faces)
 
 
 def installed_version() -> str:

@@ -59,6 +59,20 @@ class SiteLabels:
         return sorted({f.recording_id for f in self.faces})
 
 
+def parent_model(name: str, registry: Path) -> str:
+    """The model an adaptation starts from: a bundled or registered name (or several joined by +),
+    none of them a site's adaptation itself. Raises ModelError naming the fix."""
+    from app.pipeline import model_store
+    from app.pipeline.models import ModelError, check_model_name
+
+    check_model_name(name, registry)
+    for member in name.split("+"):
+        info = model_store.model_info(registry, member)
+        if info.kind == "adapted":
+            raise ModelError(f"{member} is itself a site's adaptation (of {info.parent}): adapt {info.parent} instead")
+    return name
+
+
 def site_labels(session: Session, site: Site) -> SiteLabels:
     """Step 1: the site's face labels with their people, from the recordings that keep a video."""
     out = SiteLabels()

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import csv
 import random
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 
 from app.db import repository as repo
@@ -119,3 +121,21 @@ def label(client: TestClient, rid: int, labels: list[str]) -> None:
 
 def valences(labels: list[str]) -> set[str]:
     return {str(VALENCE_OF.get(lab, lab)) for lab in labels}
+
+
+@dataclass(frozen=True)
+class SiteVideo:
+    video: Path
+    probs: np.ndarray  # the parent's reading of each frame's face
+
+    @property
+    def labels(self) -> list[str]:
+        return site_labels(self.probs)
+
+
+@pytest.fixture(scope="session")
+def hall(shared: Path, tmp_path_factory: pytest.TempPathFactory) -> SiteVideo:
+    """The site's video and the parent's reading of it, made once for the session."""
+    video = make_video(tmp_path_factory.mktemp("site") / "hall.mp4", photos(shared / "data" / "faces-dev"))
+    frames = sum(PEOPLE.values()) * FRAMES_PER_PERSON
+    return SiteVideo(video, parent_probs(video, frames))

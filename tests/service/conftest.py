@@ -18,6 +18,7 @@ from sqlalchemy import text
 from app.db.session import make_engine
 from app.main import create_app
 from app.settings import Settings
+from tests.service.adapt_site import hall  # noqa: F401  (a site of real faces to adapt to, made once)
 from tests.service.backends import backend  # noqa: F401  (autouse: each test's own database and queue)
 
 ROOT = Path(__file__).resolve().parents[2]

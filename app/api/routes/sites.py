@@ -24,6 +24,7 @@ from app.db import repository as repo
 from app.db.models import Adaptation, Recording, Site
 from app.pipeline.models import DEFAULT_MODEL, ModelError, check_model_name
 from app.pipeline.types import FaceBox
+from app.worker.adapt_steps import parent_model
 
 router = APIRouter(tags=["adaptation"], responses=error_responses(422))
 
@@ -201,21 +202,11 @@ def to_label(
     return ToLabel(site=row.name, candidates=candidates, counts=counts, labelled=len(labelled))
 
 
-def check_parent(name: str, registry: Path) -> str:
-    """The parent of an adaptation: a bundled or registered model that is not itself an adapter."""
-    from app.pipeline import model_store
-
+def _parent(name: str, registry: Path) -> str:
     try:
-        check_model_name(name, registry)
-        for member in name.split("+"):
-            info = model_store.model_info(registry, member)
-            if info.kind == "adapted":
-                raise ModelError(
-                    f"{member} is itself a site's adaptation (of {info.parent}): adapt {info.parent} instead"
-                )
+        return parent_model(name, registry)
     except ModelError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"parent: {exc}") from None
-    return name
 
 
 @router.post(
@@ -240,7 +231,7 @@ def create_adaptation(
     site: SiteName, body: AdaptationCreate, session: SessionDep, settings: SettingsDep, queue: QueueDep
 ) -> Any:
     row = get_site(session, site)
-    parent = check_parent(body.parent or DEFAULT_MODEL, settings.registry)
+    parent = _parent(body.parent or DEFAULT_MODEL, settings.registry)
     recordings = [r.id for r in store.site_recordings(session, site_id=row.id)]
     if not store.face_labels(session, recording_ids=recordings):
         raise HTTPException(
