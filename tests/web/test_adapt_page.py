@@ -2,10 +2,11 @@
 labelled by keyboard on the site's label page, the site adapted (a worker job), the recording
 analysed again with the site's model from its page, and both analyses compared side by side.
 
-The site's recording is made of the 26 face photos of tests/data/faces (26 people, each seen for a
-second, in turn in the four corners: one face track each). Its staff read it their own way, the same
-way every time: a face the parent model reads as neutral, they call sad (the other faces as the
-parent reads them). Most labels come through the labels import API; five are given on the page."""
+The site's recording is made of 32 faces-dev photos (32 people, each seen for a second, in turn in
+two far corners: one face track each). Its staff read faces their own way, the same way every time:
+what the parent model reads as neutral they call sad, what it reads as surprise they call happy (the
+other faces as the parent reads them). Most of their labels come through the labels import API; five
+are given on the page."""
 
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ import cv2
 import numpy as np
 
 from app.pipeline.labels import StaffLabel, to_csv
-from tests.conftest import FACES
 from tests.service.serve_process import multipart
 from tests.web.conftest import Server, shot, wait_js
 from tests.web.test_labels import api, wait_done
@@ -29,32 +29,37 @@ SITE_URL = urllib.parse.quote(SITE)
 KEY = {e: str(i + 1) for i, e in enumerate(("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"))}
 #: labels the page gives by keyboard; the rest of the site's faces are imported
 ON_THE_PAGE = 5
+#: faces-dev photos a label: mostly neutral, so the site's way of reading has much to change
+PEOPLE = {"neutral": 16, "happiness": 8, "sadness": 8}
+#: how this site's staff read what the parent model reads
+SITE_READING = {"neutral": "sad", "surprise": "happy"}
 
 
-def site_video(path: Path, fps: int = 3) -> Path:
-    """The 26 photos, one second each, 1.7 s apart (longer than a track waits for a face), in four
-    corners at four sizes: 26 people, 8 frames a person."""
-    with (FACES / "labels.csv").open() as f:
+def site_video(path: Path, faces_dev: Path, fps: int = 3) -> Path:
+    """The photos, one second each, in turn at the top left and the bottom right of the frame (too
+    far apart for a track to jump): one person a photo, 3 frames a person, a blank frame between."""
+    with (faces_dev / "labels.csv").open() as f:
         rows = list(csv.DictReader(f))
-    size, spots = (640, 360), [(10, 10), (470, 190), (470, 10), (10, 190)]
+    images = [r["image"] for label, n in PEOPLE.items() for r in [r for r in rows if r["emotion"] == label][:n]]
+    images = [images[(k * 13) % len(images)] for k in range(len(images))]  # the labels mixed along the video
+    size, side = (640, 360), 120
+    spots = [(10, 10), (size[0] - side - 10, size[1] - side - 10)]
     out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
     blank = np.full((size[1], size[0], 3), 90, np.uint8)
-    for i, row in enumerate(rows):
-        side = (150, 170, 160, 140)[i % 4]
+    for k, name in enumerate(images):
         frame = blank.copy()
-        x, y = spots[i % 4]
-        frame[y : y + side, x : x + side] = cv2.resize(cv2.imread(str(FACES / "images" / row["image"])), (side, side))
+        x, y = spots[k % 2]
+        frame[y : y + side, x : x + side] = cv2.resize(cv2.imread(str(faces_dev / "images" / name)), (side, side))
         for _ in range(fps):
             out.write(frame)
-        for _ in range(5):
-            out.write(blank)
+        out.write(blank)
     out.release()
     return path
 
 
 def site_label(suggestion: str) -> str:
-    """This site's staff: what the parent reads as neutral is sad here."""
-    return "sad" if suggestion == "neutral" else suggestion
+    """This site's staff's label of a face the parent model reads as ``suggestion``."""
+    return SITE_READING.get(suggestion, suggestion)
 
 
 def send(server: Server, path: str, body: bytes, ctype: str = "application/json", method: str = "POST"):  # type: ignore[no-untyped-def]
@@ -87,10 +92,11 @@ def faces_labelled(page) -> int:  # type: ignore[no-untyped-def]
     return int(page.locator("#label-total").inner_text().split()[0])
 
 
-def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    rid = wait_done(server, upload_to_site(server, site_video(tmp_path / "hall-2.mp4")))
+def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, shared: Path) -> None:  # type: ignore[no-untyped-def]
+    video = site_video(tmp_path / "hall-2.mp4", shared / "data" / "faces-dev")
+    rid = wait_done(server, upload_to_site(server, video))
     picked = api(server, f"/api/v1/sites/{SITE_URL}/to-label?limit=500")["candidates"]
-    assert len({c["person"] for c in picked}) >= 20, picked  # one person a photo
+    assert len({c["person"] for c in picked}) == sum(PEOPLE.values()), picked  # one person a photo
     seed_labels(server, rid, picked[ON_THE_PAGE:])
 
     # the page shows the faces not labelled yet, the reader's suggestion under each
