@@ -93,8 +93,16 @@ def faces_labelled(page) -> int:  # type: ignore[no-untyped-def]
 
 
 def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, shared: Path) -> None:  # type: ignore[no-untyped-def]
+    # the label page of a site no recording names says so, and names the sites there are
+    response = page.goto(f"{server.url}/sites/Nowhere/label")
+    assert response.status == 404
+    assert "There is no site named “Nowhere”" in page.locator("#error").inner_text()
+    assert "No recording names a site yet" in page.locator("#error").inner_text()
     video = site_video(tmp_path / "hall-2.mp4", shared / "data" / "faces-dev")
-    rid = wait_done(server, upload_to_site(server, video))
+    rid = upload_to_site(server, video)
+    page.goto(f"{server.url}/sites/Nowhere/label")
+    assert page.locator(f"#error a[href='/sites/{SITE_URL}/label']").inner_text() == SITE
+    wait_done(server, rid)
     picked = api(server, f"/api/v1/sites/{SITE_URL}/to-label?limit=500")["candidates"]
     assert len({c["person"] for c in picked}) == sum(PEOPLE.values()), picked  # one person a photo
     seed_labels(server, rid, picked[ON_THE_PAGE:])
@@ -184,9 +192,24 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
         assert page.locator(f"#scene-tables article[data-side={s}] tbody tr").count() >= 1
     shot(page, "adapt-compare")
 
-
-def test_label_page_of_an_unknown_site_says_so(server: Server, page) -> None:  # type: ignore[no-untyped-def]
-    response = page.goto(f"{server.url}/sites/Nowhere/label")
-    assert response.status == 404
-    text = page.locator("#error").inner_text()
-    assert "There is no site named “Nowhere”" in text and "No recording names a site yet" in text
+    # the models page: the site's model with its parent and score; the site's default; removal
+    page.goto(f"{server.url}/models")
+    row = page.locator(f"#models tr[data-model='{model}']")
+    row.wait_for()
+    assert row.get_attribute("data-kind") == "adapted" and "faceapi-ft+minixception-ft" in row.inner_text()
+    assert f"{adapted_score:.1f}%" in row.locator(".score").inner_text()
+    row.locator("button.use-default").click()
+    wait_js(page, f"document.getElementById('status').textContent.includes('now reads with {model}')")
+    assert next(s for s in api(server, "/api/v1/sites")["data"] if s["name"] == SITE)["model"] == model
+    shot(page, "adapt-models")
+    row.locator("button.remove").click()
+    row.locator("button.confirm-remove").click()  # a site's default is not removed
+    page.wait_for_selector("#error:not([hidden])")
+    assert model in page.locator("#error").inner_text()
+    page.select_option(f"select.site-default[data-site='{SITE}']", "")
+    page.click(f"button.save-default[data-site='{SITE}']")
+    wait_js(page, "document.getElementById('status').textContent.includes('standard model again')")
+    row.locator("button.remove").click()
+    row.locator("button.confirm-remove").click()
+    page.wait_for_selector(f"#models tr[data-model='{model}']", state="detached")
+    assert model not in {m["name"] for m in api(server, "/api/v1/models")["data"]}
