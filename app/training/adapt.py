@@ -98,9 +98,11 @@ class AdaptConfig:
     #: cross-validation folds (grouped by recording and person)
     folds: int = 5
     #: pull of W towards the identity and of b towards 0
-    l2: float = 0.001
+    l2: float = 0.01
     #: the site's faces count this much in total against the anchors' 1
-    site_weight: float = 1.0
+    site_weight: float = 0.3
+    #: each valence's labels (site's and anchors' apart) weigh the same in the fit
+    balance: bool = True
     #: below this many labels only the bias b is fitted (W stays the identity); 0: always W and b
     bias_only_below: int = 0
     #: paired bootstrap resamples of the people
@@ -278,7 +280,12 @@ class _Fitter:
 
     def fit(self, rows: npt.NDArray[np.int64]) -> tuple[Floats, Floats]:
         data: FitData = fit_data(
-            self.z[rows], self.masks[rows], self.anchor_z, self.anchor_masks, self.config.site_weight
+            self.z[rows],
+            self.masks[rows],
+            self.anchor_z,
+            self.anchor_masks,
+            self.config.site_weight,
+            balance=self.config.balance,
         )
         bias_only = len(rows) < self.config.bias_only_below
         return fit(data, l2=self.config.l2, bias_only=bias_only)

@@ -55,18 +55,37 @@ class FitData:
     weight: Floats  # (n,), summing to the data's share of the loss
 
 
+def row_weights(masks: Floats, *, balance: bool) -> Floats:
+    """Weights summing to 1: equal, or (``balance``) each valence's labels sharing an equal part, so
+    the fit aims at the balanced valence accuracy it is judged by (a site of mostly neutral faces
+    would otherwise teach the adapter to say neutral)."""
+    n = len(masks)
+    if not balance:
+        return np.full(n, 1.0 / n)
+    valence = EMOTION_VALENCE[masks.argmax(axis=1)]  # a label's emotions share one valence
+    counts = np.bincount(valence, minlength=len(VALENCES)).astype(np.float64)
+    w = 1.0 / counts[valence]
+    out: Floats = w / w.sum()
+    return out
+
+
 def fit_data(
-    site_z: Floats, site_masks: Floats, anchor_z: Floats | None, anchor_masks: Floats | None, site_weight: float
+    site_z: Floats,
+    site_masks: Floats,
+    anchor_z: Floats | None,
+    anchor_masks: Floats | None,
+    site_weight: float,
+    *,
+    balance: bool = True,
 ) -> FitData:
     """Site rows weighted to ``site_weight`` in total, anchor rows to 1 in total (site alone: 1)."""
-    n = len(site_z)
+    site_w = row_weights(site_masks, balance=balance)
     if anchor_z is None or anchor_masks is None or not len(anchor_z):
-        return FitData(site_z, site_masks, np.full(n, 1.0 / n))
-    m = len(anchor_z)
+        return FitData(site_z, site_masks, site_w)
     return FitData(
         np.concatenate([site_z, anchor_z]),
         np.concatenate([site_masks, anchor_masks]),
-        np.concatenate([np.full(n, site_weight / n), np.full(m, 1.0 / m)]),
+        np.concatenate([site_weight * site_w, row_weights(anchor_masks, balance=balance)]),
     )
 
 
