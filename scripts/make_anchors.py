@@ -32,11 +32,14 @@ from benchmarks.shared import HELDOUT_DEFAULT, HELDOUT_MODELS, use_heldout_model
 
 NOTE = """anchors-{stem}.npz: numbers derived from photos, no image.
 
-The log-probabilities that the emotion model {parent} gives {n} face photos of
-muxspace/facial_expressions (faces-dev and faces-extra; Apache-2.0, see LICENSE.faceapi-ft), with
-the photos' emotion labels as indices into {emotions}. A site adapter is fitted with them
+The log-probabilities (float16) that the emotion model {parent} gives {n} face photos of
+muxspace/facial_expressions (faces-dev and faces-extra; Apache-2.0, licence below), with the
+photos' emotion labels as indices into ({emotions}). A site adapter is fitted with them
 (groupmood adapt). Made by scripts/make_anchors.py{flag}.
+
 """
+#: the Apache-2.0 text, as the other licence files beside the models carry it
+APACHE = ROOT / "app" / "assets" / "models" / "LICENSE.minixception-ft"
 
 
 def main() -> None:
@@ -72,7 +75,9 @@ def main() -> None:
         emotions=", ".join(EMOTIONS),
         flag=" --heldout" if args.heldout else "",
     )
-    path.with_name(f"NOTE.anchors-{stem}").write_text(note, encoding="utf-8")
+    apache = APACHE.read_text(encoding="utf-8")
+    licence = note + apache[apache.index("                                 Apache License") :]
+    path.with_name(f"LICENSE.anchors-{stem}").write_text(licence, encoding="utf-8")
     counts = {e: labels.count(e) for e in EMOTIONS}
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KB, {len(labels)} photos: {counts})")
 

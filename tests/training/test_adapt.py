@@ -13,8 +13,19 @@ from hypothesis import strategies as st
 from app.pipeline.classify import make_classifier
 from app.pipeline.classify.adapter import AdaptedClassifier, adapted_probs
 from app.pipeline.model_store import register_adapter, site_model_name
+from app.pipeline.models import DEFAULT_MODEL
 from app.pipeline.types import EMOTIONS
-from app.training.adapt import AdaptConfig, AdaptError, AdaptResult, SiteFace, adapt, group_folds, group_keys
+from app.training.adapt import (
+    AdaptConfig,
+    AdaptError,
+    AdaptResult,
+    SiteFace,
+    adapt,
+    anchors_path,
+    group_folds,
+    group_keys,
+    load_anchors,
+)
 from app.training.anchors import read_crops
 from app.training.data import read_image
 from benchmarks.synth import FACES_DEV_LABELS, identity
@@ -154,3 +165,14 @@ def test_group_folds_never_put_a_person_in_train_and_test(
     for train, test in folds:
         assert not {keys[i] for i in train} & {keys[i] for i in test}
         assert len(set(train.tolist()) | set(test.tolist())) == len(faces)
+
+
+def test_the_default_model_ships_its_anchors() -> None:
+    anchors = load_anchors(DEFAULT_MODEL)
+    assert anchors is not None and anchors.parent == DEFAULT_MODEL
+    assert anchors.logp.shape == (len(anchors), 7) and 1000 < len(anchors) < 10_000
+    assert set(anchors.label.tolist()) == set(range(7))
+    np.testing.assert_allclose(np.exp(anchors.logp.astype(np.float64)).sum(axis=1), 1.0, atol=0.02)  # float16
+    path = anchors_path(DEFAULT_MODEL)
+    assert path.stat().st_size < 2_000_000 and path.with_name(f"LICENSE.{path.stem}").is_file()
+    assert load_anchors("minixception") is None  # a parent without anchors adapts on the site's faces alone
