@@ -98,3 +98,22 @@ def test_the_site_default_model_and_the_models_list(client: TestClient, hall: Si
     missing = client.get("/api/v1/models/nope")
     assert missing.status_code == 404 and "site-hall" in missing.json()["detail"]
     assert client.get("/api/v1/models/..%2F..%2Fetc").status_code in (404, 422)
+
+
+def test_a_live_stream_that_names_no_model_takes_its_sites_default(client: TestClient, hall: SiteVideo) -> None:
+    from types import SimpleNamespace
+
+    from app.worker.hello import check_hello
+    from app.worker.live import with_site_model
+
+    state = client.app.state  # type: ignore[attr-defined]
+    model_store.register_adapter(state.settings.registry, "site-hall", Fitted(), DEFAULT_MODEL, SITE, {})
+    add_recording(client, site=SITE, video=hall.video, probs=hall.probs)
+    assert client.put("/api/v1/sites/Hall/model", json={"model": "site-hall"}).status_code == 200
+    ctx: Any = SimpleNamespace(sessions=state.sessions, settings=state.settings)
+    registry = state.settings.registry
+    assert with_site_model(ctx, check_hello({"site": SITE}, registry)).model == "site-hall"
+    named = check_hello({"site": SITE, "model": "minixception-ft"}, registry)
+    assert with_site_model(ctx, named).model == "minixception-ft"  # a stream that names one keeps it
+    assert with_site_model(ctx, check_hello({"site": SITE, "method": "paper"}, registry)).model is None
+    assert with_site_model(ctx, check_hello({"site": "Foyer"}, registry)).model is None  # no default there
