@@ -67,6 +67,14 @@ const GM = (() => {
   const paint = (name) => css.getPropertyValue(name).trim();
   const COLORS = { positive: paint("--positive"), neutral: paint("--neutral"), negative: paint("--negative"), none: paint("--noface") };
   const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
+  const VALENCE_OF = { happy: "positive", surprise: "neutral", neutral: "neutral", sad: "negative",
+                       fear: "negative", disgust: "negative", angry: "negative" };
+  // a staff label as given (an emotion or a valence), coloured by its valence
+  function labelBadge(label, text = label) {
+    const span = badge(VALENCE_OF[label] || label);
+    span.textContent = text;
+    return span;
+  }
   const EMOTION_COLORS = Object.fromEntries(EMOTIONS.map((e) => [e, paint(`--e-${e}`)]));
   // plotly.js (4.8 MB) loads after the page has painted its facts: charts call GM.plotly().then(...)
   let plotlyLoading = null;
@@ -88,5 +96,5 @@ const GM = (() => {
     url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
     return url.toString();
   }
-  return { api, badge, mood, duration, date, el, COLORS, EMOTIONS, EMOTION_COLORS, plotly, toLogin, wsUrl };
+  return { api, badge, labelBadge, mood, duration, date, el, COLORS, EMOTIONS, EMOTION_COLORS, VALENCE_OF, plotly, toLogin, wsUrl };
 })();

@@ -9,8 +9,7 @@
   const siteUrl = `/api/v1/sites/${encodeURIComponent(site)}`;
   const EMOTIONS = GM.EMOTIONS;  // the engine's order: 1 angry … 7 neutral
   const VALENCE_KEYS = { p: "positive", u: "neutral", n: "negative" };
-  const VALENCE_OF = { happy: "positive", surprise: "neutral", neutral: "neutral", sad: "negative",
-                       fear: "negative", disgust: "negative", angry: "negative" };
+  const VALENCE_OF = GM.VALENCE_OF;
   const KEYS = Object.assign({}, VALENCE_KEYS, Object.fromEntries(EMOTIONS.map((e, i) => [String(i + 1), e])));
   const AUTHOR_KEY = "groupmood-label-author";  // as on the recording page (labels.js)
   const PAGE = 60;  // faces a load asks for
@@ -31,11 +30,7 @@
   }
   function showError(text) { const box = $("error"); box.hidden = !text; box.textContent = text || ""; }
 
-  function labelBadge(label, extra = "") {  // the label as given, coloured by its valence
-    const span = GM.badge(valence(label));
-    span.textContent = `${label}${extra}`;
-    return span;
-  }
+  const labelBadge = (label, extra = "") => GM.labelBadge(label, `${label}${extra}`);
 
   // ---- the counter --------------------------------------------------------------------------------
 

@@ -7,10 +7,8 @@
   const id = document.getElementById("page").dataset.recording;
   const $ = (x) => document.getElementById(x);
   const base = `/api/v1/recordings/${id}`;
-  const EMOTIONS = ["angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"];
+  const EMOTIONS = GM.EMOTIONS, VALENCE_OF = GM.VALENCE_OF, labelBadge = GM.labelBadge;
   const VALENCE_KEYS = { p: "positive", u: "neutral", n: "negative" };
-  const VALENCE_OF = { happy: "positive", surprise: "neutral", neutral: "neutral", sad: "negative",
-                       fear: "negative", disgust: "negative", angry: "negative" };
   const KEYS = Object.assign({}, VALENCE_KEYS, Object.fromEntries(EMOTIONS.map((e, i) => [String(i + 1), e])));
   const SAME_FACE = 0.5;  // as the server's FACE_MATCH_IOU: a label names the face its box overlaps this much
   const AUTHOR_KEY = "groupmood-label-author";
@@ -23,12 +21,6 @@
   };
   const author = () => $("label-author").value.trim();
   const pct = (x) => (x == null ? "–" : `${(100 * x).toFixed(1)}%`);
-
-  function labelBadge(label) {  // the label as given (an emotion or a valence), coloured by its valence
-    const span = GM.badge(valence(label));
-    span.textContent = label;
-    return span;
-  }
 
   function say(text, error = false) {
     const box = $("label-status"); box.textContent = text; box.classList.toggle("error", error);

@@ -163,7 +163,7 @@
       const link = GM.el("a", { href: `/recordings/${rec.id}`, text: rec.title || `recording ${rec.id}` });
       const tr = GM.el("tr", { "data-id": String(rec.id), "data-status": rec.status });
       tr.append(GM.el("td", {}, link, GM.el("div", { class: "help", text: rec.kind === "live" ? "live stream" : rec.original_name })));
-      tr.append(siteCell(rec.site), GM.el("td", { text: GM.date(rec.created_at) }),
+      tr.append(GM.el("td", { text: rec.site || "–" }), GM.el("td", { text: GM.date(rec.created_at) }),
                 GM.el("td", { text: GM.duration(rec.duration_s) }), statusCell(rec));
       tr.append(GM.el("td", {}, rec.status === "done" ? GM.mood(rec.emotion, rec.shares, { low: rec.low_confidence }) : GM.el("span", { class: "help", text: "–" })));
       tr.append(historyCell(rec), deleteCell(rec));
@@ -173,10 +173,10 @@
     clearTimeout(refresh.timer);
     refresh.timer = setTimeout(refresh, busy ? 1500 : 10000);
   }
-  function siteCell(site) {  // the site, and a way to teach the reader its faces (/sites/{site}/label)
-    if (!site) return GM.el("td", { text: "–" });
-    return GM.el("td", {}, site, GM.el("div", { class: "help" },
-      GM.el("a", { class: "label-site", href: `/sites/${encodeURIComponent(site)}/label`, text: "label its faces" })));
+  function labelSiteLink() {  // the chosen site's label page: teach the reader its faces (/sites/{site}/label)
+    const link = document.getElementById("label-site"), site = siteFilter.value;
+    link.hidden = !site;
+    if (site) link.href = `/sites/${encodeURIComponent(site)}/label`;
   }
   async function loadSites() {
     const page = await GM.api("/api/v1/recordings?limit=500");
@@ -184,6 +184,7 @@
     for (const s of sites) { siteFilter.append(GM.el("option", { value: s, text: s })); document.getElementById("site-list").append(GM.el("option", { value: s })); }
   }
   for (const id of ["filter-site", "filter-start", "filter-end"]) document.getElementById(id).addEventListener("change", refresh);
+  siteFilter.addEventListener("change", labelSiteLink);
   loadSites().catch(() => {});
   refresh();
 })();

@@ -93,6 +93,8 @@ def faces_labelled(page) -> int:  # type: ignore[no-untyped-def]
 
 
 def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, shared: Path) -> None:  # type: ignore[no-untyped-def]
+    violations: list[str] = []  # the pages keep the dashboard's CSP (no inline script, no eval)
+    page.on("console", lambda m: violations.append(m.text) if "Content Security Policy" in m.text else None)
     # the label page of a site no recording names says so, and names the sites there are
     response = page.goto(f"{server.url}/sites/Nowhere/label")
     assert response.status == 404
@@ -213,3 +215,4 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
     row.locator("button.confirm-remove").click()
     page.wait_for_selector(f"#models tr[data-model='{model}']", state="detached")
     assert model not in {m["name"] for m in api(server, "/api/v1/models")["data"]}
+    assert violations == []
