@@ -240,8 +240,8 @@
   function renderFailure(a) {
     const box = $("adapt-result");
     box.hidden = false; box.dataset.won = "false"; box.dataset.status = a.status;
-    $("result-title").textContent = "The adaptation did not run to its end";
-    $("result-decision").textContent = a.error || "The job failed; its log above says where.";
+    $("result-title").textContent = `Adaptation ${a.id}: not adapted, nothing registered`;
+    $("result-decision").textContent = a.error || "The job failed; its log says where.";
     $("result-decision").className = "decision not-won";
     $("result-scores").hidden = true;
     $("result-facts").textContent = "";
