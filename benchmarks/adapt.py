@@ -184,8 +184,11 @@ def run_grid(site: Site, anchors: Anchors | None, splits: int) -> dict[str, dict
     """Test balanced valence accuracy of the adapter fitted on picked labels (always applied), per
     l2, site_weight and variant (bias only, no anchors, labels not balanced by valence)."""
     configs = [(f"l2={l2:g} w={w:g}", l2, w, "") for l2 in (1e-3, 1e-2, 1e-1) for w in (0.1, 0.3, 1.0)]
-    configs += [(f"bias only, l2={l2:g} w=0.3", l2, 0.3, "bias") for l2 in (1e-3, 1e-2)]
-    configs += [("no anchors, l2=0.01", 1e-2, 1.0, "no anchors"), ("not balanced, l2=0.01 w=0.3", 1e-2, 0.3, "raw")]
+    configs += [(f"bias only, l2={l2:g} w={w:g}", l2, w, "bias") for l2 in (1e-3, 1e-2, 1e-1) for w in (0.3, 1.0)]
+    configs += [
+        ("bias only, no anchors, l2=0.01", 1e-2, 1.0, "no anchors"),
+        ("bias only, not balanced, l2=0.01 w=0.3", 1e-2, 0.3, "raw"),
+    ]
     out: dict[str, dict[int, float]] = {name: {} for name, *_ in configs}
     anchor_z = anchors.logp.astype(np.float64) if anchors is not None else None
     anchor_m = np.eye(7)[anchors.label] if anchors is not None else None
@@ -206,7 +209,7 @@ def run_grid(site: Site, anchors: Anchors | None, splits: int) -> dict[str, dict
                     w,
                     balance=variant != "raw",
                 )
-                W, b = fit(data, l2=l2, bias_only=variant == "bias")
+                W, b = fit(data, l2=l2, bias_only=variant != "")
                 values[name].append(
                     score(adapted_probs(W, b, site.logp[test]), [site.labels[i] for i in test])["balanced"]
                 )

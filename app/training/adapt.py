@@ -103,8 +103,9 @@ class AdaptConfig:
     site_weight: float = 0.3
     #: each valence's labels (site's and anchors' apart) weigh the same in the fit
     balance: bool = True
-    #: below this many labels only the bias b is fitted (W stays the identity); 0: always W and b
-    bias_only_below: int = 0
+    #: below this many labels only the bias b is fitted (W stays the identity); 0: always W and b.
+    #: On the benchmark's site b alone did better than W and b at every count measured (25-200)
+    bias_only_below: int = 500
     #: paired bootstrap resamples of the people
     bootstrap: int = 1000
     #: the adapter wins only if it is no better than the parent in fewer than this share of resamples

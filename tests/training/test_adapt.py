@@ -79,9 +79,12 @@ def test_a_consistent_site_relabelling_wins_and_registers(
         and result.by_recording[1].balanced_valence > result.by_recording[0].balanced_valence
     )
     assert "reads this site better" in result.reason
-    # the fitted adapter turns the parent's neutral readings into sad ones
+    assert np.allclose(result.W, np.eye(7))  # under 500 labels only the bias is fitted (the default)
+    # with W too, the fitted adapter turns the parent's neutral readings into sad ones
+    full = adapt(site(people, relabelled, logp), None, AdaptConfig(bias_only_below=0))
+    assert full.won, full.reason
     neutral = logp[:, EMOTIONS.index("neutral")] == logp.max(axis=1)
-    read = adapted_probs(result.W, result.b, logp[neutral]).argmax(axis=1)
+    read = adapted_probs(full.W, full.b, logp[neutral]).argmax(axis=1)
     assert np.mean(read == EMOTIONS.index("sad")) > 0.5
 
     monkeypatch.setenv("GROUPMOOD_MODELS_DIR", str(tmp_path))
