@@ -99,23 +99,42 @@ def test_shuffled_labels_register_nothing(client: TestClient, hall: SiteVideo, w
     assert MODEL not in {m["name"] for m in client.get("/api/v1/models").json()["data"]}
 
 
-def test_an_adaptation_survives_sigkill_of_its_worker(client: TestClient, data_dir: Path, hall: SiteVideo) -> None:
+def running_on_a_worker(client: TestClient, data_dir: Path, hall: SiteVideo) -> tuple[WorkerProcess, int]:
+    """A worker that runs an adaptation of the site's consistent labels (seen running)."""
     rid = add_recording(client, site=SITE, video=hall.video, probs=hall.probs)
     label(client, rid, hall.labels)
-    first = WorkerProcess(data_dir).start()
+    worker = WorkerProcess(data_dir).start()
     aid = adapt(client)["id"]
     wait_adaptation(client, aid, running)
+    return worker, aid
+
+
+def finished_on_another(client: TestClient, data_dir: Path, aid: int) -> tuple[WorkerProcess, dict[str, Any]]:
+    worker = WorkerProcess(data_dir).start()
+    try:
+        return worker, wait_adaptation(client, aid)
+    finally:
+        worker.stop()
+
+
+def test_an_adaptation_survives_sigkill_of_its_worker(client: TestClient, data_dir: Path, hall: SiteVideo) -> None:
+    first, aid = running_on_a_worker(client, data_dir, hall)
     assert first.kill(signal.SIGKILL) == -signal.SIGKILL
     assert client.get(f"/api/v1/adaptations/{aid}").json()["status"] == "running"  # nobody knows yet
-    second = WorkerProcess(data_dir).start()
-    try:
-        done = wait_adaptation(client, aid)
-    finally:
-        second.stop()
+    second, done = finished_on_another(client, data_dir, aid)
     assert done["status"] == "done" and done["attempt"] == 2 and done["model"] == MODEL, done
     assert sum("attempt 1 on worker" in line for line in done["log"]) == 1
     assert sum("attempt 2 on worker" in line for line in done["log"]) == 1
     assert f"adaptation {aid}: its worker is gone; re-queued" in second.log.read_text()
+
+
+def test_a_stopping_worker_hands_its_adaptation_back(client: TestClient, data_dir: Path, hall: SiteVideo) -> None:
+    first, aid = running_on_a_worker(client, data_dir, hall)
+    assert first.kill(signal.SIGTERM) == 0  # a clean exit
+    back = client.get(f"/api/v1/adaptations/{aid}").json()
+    assert back["status"] == "queued" and back["attempt"] == 1 and "back to the queue" in back["log"][-1], back
+    _, done = finished_on_another(client, data_dir, aid)
+    assert done["status"] == "done" and done["attempt"] == 2, done  # the stop counted no attempt of its own
 
 
 def test_cancel_one_at_a_time_and_too_few_labels(client: TestClient, data_dir: Path, hall: SiteVideo) -> None:
