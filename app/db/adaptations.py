@@ -88,7 +88,7 @@ def cancel_adaptation(session: Session, *, adaptation_id: int) -> bool:
         .where(Adaptation.id == adaptation_id, Adaptation.status.in_(ACTIVE))
         .values(status=JobStatus.CANCELLED, finished_at=utcnow())
     )
-    return result.rowcount == 1  # type: ignore[attr-defined]
+    return int(result.rowcount) == 1  # type: ignore[attr-defined]
 
 
 def site_recordings(session: Session, *, site_id: int) -> list[Recording]:

@@ -391,7 +391,7 @@ def claim_job(
     )
     if result.rowcount != 1:  # type: ignore[attr-defined]
         return None
-    job = session.get(table, job_id)
+    job: Job | Adaptation | None = session.get(table, job_id)  # type: ignore[assignment]
     if job is not None:
         session.refresh(job)
     return job

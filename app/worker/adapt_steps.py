@@ -209,10 +209,11 @@ def run_steps(
     for note in labels.notes:
         progress(COLLECTED, note)
     people = len({(f.recording_id, f.person) for f in labels.faces if f.person is not None})
+    unmatched = sum(f.person is None for f in labels.faces)
     progress(
         COLLECTED,
-        f"{len(labels.faces)} labelled faces in {len(labels.recordings)} recordings of site {site.name!r} "
-        f"({people} of them people seen in more than a few frames)",
+        f"{len(labels.faces)} labelled faces in {len(labels.recordings)} recordings of site {site.name!r}, "
+        f"of {people} people (face tracks that last) and {unmatched} faces no track holds",
     )
     config = PipelineConfig()
     kept, images = crops(labels, config, stop, progress)
@@ -244,7 +245,8 @@ def run_steps(
         model = model_store.site_model_name(site.name)
         replaced = (registry / f"{model}.pt").is_file()
         info = {**(meta or {}), "recordings": labels.recordings}
-        model_store.register_adapter(registry, model, result, parent, site.name, info)
+        # FittedAdapter declares n_labels a settable attribute; AdaptResult (frozen) has it read-only
+        model_store.register_adapter(registry, model, result, parent, site.name, info)  # type: ignore[arg-type]
         lines.append(f"registered as {model}" + (" (this new version replaces the earlier one)" if replaced else ""))
     figures["registered"] = model
     figures["parent_model"] = parent
