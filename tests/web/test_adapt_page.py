@@ -4,8 +4,8 @@ analysed again with the site's model from its page, and both analyses compared s
 
 The site's recording is made of 32 faces-dev photos (32 people, each seen for a second, in turn in
 two far corners: one face track each). Its staff read faces their own way, the same way every time:
-what the parent model reads as neutral they call sad, what it reads as surprise they call happy (the
-other faces as the parent reads them). Most of their labels come through the labels import API; five
+what the parent model reads as neutral or surprise they call sad (the other faces as the parent reads
+them). Most of their labels come through the labels import API; five
 are given on the page."""
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ ON_THE_PAGE = 5
 #: faces-dev photos a label: mostly neutral, so the site's way of reading has much to change
 PEOPLE = {"neutral": 16, "happiness": 8, "sadness": 8}
 #: how this site's staff read what the parent model reads
-SITE_READING = {"neutral": "sad", "surprise": "happy"}
+SITE_READING = {"neutral": "sad", "surprise": "sad"}
 
 
 def site_video(path: Path, faces_dev: Path, fps: int = 3) -> Path:
