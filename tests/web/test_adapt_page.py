@@ -139,6 +139,8 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
     last.focus()
     page.keyboard.press(KEY[given])
     wait_js(page, f"document.querySelector('#faces li[data-i=\"{ON_THE_PAGE - 1}\"]').dataset.label === '{given}'")
+    page.click("#load-more")  # every face the site's analyses found is labelled or shown
+    wait_js(page, "document.getElementById('label-status').textContent.startsWith('No more faces to label')")
     stored = api(server, f"/api/v1/recordings/{rid}/labels")["data"]
     mine = [lab for lab in stored if lab["author"] == "Ann"]
     assert len(mine) == ON_THE_PAGE and {lab["kind"] for lab in mine} == {"face"}
