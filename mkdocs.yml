@@ -61,6 +61,7 @@ nav:
       - Speed: benchmarks/speed.md
       - Reading groups: benchmarks/group-emotion.md
       - Reading faces: benchmarks/reader.md
+      - Teaching it a site: benchmarks/adapt.md
       - Service and dashboard: benchmarks/dashboard.md
       - Hardening: benchmarks/hardening.md
   - Model card: model-card.md

@@ -11,8 +11,10 @@ each person is put in one of four "recordings". The parent is the default ensemb
 staff label from and the other half are scored (never used for fitting): the parent alone, and
 adapters fitted on 25, 50, 100 and 200 labels picked as the label page picks them
 (app/training/pick.py) or at random (``--repeats`` draws). "adapted" is the adapter always applied;
-"as decided" applies it only when adapt() says it won (what the product registers). The same with
-the photos as they are ("plain"), where there is no site to learn. Readings are cached in --cache.
+"as decided" applies it only when adapt() says it won (what the product registers); "anchors
+only": the bias fitted on the anchors alone, no site label; "shuffled": the random draws with their
+labels shuffled among them (the adapter must not win on them). The same with the photos as they
+are ("plain"), where there is no site to learn. Readings are cached in --cache.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy.typing as npt
 from app.pipeline.classify.adapter import adapted_probs
 from app.training.adapt import AdaptConfig, AdaptError, Anchors, SiteFace, adapt, load_anchors
 from app.training.pick import SIZE_BINS, FaceRow, pick
-from app.training.site_fit import balanced, fit, fit_data, label_mask, readings
+from app.training.site_fit import FitData, balanced, fit, fit_data, label_mask, readings, row_weights
 from benchmarks.adapt_site import Photo, cached_readings, photos, site_height
 from benchmarks.shared import HELDOUT_DEFAULT, use_heldout_models
 
@@ -97,17 +99,21 @@ def picked(site: Site, pool: npt.NDArray[np.int64], n: int) -> npt.NDArray[np.in
     return np.asarray([c.frame for c in pick(rows, limit=n, fps=None)], dtype=np.int64)
 
 
-def site_faces(site: Site, rows: npt.NDArray[np.int64]) -> list[SiteFace]:
+def site_faces(site: Site, rows: npt.NDArray[np.int64], *, shuffle: int | None = None) -> list[SiteFace]:
+    """The site's faces ``rows`` with their true labels, or (``shuffle``: a seed) the same labels shuffled."""
+    labels = [site.labels[i] for i in rows]
+    if shuffle is not None:
+        labels = [labels[k] for k in np.random.default_rng(shuffle).permutation(len(labels))]
     return [
         SiteFace(
             int(site.recording[i]),
             int(site.person[i]),
             int(i),
             (0, 0, int(site.height[i]), int(site.height[i])),
-            site.labels[i],
+            label,
             site.logp[i],
         )
-        for i in rows
+        for i, label in zip(rows, labels, strict=True)
     ]
 
 
@@ -142,6 +148,23 @@ def run_curve(
         pool, test = split_people(site, split)
         test_labels = [site.labels[i] for i in test]
         parent = adapted_probs(*identity, site.logp[test])
+        if anchors is not None:  # the bias the anchors alone give, without a single site label
+            masks = np.eye(7)[anchors.label]
+            W, b = fit(
+                FitData(anchors.logp.astype(np.float64), masks, row_weights(masks, balance=config.balance)),
+                l2=config.l2,
+                bias_only=True,
+            )
+            alone = adapted_probs(W, b, site.logp[test])
+            rows.append(
+                {
+                    "split": split,
+                    "way": "anchors only",
+                    "n": 0,
+                    **score(alone, test_labels),
+                    "by_size": by_size(alone, test_labels, site.height[test]),
+                }
+            )
         rows.append(
             {
                 "split": split,
@@ -156,9 +179,10 @@ def run_curve(
                 ("random", np.random.default_rng(1000 * split + r).choice(pool, n, replace=False))
                 for r in range(repeats)
             ]
-            for way, chosen in draws:
+            draws += [("shuffled", chosen) for way, chosen in draws if way == "random"]
+            for k, (way, chosen) in enumerate(draws):
                 try:
-                    result = adapt(site_faces(site, chosen), anchors, config)
+                    result = adapt(site_faces(site, chosen, shuffle=k if way == "shuffled" else None), anchors, config)
                 except AdaptError as exc:
                     rows.append({"split": split, "way": way, "n": n, "error": str(exc)})
                     continue
@@ -255,7 +279,7 @@ def summarise(rows: list[dict[str, object]]) -> list[str]:
         "|---:|---|---:|---:|---:|---:|---:|",
     ]
     for n in (0, *LABEL_COUNTS):
-        for way in ("parent",) if n == 0 else ("picked", "random"):
+        for way in ("parent", "anchors only") if n == 0 else ("picked", "random", "shuffled"):
             got = [r for r in rows if r["n"] == n and r["way"] == way and "error" not in r]
             if not got:
                 continue
@@ -272,7 +296,7 @@ def size_table(rows: list[dict[str, object]]) -> list[str]:
         {b for r in rows for b in r.get("by_size", {})}, key=lambda s: int(s.strip(">=").split("-")[0].rstrip("px"))
     )  # type: ignore[union-attr]
     lines = ["| labels | way | " + " | ".join(bins) + " |", "|---:|---|" + "---:|" * len(bins)]
-    for n, way in ((0, "parent"), *((n, w) for n in LABEL_COUNTS for w in ("picked", "random"))):
+    for n, way in ((0, "parent"), (0, "anchors only"), *((n, w) for n in LABEL_COUNTS for w in ("picked", "random"))):
         got = [r for r in rows if r["n"] == n and r["way"] == way and "by_size" in r]
         if got:
             cells = [f"{np.mean([r['by_size'][b] for r in got if b in r['by_size']]):.1%}" for b in bins]  # type: ignore[index]
