@@ -19,6 +19,7 @@ from app.training.adapt import (
     AdaptConfig,
     AdaptError,
     AdaptResult,
+    AdaptStopped,
     SiteFace,
     adapt,
     anchors_path,
@@ -179,3 +180,16 @@ def test_the_default_model_ships_its_anchors() -> None:
     path = anchors_path(DEFAULT_MODEL)
     assert path.stat().st_size < 2_000_000 and path.with_name(f"LICENSE.{path.stem}").is_file()
     assert load_anchors("minixception") is None  # a parent without anchors adapts on the site's faces alone
+
+
+def test_progress_rises_to_one_and_stop_interrupts(readings: tuple[list[str], list[str], np.ndarray]) -> None:
+    people, labels, logp = readings
+    faces = site(people, labels, logp)
+    seen: list[tuple[float, str]] = []
+    adapt(faces, None, AdaptConfig(bootstrap=100), progress=lambda f, m: seen.append((f, m)))
+    fractions = [f for f, _ in seen]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert "people" in seen[0][1] and all(m for _, m in seen)
+    calls = iter(range(100))
+    with pytest.raises(AdaptStopped):
+        adapt(faces, None, stop=lambda: next(calls) >= 2)  # stops after two steps
