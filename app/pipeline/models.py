@@ -66,14 +66,10 @@ def resolve_model(model: str) -> Path | None:
 
 def available_models(registry: Path | None = None) -> dict[str, str]:
     """The bundled choices, then each model registered in ``registry`` (default :func:`models_dir`;
-    ``train --register``)."""
-    found = dict(CHOICES)
-    directory = registry or models_dir()
-    if directory.is_dir():
-        for path in sorted(directory.glob("*.pt")):
-            if REGISTERED_NAME.fullmatch(path.stem):
-                found.setdefault(path.stem, "registered (groupmood train --register)")
-    return found
+    ``train --register``, ``groupmood adapt``): name -> what it is."""
+    from app.pipeline.model_store import list_models
+
+    return {m.name: m.description for m in list_models(registry or models_dir())}
 
 
 def check_model_name(model: str, registry: Path | None = None) -> str:
