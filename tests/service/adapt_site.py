@@ -23,12 +23,17 @@ from app.db import repository as repo
 from app.db.models import RecordingStatus
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
-from app.pipeline.models import DEFAULT_MODEL
 from app.pipeline.types import EMOTIONS, VALENCE_OF, Face, FaceBox, FrameResult
 from app.worker.adapt_steps import read_frames
 
-#: photos per faces-dev label: mostly neutral (the site's twist has much to change), some of each valence
-PEOPLE = {"neutral": 14, "happiness": 8, "sadness": 6, "surprise": 4}
+#: the parent adapted in these tests: the paper's FER2013 network, which never saw faces-dev (the
+#: fine-tuned models learnt these very photos, and their anchors hold them to their reading)
+PARENT = "minixception"
+#: the site's people by what the parent reads on their face: many look neutral to it (and this
+#: site's staff call them sad), some happy, some sad
+PEOPLE = {"neutral": 18, "happy": 10, "sad": 6}
+#: faces-dev photos looked at to find them, in labels.csv order
+CANDIDATES = {"neutral": 120, "happiness": 30, "sadness": 30}
 SIZE = 256  # the frames are SIZE x SIZE
 BOX = (24, 16, 208, 232)  # the face: the photos are face crops already
 FRAMES_PER_PERSON = 3  # a track of 3 frames is a person (app/pipeline/scenes.py PEOPLE_MIN_FRAMES)
@@ -36,26 +41,42 @@ LABELLED = (1, 3)  # the person's frames that get a label
 FPS = 10.0
 
 
-def photos(faces_dev: Path) -> list[Path]:
+def _frame(image: Path) -> np.ndarray:
+    return cv2.resize(cv2.imread(str(image)), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
+
+
+def photos(faces_dev: Path, model: str = PARENT) -> list[Path]:
+    """PEOPLE's photos: faces-dev photos chosen by what ``model`` reads on their face crop."""
+    from app.pipeline.classify import make_classifier
+
     with (faces_dev / "labels.csv").open() as f:
         rows = list(csv.DictReader(f))
+    looked = [
+        faces_dev / "images" / r["image"]
+        for lab, n in CANDIDATES.items()
+        for r in [r for r in rows if r["emotion"] == lab][:n]
+    ]
+    margin = PipelineConfig().frame_crop_margin
+    crops = [crop_face(_frame(p), FaceBox(*BOX, 1.0), margin) for p in looked]
+    readings = [EMOTIONS[int(i)] for i in make_classifier(model).predict(crops).argmax(axis=1)]
     out: list[Path] = []
-    for label, n in PEOPLE.items():
-        out += [faces_dev / "images" / r["image"] for r in rows if r["emotion"] == label][:n]
+    for reading, n in PEOPLE.items():
+        out += [p for p, r in zip(looked, readings, strict=True) if r == reading][:n]
+    assert len(out) == sum(PEOPLE.values()), "faces-dev holds fewer photos of such readings than PEOPLE wants"
     return out
 
 
 def make_video(path: Path, images: list[Path]) -> Path:
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (SIZE, SIZE))
     for image in images:
-        frame = cv2.resize(cv2.imread(str(image)), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
+        frame = _frame(image)
         for _ in range(FRAMES_PER_PERSON):
             writer.write(frame)
     writer.release()
     return path
 
 
-def parent_probs(video: Path, frames: int, model: str = DEFAULT_MODEL) -> np.ndarray:
+def parent_probs(video: Path, frames: int, model: str = PARENT) -> np.ndarray:
     """(frames, 7): the parent's reading of the face of each frame, read as the adaptation reads it."""
     from app.pipeline.classify import make_classifier
 
@@ -90,18 +111,23 @@ def add_recording(client: TestClient, *, site: str, video: Path, probs: np.ndarr
         return rec.id
 
 
-def site_labels(probs: np.ndarray) -> list[str]:
-    """One label a labelled face: the parent's reading, but what it reads as neutral is sad here."""
+def site_labels(probs: np.ndarray, *, twist: bool = True) -> list[str]:
+    """One label a labelled face: the parent's reading, but what it reads as neutral is sad here
+    (``twist``; without it, the parent's reading as it is)."""
     out = []
     for person in range(len(probs) // FRAMES_PER_PERSON):
         for k in LABELLED:
             reading = EMOTIONS[int(np.argmax(probs[person * FRAMES_PER_PERSON + k - 1]))]
-            out.append("sad" if reading == "neutral" else reading)
+            out.append("sad" if twist and reading == "neutral" else reading)
     return out
 
 
-def shuffled(labels: list[str], seed: int = 0) -> list[str]:
-    out = list(labels)
+def shuffled(probs: np.ndarray, seed: int = 0) -> list[str]:
+    """Labels that say nothing of their face: the parent's readings dealt out among the faces at
+    random (the labels as a whole are those the parent sees, so no shift of them all can help
+    either; the twisted labels shuffled would be mostly sad, and an adapter that learns only that
+    the site says sad more often would rightly gain)."""
+    out = site_labels(probs, twist=False)
     random.Random(seed).shuffle(out)
     return out
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from app.cli import main
-from tests.service.adapt_site import SiteVideo, add_recording, label, shuffled
+from tests.service.adapt_site import PARENT, SiteVideo, add_recording, label, shuffled
 from tests.service.conftest import make_client
 
 SITE = "Hall 2"
@@ -31,10 +31,10 @@ def test_adapt_registers_the_site_model_and_models_lists_exports_and_removes_it(
     data_dir: Path, hall: SiteVideo, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     _site(data_dir, hall, hall.labels)
-    assert main(["adapt", "--site", SITE, "--data", str(data_dir), "--quiet"]) == 0
+    assert main(["adapt", "--site", SITE, "--parent", PARENT, "--data", str(data_dir), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert f"{len(hall.labels)} labelled faces of {len(hall.labels) // 2} people" in out
-    assert "parent  faceapi-ft+minixception-ft: balanced valence accuracy" in out and "adapted: balanced" in out
+    assert f"parent  {PARENT}: balanced valence accuracy" in out and "adapted: balanced" in out
     assert "gain +" in out and f"decision: better; registered as {MODEL}" in out
 
     assert main(["models", "list", "--data", str(data_dir)]) == 0
@@ -44,7 +44,7 @@ def test_adapt_registers_the_site_model_and_models_lists_exports_and_removes_it(
     assert '"site": "Hall 2"' in capsys.readouterr().out
     out_file = tmp_path / "out" / f"{MODEL}.pt"
     assert main(["models", "export", MODEL, "--out", str(out_file), "--data", str(data_dir)]) == 0
-    assert torch.load(out_file, weights_only=True)["parent"] == "faceapi-ft+minixception-ft"
+    assert torch.load(out_file, weights_only=True)["parent"] == PARENT
 
     with make_client(data_dir) as client:
         client.put("/api/v1/sites/Hall%202/model", json={"model": MODEL})
@@ -61,8 +61,8 @@ def test_adapt_registers_the_site_model_and_models_lists_exports_and_removes_it(
 def test_adapt_on_shuffled_labels_registers_nothing_and_says_why(
     data_dir: Path, hall: SiteVideo, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _site(data_dir, hall, shuffled(hall.labels))
-    assert main(["adapt", "--site", SITE, "--data", str(data_dir), "--quiet"]) == 0
+    _site(data_dir, hall, shuffled(hall.probs))
+    assert main(["adapt", "--site", SITE, "--parent", PARENT, "--data", str(data_dir), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "decision: not better; nothing registered" in out and "nothing was registered" in out
     assert not (data_dir / "models" / f"{MODEL}.pt").exists()

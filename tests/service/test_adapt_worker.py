@@ -14,9 +14,8 @@ from urllib.parse import quote
 import torch
 from fastapi.testclient import TestClient
 
-from app.pipeline.models import DEFAULT_MODEL
 from tests.conftest import VIDEOS
-from tests.service.adapt_site import SiteVideo, add_recording, label, shuffled
+from tests.service.adapt_site import PARENT, SiteVideo, add_recording, label, shuffled
 from tests.service.conftest import WorkerProcess, upload, wait_for
 
 SITE = "Hall 2"
@@ -25,8 +24,8 @@ MODEL = "site-hall-2"
 ENDED = {"done", "failed", "cancelled"}
 
 
-def adapt(client: TestClient, site_url: str = SITE_URL, **body: Any) -> dict[str, Any]:
-    response = client.post(f"{site_url}/adaptations", json=body)
+def adapt(client: TestClient, site_url: str = SITE_URL, parent: str = PARENT) -> dict[str, Any]:
+    response = client.post(f"{site_url}/adaptations", json={"parent": parent})
     assert response.status_code == 202, response.text
     return response.json()  # type: ignore[no-any-return]
 
@@ -55,7 +54,7 @@ def test_a_site_whose_staff_read_faces_their_way_gets_its_own_model_for_its_uplo
     rid = add_recording(client, site=SITE, video=hall.video, probs=hall.probs)
     label(client, rid, hall.labels)
     queued = adapt(client)
-    assert queued["status"] == "queued" and queued["parent"] == DEFAULT_MODEL and queued["site"] == SITE
+    assert queued["status"] == "queued" and queued["parent"] == PARENT and queued["site"] == SITE
     done = wait_adaptation(client, queued["id"])
     assert done["status"] == "done", done
     result = done["result"]
@@ -66,7 +65,7 @@ def test_a_site_whose_staff_read_faces_their_way_gets_its_own_model_for_its_uplo
 
     models = {m["name"]: m for m in client.get("/api/v1/models").json()["data"]}
     assert models[MODEL]["kind"] == "adapted" and models[MODEL]["site"] == SITE
-    assert models[MODEL]["parent"] == DEFAULT_MODEL and models[MODEL]["score"]["won"]
+    assert models[MODEL]["parent"] == PARENT and models[MODEL]["score"]["won"]
     exported = client.get(f"/api/v1/models/{MODEL}/file")
     assert exported.status_code == 200
     assert torch.load(io.BytesIO(exported.content), weights_only=True)["format"] == "groupmood.adapter/1"
@@ -91,7 +90,7 @@ def test_a_site_whose_staff_read_faces_their_way_gets_its_own_model_for_its_uplo
 
 def test_shuffled_labels_register_nothing(client: TestClient, hall: SiteVideo, worker: WorkerProcess) -> None:
     rid = add_recording(client, site=SITE, video=hall.video, probs=hall.probs)
-    label(client, rid, shuffled(hall.labels))
+    label(client, rid, shuffled(hall.probs))
     done = wait_adaptation(client, adapt(client)["id"])
     assert done["status"] == "done", done
     assert not done["result"]["won"] and done["model"] is None and done["result"]["registered"] is None
@@ -141,7 +140,7 @@ def test_cancel_one_at_a_time_and_too_few_labels(client: TestClient, data_dir: P
     rid = add_recording(client, site=SITE, video=hall.video, probs=hall.probs)
     label(client, rid, hall.labels)
     first = adapt(client)  # no worker yet: it waits in the queue
-    again = client.post(f"{SITE_URL}/adaptations", json={})
+    again = client.post(f"{SITE_URL}/adaptations", json={"parent": PARENT})
     assert again.status_code == 409 and f"adaptation {first['id']}" in again.json()["detail"]
     cancelled = client.post(f"/api/v1/adaptations/{first['id']}/cancel")
     assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
