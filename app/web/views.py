@@ -37,17 +37,6 @@ router = APIRouter(include_in_schema=False)
 DEFAULTS = PipelineConfig()
 
 
-def model_choices(registry: Path) -> dict[str, str]:
-    """The models a page offers, name -> what it is (an adapted one says its site and parent)."""
-    from app.pipeline.model_store import list_models
-
-    found = available_models(registry)
-    for info in list_models(registry):
-        if not info.bundled and info.name in found and info.description:
-            found[info.name] = info.description
-    return found
-
-
 def _page(request: Request, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
     token_mode = request.app.state.settings.token_mode
     return templates.TemplateResponse(
@@ -129,7 +118,7 @@ def recordings_page(request: Request) -> HTMLResponse:
         request,
         "recordings.html",
         page="recordings",
-        models=model_choices(request.app.state.settings.registry),
+        models=available_models(request.app.state.settings.registry),
         defaults=DEFAULTS,
     )
 
@@ -141,7 +130,7 @@ def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
         "timeline.html",
         page="recordings",
         recording_id=recording_id,
-        models=model_choices(request.app.state.settings.registry),
+        models=available_models(request.app.state.settings.registry),
         defaults=DEFAULTS,
     )
 
@@ -169,7 +158,7 @@ def label_site_page(request: Request, site: str) -> HTMLResponse:
         site=site,
         known=known,
         sites=sites,
-        models=model_choices(request.app.state.settings.registry),
+        models=available_models(request.app.state.settings.registry),
     )
 
 
@@ -186,7 +175,7 @@ def models_page(request: Request) -> HTMLResponse:
         "models.html",
         page="models",
         sites=sites,
-        models=model_choices(request.app.state.settings.registry),
+        models=available_models(request.app.state.settings.registry),
     )
 
 
