@@ -1,7 +1,7 @@
 // Teach it a site: label the faces the server picks (GET /api/v1/sites/{site}/to-label), one key a
 // face, each label saved at once as a face label of its recording (POST /api/v1/recordings/{id}/labels);
 // then adapt the reader to the site (a worker job: POST /api/v1/sites/{site}/adaptations, followed by
-// GET /api/v1/adaptations/{id}) and use the model it registers (re-analyse, the site's default).
+// GET /api/v1/adaptations/{id}). Using the model it registers: static/js/site_recordings.js.
 "use strict";
 (() => {
   const $ = (x) => document.getElementById(x);
@@ -17,7 +17,7 @@
   let faces = [];  // the candidates shown, in order; each keeps .label / .labelId once labelled here
   let counts = {}, labelled = 0;
   const done = [];  // labels given on this page, newest last: Backspace undoes them
-  let job = null, pollTimer = null, siteModel = null, models = [];
+  let job = null, pollTimer = null, models = [];
 
   const valence = (label) => VALENCE_OF[label] || label;
   const author = () => $("label-author").value.trim();
@@ -336,7 +336,7 @@
     } catch (err) { /* the page works without it */ }
   }
 
-  // ---- using the model: the site's recordings -------------------------------------------------------
+  // ---- the models: an adapted one is no parent; the site's own is the one to use ----------------------
 
   async function loadModels() {
     try { models = (await GM.api("/api/v1/models")).data || []; } catch (err) { models = []; return; }
@@ -344,72 +344,6 @@
     for (const o of [...$("adapt-parent").options]) if (adapted.has(o.value)) o.remove();  // no adapter of an adapter
     const own = models.find((m) => m.kind === "adapted" && m.site === site);
     if (own && !job) $("use-model").value = own.name;
-  }
-
-  function modelOf(rec) { return (rec.settings && rec.settings.model) || "the method's default"; }
-
-  async function loadRecordings() {
-    let rows = [];
-    try { rows = (await GM.api(`/api/v1/recordings?site=${encodeURIComponent(site)}&limit=500`)).data; }
-    catch (err) { $("use-status").textContent = `Could not list the site's recordings: ${err.message}`; return; }
-    const body = $("site-recordings"); body.replaceChildren();
-    for (const rec of rows) {
-      const pick = GM.el("input", { type: "checkbox", class: "pick", "data-id": String(rec.id), "aria-label": `Choose ${rec.title}` });
-      pick.checked = rec.status === "done";
-      const analyses = GM.el("td", { class: "analyses" });
-      body.append(GM.el("tr", { "data-id": String(rec.id), "data-status": rec.status },
-        GM.el("td", {}, pick), GM.el("td", {}, GM.el("a", { href: `/recordings/${rec.id}`, text: rec.title || `recording ${rec.id}` })),
-        GM.el("td", { text: GM.date(rec.created_at) }), GM.el("td", { class: "status", text: rec.status }),
-        GM.el("td", { class: "model", text: modelOf(rec) }), analyses));
-      if (rec.status === "done") fillAnalyses(rec, analyses);
-    }
-    if (!rows.length) body.append(GM.el("tr", {}, GM.el("td", { colspan: "6", class: "empty", text: "No recording of this site." })));
-    if (rows.some((r) => r.status === "queued" || r.status === "running")) {
-      clearTimeout(loadRecordings.timer); loadRecordings.timer = setTimeout(loadRecordings, 2000);
-    }
-  }
-
-  async function fillAnalyses(rec, cell) {
-    let rows = [];
-    try { rows = (await GM.api(`/api/v1/recordings/${rec.id}/analyses?frame_emotions=false`)).data; } catch (err) { return; }
-    cell.append(GM.el("span", { text: String(rows.length) }));
-    if (rows.length > 1) {
-      cell.append(" · ", GM.el("a", { class: "compare", href: `/compare?a=${rec.id}:${rows[1].id}&b=${rec.id}:${rows[0].id}`,
-        text: "compare the two latest" }));
-    }
-  }
-
-  async function reanalyzeChosen() {
-    const model = $("use-model").value;
-    const ids = [...document.querySelectorAll("#site-recordings input.pick:checked")].map((b) => b.dataset.id);
-    if (!ids.length) { $("use-status").textContent = "Choose a recording first."; return; }
-    const failed = [];
-    for (const id of ids) {
-      try {
-        await GM.api(`/api/v1/recordings/${id}/reanalyze`, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ model }) });
-      } catch (err) { failed.push(`recording ${id}: ${err.message}`); }
-    }
-    $("use-status").textContent = failed.length ? `Could not re-analyse ${failed.join("; ")}` :
-      `${plural(ids.length, "recording")} queued for analysis with ${model}.`;
-    loadRecordings();
-  }
-
-  async function loadSiteModel() {
-    try {
-      const found = (await GM.api("/api/v1/sites")).data.find((s) => s.name === site);
-      siteModel = found ? found.model : undefined;
-    } catch (err) { siteModel = undefined; }
-    $("site-default").textContent = siteModel ? siteModel : siteModel === null ? "none (the standard model)" : "–";
-  }
-
-  async function makeDefault() {
-    const model = $("use-model").value;
-    try {
-      const got = await GM.api(`${siteUrl}/model`, { method: "PUT", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ model }) });
-      siteModel = got && "model" in got ? got.model : model;
-      $("site-default").textContent = siteModel || "none (the standard model)";
-      $("use-status").textContent = `${site} now reads with ${siteModel} when an upload or stream names no model.`;
-    } catch (err) { $("use-status").textContent = `Could not set the site's default: ${err.message}`; }
   }
 
   // ---- wiring ---------------------------------------------------------------------------------------
@@ -429,12 +363,8 @@
   $("load-more").addEventListener("click", () => load(true));
   $("adapt-form").addEventListener("submit", start);
   $("adapt-cancel").addEventListener("click", cancel);
-  $("reanalyze-chosen").addEventListener("click", reanalyzeChosen);
-  $("make-default").addEventListener("click", makeDefault);
   document.addEventListener("keydown", onKey);
   renderCounts();
   load();
   loadModels().then(latestJob);
-  loadRecordings();
-  loadSiteModel();
 })();

@@ -177,7 +177,13 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
     assert after != before
 
     # both analyses side by side: shares, scenes, agreement with the staff labels
-    page.goto(f"{server.url}/compare?a={rid}:{before}&b={rid}:{after}")
+    # the label page lists the site's recordings with their model, and compares their two latest analyses
+    page.goto(f"{server.url}/sites/{SITE_URL}/label")
+    assert page.locator("#use-model").input_value() == model
+    row = page.locator(f"#site-recordings tr[data-id='{rid}']")
+    assert row.locator("td.model").inner_text() == model
+    row.locator("a.compare").click()
+    page.wait_for_url(f"**/compare?a={rid}:{before}&b={rid}:{after}")
     page.wait_for_selector("#compare-result:not([hidden])")
     page.wait_for_selector("#summaries article[data-side=b] .compare-agreement .frame-accuracy")
     page.wait_for_selector("#summaries article[data-side=a] .compare-agreement .frame-accuracy")
