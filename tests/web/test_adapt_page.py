@@ -179,7 +179,7 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
     # both analyses side by side: shares, scenes, agreement with the staff labels
     # the label page lists the site's recordings with their model, and compares their two latest analyses
     page.goto(f"{server.url}/sites/{SITE_URL}/label")
-    assert page.locator("#use-model").input_value() == model
+    wait_js(page, f"document.getElementById('use-model').value === '{model}'")  # once the models are read
     row = page.locator(f"#site-recordings tr[data-id='{rid}']")
     assert row.locator("td.model").inner_text() == model
     row.locator("a.compare").click()
