@@ -38,7 +38,7 @@ from app.pipeline.classify.adapter import adapted_probs
 from app.training.adapt import AdaptConfig, AdaptError, Anchors, SiteFace, adapt, load_anchors
 from app.training.pick import SIZE_BINS, FaceRow, pick
 from app.training.site_fit import FitData, balanced, fit, fit_data, label_mask, readings, row_weights
-from benchmarks.adapt_site import Photo, cached_readings, photos, site_height
+from benchmarks.adapt_site import Photo, cached_readings, cached_walk_readings, photos, site_height, walk_faces
 from benchmarks.shared import HELDOUT_DEFAULT, use_heldout_models
 
 OUT = Path(__file__).resolve().parent / "out"
@@ -56,6 +56,9 @@ class Site:
     recording: npt.NDArray[np.int64]
     height: npt.NDArray[np.float64]
     labels: list[str]
+    identity: list[str]  # who each face shows: the split keeps an identity on one side
+    frame: npt.NDArray[np.int64]  # the face's frame in its recording (photos: its row)
+    time_s: npt.NDArray[np.float64]
 
 
 def _hash01(text: str) -> float:
@@ -72,23 +75,47 @@ def make_site(all_photos: list[Photo], condition: str, cache: Path) -> Site:
     person = np.asarray([ids[n] for n in names], dtype=np.int64)
     recording = np.asarray([int(_hash01(f"rec:{n}") * RECORDINGS) for n in names], dtype=np.int64)
     height = np.asarray([site_height(r) for r in rows]) if condition == "site" else np.full(len(rows), 150.0)
-    return Site(all_photos, rows, logp, person, recording, height, [all_photos[r].label for r in rows])
+    index = np.arange(len(rows), dtype=np.int64)
+    labels = [all_photos[r].label for r in rows]
+    return Site(all_photos, rows, logp, person, recording, height, labels, names, index, index.astype(np.float64))
+
+
+def make_walk_site(n_videos: int, cache: Path) -> Site:
+    """The faces of ``n_videos`` walkthroughs of held-out people (every 3rd frame), one recording each."""
+    faces, videos = walk_faces(n_videos, cache / "walks")
+    logp = cached_walk_readings(HELDOUT_DEFAULT, faces, videos, cache, print)
+    ok = np.isfinite(logp).all(axis=1)
+    faces, logp = [f for f, k in zip(faces, ok, strict=True) if k], logp[ok]
+    tracks = {t: i for i, t in enumerate(dict.fromkeys((f.video, f.track) for f in faces))}
+    return Site(
+        [],
+        [],
+        logp,
+        np.asarray([tracks[(f.video, f.track)] for f in faces], dtype=np.int64),
+        np.asarray([f.video for f in faces], dtype=np.int64),
+        np.asarray([float(f.box[3]) for f in faces]),
+        [f.label for f in faces],
+        [f.identity for f in faces],
+        np.asarray([f.frame for f in faces], dtype=np.int64),
+        np.asarray([f.time_s for f in faces]),
+    )
 
 
 def split_people(site: Site, split: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(pool, test) row indices: half the people each."""
-    names = [site.photos[r].person for r in site.rows]
-    in_pool = np.asarray([_hash01(f"{split}:{n}") < 0.5 for n in names])
-    idx = np.arange(len(site.rows), dtype=np.int64)
+    in_pool = np.asarray([_hash01(f"{split}:{n}") < 0.5 for n in site.identity])
+    idx = np.arange(len(site.labels), dtype=np.int64)
     return idx[in_pool], idx[~in_pool]
 
 
 def picked(site: Site, pool: npt.NDArray[np.int64], n: int) -> npt.NDArray[np.int64]:
+    """``n`` faces of the pool as the label page picks them (one a person-second...)."""
+    row_of = {(int(site.recording[i]), int(site.frame[i]), int(site.person[i])): int(i) for i in pool}
     rows = [
         FaceRow(
             int(site.recording[i]),
-            int(i),
-            float(i),
+            int(site.frame[i]),
+            float(site.time_s[i]),
             (0, 0, int(site.height[i]), int(site.height[i])),
             int(site.person[i]),
             None,
@@ -96,7 +123,8 @@ def picked(site: Site, pool: npt.NDArray[np.int64], n: int) -> npt.NDArray[np.in
         )
         for i in pool
     ]
-    return np.asarray([c.frame for c in pick(rows, limit=n, fps=None)], dtype=np.int64)
+    chosen = pick(rows, limit=n, fps=None)
+    return np.asarray([row_of[(c.recording_id, c.frame, c.person or 0)] for c in chosen], dtype=np.int64)
 
 
 def site_faces(site: Site, rows: npt.NDArray[np.int64], *, shuffle: int | None = None) -> list[SiteFace]:
@@ -309,7 +337,8 @@ def main() -> None:
     parser.add_argument("--splits", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=3, help="random draws of labels per split and count")
     parser.add_argument("--grid", action="store_true", help="also the l2 / site_weight / bias-only grid")
-    parser.add_argument("--conditions", nargs="+", default=["site", "plain"])
+    parser.add_argument("--conditions", nargs="+", default=["site", "plain"], help="site, plain, walks")
+    parser.add_argument("--walks", type=int, default=16, help="walkthrough videos of the 'walks' condition")
     parser.add_argument("--time-only", action="store_true")
     parser.add_argument("--cache", type=Path, default=CACHE if CACHE.is_dir() else OUT / "adapt-cache")
     parser.add_argument("--time-child", action="store_true", help=argparse.SUPPRESS)
@@ -336,9 +365,13 @@ def main() -> None:
             raise SystemExit("no anchors for the held-out twin: run python scripts/make_anchors.py --heldout first")
         all_photos = photos()
         for condition in args.conditions:
-            site = make_site(all_photos, condition, args.cache)
+            site = (
+                make_walk_site(args.walks, args.cache)
+                if condition == "walks"
+                else make_site(all_photos, condition, args.cache)
+            )
             print(
-                f"{condition}: {len(site.rows)} photos of {len(set(site.person.tolist()))} people; "
+                f"{condition}: {len(site.labels)} faces of {len(set(site.person.tolist()))} people; "
                 f"{len(anchors)} anchors",
                 flush=True,
             )

@@ -150,3 +150,68 @@ def cached_readings(
         json.dumps({"parent": parent, "condition": condition, "n": len(rows), "wall_s": wall, "cpu_s": cpu})
     )
     return logp
+
+
+# --- walkthroughs: the robot's videos of held-out people as the site ---------------------------
+
+
+@dataclass(frozen=True)
+class WalkFace:
+    """One visible face of a walkthrough frame, as the analyser would crop it."""
+
+    video: int
+    frame: int
+    time_s: float
+    track: str  # "<person>/<identity>": a face track showing one person
+    identity: str
+    label: str
+    box: tuple[int, int, int, int]
+
+
+def walk_faces(n_videos: int, out: Path, *, every: int = 3, min_px: int = 16) -> tuple[list[WalkFace], list[Path]]:
+    """The visible faces of every ``every``-th frame of ``n_videos`` walkthroughs of held-out people
+    (benchmarks/accuracy.py makes them once and reuses them)."""
+    from benchmarks.accuracy import walkthroughs
+    from benchmarks.synth import load_people
+
+    walks = walkthroughs(held_out(load_people(faces_dev())), n_videos, out, prefix="adapt_walk")
+    faces = []
+    for v, walk in enumerate(walks):
+        for frame in walk.frames[::every]:
+            for f in frame.faces:
+                if f.visible and min(f.w, f.h) >= min_px:
+                    box = (int(f.x), int(f.y), int(round(f.w)), int(round(f.h)))
+                    faces.append(
+                        WalkFace(v, frame.number, frame.time_s, f"{f.person}/{f.identity}", f.identity, f.label, box)
+                    )
+    return faces, [w.path for w in walks]
+
+
+def cached_walk_readings(
+    parent: str, faces: list[WalkFace], videos: list[Path], cache: Path, log: Callable[[str], None]
+) -> npt.NDArray[np.float32]:
+    """(len(faces), 7) log-probabilities of ``parent`` on the walkthrough faces, cropped as the
+    analyser crops video frames (no margin)."""
+    from app.pipeline.crops import crop_face
+    from app.pipeline.sources import open_source
+    from app.pipeline.types import FaceBox
+
+    key = _key([parent, *(f"{v}" for v in videos), *(f"{f.video}:{f.frame}:{f.box}" for f in faces)])
+    path = cache / f"walk-logp-{parent.replace('+', '_')}-{key}.npy"
+    if path.is_file():
+        return np.load(path)
+    margin = PipelineConfig().frame_crop_margin
+    wanted: dict[tuple[int, int], list[int]] = {}
+    for i, f in enumerate(faces):
+        wanted.setdefault((f.video, f.frame), []).append(i)
+    crops: dict[int, Image] = {}
+    for v, video in enumerate(videos):
+        for frame in open_source(video):
+            for i in wanted.get((v, frame.number), []):
+                x, y, w, h = faces[i].box
+                crops[i] = crop_face(frame.image, FaceBox(float(x), float(y), float(w), float(h), 1.0), margin).copy()
+        log(f"  cropped the faces of {video.name}")
+    logp = read_crops(make_classifier(parent), lambda i: crops.get(i), len(faces))
+    cache.mkdir(parents=True, exist_ok=True)
+    np.save(path, logp)
+    return logp
