@@ -41,6 +41,7 @@ from app.training.site_fit import (
     label_valence,
     readings,
 )
+from app.training.site_folds import Folds, group_folds, group_keys, recording_folds
 
 __all__ = [
     "LABELS",
@@ -110,6 +111,8 @@ class AdaptConfig:
     bootstrap: int = 1000
     #: the adapter wins only if it is no better than the parent in fewer than this share of resamples
     max_p_no_gain: float = 0.10
+    #: with labels from 3 recordings or more, it must also be no worse leaving one recording out at a time
+    check_by_recording: bool = True
     #: the least labels, the least people, and the least labels of each of two valences to adapt at all
     min_labels: int = 20
     min_people: int = 5
@@ -167,47 +170,6 @@ class AdaptResult:
             "counts": dict(self.counts),
             "reason": self.reason,
         }
-
-
-Folds = list[tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]]
-
-
-def group_keys(faces: Sequence[SiteFace]) -> list[tuple[int, int]]:
-    """Each face's group: (recording, person); a face with no person is a group of its own."""
-    return [(f.recording_id, f.person if f.person is not None else -1 - i) for i, f in enumerate(faces)]
-
-
-def group_folds(faces: Sequence[SiteFace], k: int, seed: int) -> Folds:
-    """Up to ``k`` (train, test) index pairs; every (recording, person) is in exactly one test fold
-    and never in its own fold's train side. Groups are dealt, biggest first (ties in a seeded
-    order), to the fold with the fewest faces so far, so folds are about the same size."""
-    keys = group_keys(faces)
-    members: dict[tuple[int, int], list[int]] = {}
-    for i, key in enumerate(keys):
-        members.setdefault(key, []).append(i)
-    groups = list(members.values())
-    order = np.random.default_rng(seed).permutation(len(groups))
-    ranked = sorted(order.tolist(), key=lambda g: -len(groups[g]))  # stable: the seeded order breaks ties
-    k = max(1, min(k, len(groups)))
-    folds: list[list[int]] = [[] for _ in range(k)]
-    for g in ranked:
-        min(folds, key=len).extend(groups[g])
-    everyone = np.arange(len(faces))
-    out: Folds = []
-    for fold in folds:
-        test = np.asarray(sorted(fold), dtype=np.int64)
-        out.append((np.setdiff1d(everyone, test).astype(np.int64), test))
-    return out
-
-
-def recording_folds(faces: Sequence[SiteFace]) -> Folds:
-    """One fold a recording: fit on the others, score on it."""
-    recordings = np.asarray([f.recording_id for f in faces])
-    everyone = np.arange(len(faces))
-    return [
-        (everyone[recordings != r].astype(np.int64), everyone[recordings == r].astype(np.int64))
-        for r in sorted(set(recordings.tolist()))
-    ]
 
 
 def anchors_path(parent: str, folder: Path | None = None) -> Path:
@@ -349,7 +311,13 @@ def adapt(
     )
     gain = adapted.balanced_valence - parent.balanced_valence
     p_no_gain = float((gains <= 0).mean())
-    won = gain > 0 and p_no_gain < config.max_p_no_gain
+    loses_by_recording = (
+        config.check_by_recording
+        and by_recording is not None
+        and by_recording[1].balanced_valence < by_recording[0].balanced_valence
+    )
+    by_person = gain > 0 and p_no_gain < config.max_p_no_gain
+    won = by_person and not loses_by_recording
     step("compared the two by bootstrap over people")
     W, b = fitter.fit(np.arange(len(faces), dtype=np.int64))
     step("fitted the adapter on all the labels")
@@ -367,12 +335,28 @@ def adapt(
         counts=dict(sorted(Counter(labels).items())),
         W=W.astype(np.float32),
         b=b.astype(np.float32),
-        reason=explain(parent, adapted, gain, p_no_gain, won, people, config),
+        reason=explain(
+            parent,
+            adapted,
+            gain,
+            p_no_gain,
+            won,
+            people,
+            config,
+            by_recording if by_person and loses_by_recording else None,
+        ),
     )
 
 
 def explain(
-    parent: Score, adapted: Score, gain: float, p_no_gain: float, won: bool, people: int, config: AdaptConfig
+    parent: Score,
+    adapted: Score,
+    gain: float,
+    p_no_gain: float,
+    won: bool,
+    people: int,
+    config: AdaptConfig,
+    lost_by_recording: tuple[Score, Score] | None = None,
 ) -> str:
     """The decision in one sentence a user reads."""
     scores = (
@@ -380,6 +364,13 @@ def explain(
         f"model's {parent.balanced_valence:.0%}, on {adapted.n} labelled faces of {people} people, each scored "
         "by a model that never saw that person"
     )
+    if lost_by_recording is not None:
+        by_parent, by_adapted = lost_by_recording
+        return (
+            f"The adapted model scored better person by person ({scores}) but worse when each recording was "
+            f"left out in turn ({by_adapted.balanced_valence:.0%} against {by_parent.balanced_valence:.0%}): it "
+            "learnt these recordings rather than the site; nothing was registered: label faces of more recordings."
+        )
     if won:
         return f"The adapted model reads this site better: {scores} (chance that it is no better: {p_no_gain:.0%})."
     if gain <= 0:
