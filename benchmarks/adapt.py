@@ -225,6 +225,9 @@ def run_curve(
                         "decided": score(decided, test_labels)["balanced"],
                         "won": result.won,
                         "cv_gain": result.gain,
+                        "p_no_gain": result.p_no_gain,
+                        "by_recording_ok": result.by_recording is None
+                        or result.by_recording[1].balanced_valence >= result.by_recording[0].balanced_valence,
                         "by_size": by_size(probs, test_labels, site.height[test]),
                     }
                 )
@@ -319,6 +322,23 @@ def summarise(rows: list[dict[str, object]]) -> list[str]:
     return lines
 
 
+def registered(rows: list[dict[str, object]], thresholds: Sequence[float] = (0.10, 0.05, 0.01)) -> list[str]:
+    """How often the adapter would be registered, with true labels and with shuffled ones, were the
+    bootstrap's bar (``max_p_no_gain``) each of ``thresholds``: the false wins a bar lets through."""
+    lines = ["| max_p_no_gain | true labels registered | shuffled labels registered |", "|---:|---:|---:|"]
+    for t in thresholds:
+        cells = []
+        for shuffled in (False, True):
+            got = [r for r in rows if r["n"] and "error" not in r and (r["way"] == "shuffled") == shuffled]
+            wins = sum(
+                float(r["cv_gain"]) > 0 and float(r["p_no_gain"]) < t and bool(r["by_recording_ok"])  # type: ignore[arg-type]
+                for r in got
+            )
+            cells.append(f"{wins}/{len(got)}")
+        lines.append(f"| {t:g} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def size_table(rows: list[dict[str, object]]) -> list[str]:
     bins = sorted(
         {b for r in rows for b in r.get("by_size", {})}, key=lambda s: int(s.strip(">=").split("-")[0].rstrip("px"))
@@ -379,6 +399,7 @@ def main() -> None:
             report[condition] = rows
             print("\n".join(summarise(rows)))
             print("\n".join(size_table(rows)))
+            print("\n".join(registered(rows)))
             if args.grid and condition == "site":
                 grid = run_grid(site, anchors, args.splits)
                 report["grid"] = grid

@@ -17,11 +17,11 @@ label page, or face labels given through the API), and keep the result only if i
 site's people better.
 
 The parent model reads each labelled face, cropped from its recording's stored video; a small
-adapter (7x7 weights on its reading) is fitted to the labels together with the parent's own
-training photos, so that it learns what is particular to the site without forgetting the rest.
+adapter on its reading (a bias on each of the 7 emotions; 7x7 weights too from 500 labels) is
+fitted to the labels together with the parent's own training photos, so that it learns what is particular to the site without forgetting the rest.
 It is scored by cross-validation by person: each person's faces are read by an adapter fitted
 without them. Only if it beats the parent on that score (balanced valence accuracy; a bootstrap
-over people must find it no better in under 10% of resamples) is it registered, as
+over people must find it no better in under 5% of resamples) is it registered, as
 site-<name>; use it with --model site-<name>, or make it the site's default for uploads and
 live streams on the dashboard's Models page (or PUT /api/v1/sites/NAME/model).
 

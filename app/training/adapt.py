@@ -109,8 +109,10 @@ class AdaptConfig:
     bias_only_below: int = 500
     #: paired bootstrap resamples of the people
     bootstrap: int = 1000
-    #: the adapter wins only if it is no better than the parent in fewer than this share of resamples
-    max_p_no_gain: float = 0.10
+    #: the adapter wins only if it is no better than the parent in fewer than this share of resamples.
+    #: At 0.10 shuffled labels were registered in 6 of 108 benchmark runs (5 of 36 on walkthroughs,
+    #: whose face tracks are not independent people): docs/benchmarks/adapt.md
+    max_p_no_gain: float = 0.05
     #: with labels from 3 recordings or more, it must also be no worse leaving one recording out at a time
     check_by_recording: bool = True
     #: the least labels, the least people, and the least labels of each of two valences to adapt at all
