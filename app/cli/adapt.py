@@ -18,7 +18,8 @@ site's people better.
 
 The parent model reads each labelled face, cropped from its recording's stored video; a small
 adapter on its reading (a bias on each of the 7 emotions; 7x7 weights too from 500 labels) is
-fitted to the labels together with the parent's own training photos, so that it learns what is particular to the site without forgetting the rest.
+fitted to the labels together with the parent's own training photos, so that it learns what is
+particular to the site without forgetting the rest.
 It is scored by cross-validation by person: each person's faces are read by an adapter fitted
 without them. Only if it beats the parent on that score (balanced valence accuracy; a bootstrap
 over people must find it no better in under 5% of resamples) is it registered, as
