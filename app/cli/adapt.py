@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from app.cli.common import EXIT_USAGE, service_settings
 from app.pipeline.models import DEFAULT_MODEL
@@ -108,7 +109,11 @@ def run(args: argparse.Namespace) -> int:
                     meta={"by": "groupmood adapt"},
                 )
             except AdaptError as exc:
-                print(f"groupmood adapt: {exc}", file=sys.stderr)
+                print(
+                    f"groupmood adapt: {exc}, on the site's label page (/sites/{quote(name)}/label of "
+                    "`groupmood serve`) or through the labels API",
+                    file=sys.stderr,
+                )
                 return EXIT_USAGE
             finally:
                 bar.close()
