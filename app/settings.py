@@ -40,9 +40,6 @@ class Settings(BaseSettings):
     frame_batch: int = 200
     #: largest accepted websocket message (one JPEG frame)
     ws_max_message_bytes: int = 4 * 1024 * 1024
-    #: frames waiting for analysis per live stream with their picture; older ones are answered from
-    #: their tracks without it (every frame is answered, app/api/routes/stream.py)
-    ws_queue_frames: int = 2
     #: frames waiting for an answer per live stream, at most: a client that sends past it is cut off
     ws_waiting_max: int = 512
     #: SIGTERM: how long a running job may take to finish before it is re-queued
@@ -75,6 +72,9 @@ class Settings(BaseSettings):
     max_connections_per_client: int = Field(64, ge=1)
     #: a live stream must send its first message (the hello) within this long of connecting
     ws_hello_timeout_s: float = Field(10.0, gt=0)
+    #: a live frame not read this many ms after it reached the worker is answered from its tracks
+    #: (the reading goes on and feeds the frames after it); 0: each frame read waits for its reading
+    live_answer_within_ms: float = Field(50.0, ge=0)
     #: a live stream that sends no frame for this long is ended (its recording is finished)
     ws_idle_timeout_s: float = Field(30.0, gt=0)
     #: live streams at once, on this web process; the next one is refused with a clear message

@@ -183,40 +183,59 @@ def child_live(video: Path, method: str, overrides: list[str]) -> dict[str, floa
     return {"frames": len(took), "wall_s": wall, "cpu_s": cpu, "p50_ms": q[49], "p95_ms": q[94], "max_ms": max(took)}
 
 
-def stream_videos(videos: list[Path], overrides: list[str]) -> dict[str, float]:
+def stream_videos(videos: list[Path], overrides: list[str], within_ms: float | None = None) -> dict[str, float]:
     """Each video streamed in real time (its own frame rate) over the websocket to a ``groupmood
     serve`` of its own on 127.0.0.1, by the project's client (``groupmood stream``): frames sent,
-    answered, answered from tracks, latency p50 / p95 / max from send to answer."""
+    answered, answered from tracks, frames read, latency p50 / p95 / max from send to answer, the
+    age of the readings answered (p95), and the answers' per-frame valence against the
+    walkthrough's truth. ``within_ms``: the hello's ``answer_within_ms`` (None: the server's)."""
     from app.client.sources import FrameFeed
     from app.client.stream import StreamClient
     from benchmarks.load import Service
+    from benchmarks.synth import Walkthrough
 
     if overrides:
         raise SystemExit("--stream runs the server's defaults: give no --set with it")
-    sent = answered = tracks = 0
+    sent = answered = tracks = reads = right = judged = 0
     latencies: list[float] = []
+    stale: list[float] = []
+    hello = {} if within_ms is None else {"answer_within_ms": within_ms}
     with tempfile.TemporaryDirectory() as tmp:
         service = Service(Path(tmp) / "data", nice=10)  # the worker's default priority
         try:
             for video in videos:
                 notes: list[str] = []
-                client = StreamClient(service.url, on_status=notes.append)
+                answers: list[dict[str, object]] = []
+                client = StreamClient(service.url, hello=dict(hello), on_status=notes.append, on_answer=answers.append)
                 summary = client.run(FrameFeed(str(video)))
                 sent, answered, tracks = sent + summary.sent, answered + summary.answered, tracks + summary.from_tracks
                 latencies += summary.latencies_ms
+                frames = [a for a in answers if a.get("type") == "frame"]
+                stale += [float(a["stale_s"]) for a in frames]  # type: ignore[arg-type]
+                reads += len({a["read_frame"] for a in frames})
+                truth = Walkthrough.read(video).frames if video.with_suffix(".json").exists() else []
+                for a in frames:
+                    number = int(a["frame"])  # type: ignore[call-overload]
+                    if number <= len(truth) and truth[number - 1].valence is not None:
+                        judged += 1
+                        right += a["emotion"] == str(truth[number - 1].valence)
                 for note in notes:
                     if "keep up" in note:
                         print(f"      {video.name}: {note}", flush=True)
         finally:
             service.stop()
     q = statistics.quantiles(latencies, n=100, method="inclusive") if len(latencies) > 1 else latencies * 99
+    s95 = statistics.quantiles(stale, n=100, method="inclusive")[94] if len(stale) > 1 else max(stale, default=0.0)
     return {
         "sent": sent,
         "answered": answered,
         "tracks": tracks,
+        "read": reads,
         "p50_ms": q[49],
         "p95_ms": q[94],
         "max_ms": max(latencies),
+        "stale_p95_s": s95,
+        "frame_valence_acc": right / judged if judged else float("nan"),
     }
 
 
@@ -293,6 +312,13 @@ def main() -> None:
         help="also stream each video in real time over the websocket to a groupmood serve on 127.0.0.1",
     )
     parser.add_argument(
+        "--stream-within",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="with --stream: the hello's answer_within_ms (default the server's; 0: every frame waits for its reading)",
+    )
+    parser.add_argument(
         "--stages", action="store_true", help="also time each stage (a run of its own, the stages one after another)"
     )
     parser.add_argument("--no-fer", action="store_true", help="skip the FER package")
@@ -337,12 +363,13 @@ def main() -> None:
             rows["live"] = total([ours("live", v, args.method, args.set) for v in videos])
             print(line("groupmood (live, frame by frame)", rows["live"]), flush=True)
         if args.stream:
-            r = stream_videos(videos, args.set)
+            r = stream_videos(videos, args.set, args.stream_within)
             rows["stream"] = r
             print(
                 f"  {'websocket, real time':<34} {r['sent']:>6.0f} sent, {r['answered']:.0f} answered "
-                f"({r['tracks']:.0f} from tracks), latency p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms, "
-                f"max {r['max_ms']:.0f} ms",
+                f"({r['tracks']:.0f} from tracks, {r['read']:.0f} read), latency p50 {r['p50_ms']:.0f} ms, "
+                f"p95 {r['p95_ms']:.0f} ms, max {r['max_ms']:.0f} ms; readings p95 {r['stale_p95_s']:.3f} s old; "
+                f"per-frame valence {r['frame_valence_acc']:.1%}",
                 flush=True,
             )
         report[name] = rows

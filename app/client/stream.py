@@ -175,6 +175,8 @@ class StreamClient:
         self._stop = asyncio.Event()
         if "fps" not in self.hello and feed.fps and not feed.live:  # a camera's own figure is a guess
             self.hello["fps"] = round(feed.fps, 3)
+        if self.fast:  # paced by the answers: each frame can wait for its reading, so every one is read
+            self.hello.setdefault("answer_within_ms", 0)
         frames = iter(feed)
         failures = 0
         while True:

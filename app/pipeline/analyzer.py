@@ -15,9 +15,10 @@ import numpy as np
 
 from app.pipeline import schedule
 from app.pipeline.baseline import participant_baseline
+from app.pipeline.coast import TracksSnapshot
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
-from app.pipeline.fuse import frame_confidence, fuse_faces
+from app.pipeline.fuse import fused_result, make_face
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.reliability import load_reliability, reading_features
@@ -25,7 +26,7 @@ from app.pipeline.schedule import FarSearch, Stability
 from app.pipeline.smooth import ChangeModel, ForwardSmoother, reading_weight
 from app.pipeline.store import FrameStore
 from app.pipeline.track import KalmanTracker
-from app.pipeline.types import EMOTIONS, VALENCE_SUM, Face, FaceBox, Frame, FrameResult, Image
+from app.pipeline.types import EMOTIONS, VALENCE_SUM, FaceBox, Frame, FrameResult, Image
 
 
 @dataclass(slots=True)
@@ -154,16 +155,13 @@ class FrameAnalyzer:
         stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
         return DetectedBatch(stamps, per_frame, crops)
 
-    def from_tracks(self, number: int, time_s: float | None) -> FrameResult:
-        """A frame answered without its picture (a live stream that cannot read it in time): each
-        face tracked at the last detection at its box extrapolated to the frame's time, with its
-        track's last smoothed reading. Nothing is detected or read; the tracks are not touched."""
-        now = self._now(number, time_s)
-        coasted = self.tracker.coast(now) if self.tracker is not None else []
-        n = len(coasted)
-        found = DetectedFrame([box for _, box in coasted], [False] * n, [0.0] * n, [t for t, _ in coasted])
-        batch = DetectedBatch((FrameStamp(number, time_s, None),), [found], [])
-        return self.classify_and_fuse(batch)[0]
+    def snapshot(self, number: int, time_s: float | None) -> TracksSnapshot:
+        """What a frame after ``number`` (the frame just analysed) can be answered from without being
+        read: each track seen at the last detection, as it was then, with its smoothed reading
+        (app/pipeline/coast.py). A copy: the analyzer may go on while it is used."""
+        seen = self.tracker.seen() if self.tracker is not None else []
+        readings = [self.smoother.value(t.id) if self.smoother is not None else None for t in seen]
+        return TracksSnapshot(number, self._now(number, time_s), tuple(zip(seen, readings, strict=True)))
 
     def _now(self, number: int, time_s: float | None) -> float:
         return time_s if time_s is not None else (number - 1) / self.fps
@@ -381,20 +379,3 @@ class FrameAnalyzer:
 def valence_changes(config: PipelineConfig) -> ChangeModel | None:
     """Where a track's valence changes (None: the smoother runs across changes)."""
     return ChangeModel(VALENCE_SUM, config.smooth_change_penalty) if config.smooth_change_penalty > 0 else None
-
-
-def make_face(box: FaceBox, probs: np.ndarray, track: int | None, reliability: float | None) -> Face:
-    values = probs.tolist() if isinstance(probs, np.ndarray) else [float(v) for v in probs]  # Python floats: round fast
-    return Face(box, tuple(round(v, 5) for v in values), track, None if reliability is None else round(reliability, 4))
-
-
-def fused_result(
-    frame: FrameStamp | FrameResult, faces: list[Face], area: float, config: PipelineConfig, *, read_only: bool = False
-) -> FrameResult:
-    """The frame's emotion and confidence from its faces. ``area``: the biggest detected face,
-    judged or not (faces too small to judge still tell how near the group is: Algorithm 1 sees
-    every detection). ``read_only``: fuse only the faces actually read (raw frames)."""
-    voters = [f for f in faces if f.reliability != 0.0] if read_only else faces
-    emotion, mass = fuse_faces(voters, fusion=config.fusion, polar_weight=config.polar_weight)
-    confidence = frame_confidence(voters, emotion)
-    return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area, confidence)

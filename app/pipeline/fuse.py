@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from app.pipeline.config import Fusion
-from app.pipeline.types import VALENCES, Face, Valence, valence_mass
+from app.pipeline.types import VALENCES, Face, FaceBox, FrameResult, Valence, valence_mass
+
+if TYPE_CHECKING:
+    from app.pipeline.config import PipelineConfig
 
 ValenceMass = tuple[float, float, float]
 
@@ -85,3 +89,31 @@ def frame_confidence(faces: Sequence[Face], emotion: Valence | None) -> float | 
 
 def _as_mass(v: np.ndarray) -> ValenceMass:
     return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class Stamped(Protocol):
+    """What a frame's result keeps of the frame: its number, time and file."""
+
+    @property
+    def number(self) -> int: ...
+    @property
+    def time_s(self) -> float | None: ...
+    @property
+    def file(self) -> str | None: ...
+
+
+def make_face(box: FaceBox, probs: Sequence[float] | np.ndarray, track: int | None, reliability: float | None) -> Face:
+    values = probs.tolist() if isinstance(probs, np.ndarray) else [float(v) for v in probs]  # Python floats: round fast
+    return Face(box, tuple(round(v, 5) for v in values), track, None if reliability is None else round(reliability, 4))
+
+
+def fused_result(
+    frame: Stamped, faces: list[Face], area: float, config: PipelineConfig, *, read_only: bool = False
+) -> FrameResult:
+    """The frame's emotion and confidence from its faces. ``area``: the biggest detected face,
+    judged or not (faces too small to judge still tell how near the group is: Algorithm 1 sees
+    every detection). ``read_only``: fuse only the faces actually read (raw frames)."""
+    voters = [f for f in faces if f.reliability != 0.0] if read_only else faces
+    emotion, mass = fuse_faces(voters, fusion=config.fusion, polar_weight=config.polar_weight)
+    confidence = frame_confidence(voters, emotion)
+    return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area, confidence)

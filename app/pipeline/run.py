@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, fused_result, make_face, valence_changes
+from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, valence_changes
 from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig, SceneRule
-from app.pipeline.fuse import predominant
+from app.pipeline.fuse import fused_result, make_face, predominant
 from app.pipeline.people import people_of
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.scenes import SceneSpan, count_people, segment_scenes

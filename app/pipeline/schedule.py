@@ -6,7 +6,8 @@ or parts of it, scaled up) and the classifier on each face. None of them is need
 of a robot's video: faces move smoothly between detections (the Kalman tracks predict them), a
 group's far faces stay where the tracks say, and a stable, reliable expression read a moment ago
 is what the smoother would carry anyway. ``FrameAnalyzer`` (app/pipeline/analyzer.py) asks these
-functions on each frame; the live websocket asks :func:`live_answer` which waiting frames to read.
+functions on each frame; a live stream asks :func:`frame_to_read` which frame to read next and
+:func:`live_answer` how to answer each frame, in order (app/worker/live_engine.py).
 """
 
 from __future__ import annotations
@@ -214,37 +215,65 @@ class LiveAnswer(StrEnum):
     """How a live frame is answered."""
 
     READ = "read"  # analysed: detected (or coasted by the detect rate) and its faces read
-    TRACKS = "tracks"  # answered from its tracks: predicted boxes and their last readings
+    TRACKS = "tracks"  # answered from the tracks of the last frame read: predicted boxes, last readings
 
 
-def live_answer(waiting_behind: int, waited_s: float, budget_s: float) -> LiveAnswer:
-    """A live frame is read unless it cannot be in time: newer frames are already waiting behind
-    it (the newest is read, the ones before answered from their tracks, in order), or it waited
-    longer than ``budget_s`` (0: no limit) before the engine was free."""
-    if waiting_behind > 0 or (budget_s > 0 and waited_s > budget_s):
+def live_answer(
+    *, read: bool, reading: bool, superseded: bool, tracks: bool, waited_s: float, within_s: float
+) -> LiveAnswer | None:
+    """How the oldest unanswered live frame is answered now, or None: not yet (frames are answered
+    in order). ``read``: its reading is done; ``reading``: it is being read; ``superseded``: it never
+    will be (a newer frame is read instead, or it has no picture to read); ``tracks``: a frame has
+    been read, so there are tracks to answer from; ``waited_s``: since it arrived; ``within_s``:
+    the time it may wait for its reading (0: as long as its reading takes).
+
+    A frame still to be read waits for its reading until its time is up, then is answered from the
+    tracks; one that will not be read is answered from the tracks at once. Before the first reading
+    there is nothing to answer from, so the first frames wait for it."""
+    if read:
+        return LiveAnswer.READ
+    if not tracks:
+        return None
+    if superseded or (within_s > 0 and waited_s >= within_s):
         return LiveAnswer.TRACKS
-    return LiveAnswer.READ
+    return None
+
+
+def frame_to_read(
+    first: int | None, newest: int | None, last_picked: int, *, any_read: bool, every: bool = False
+) -> int | None:
+    """The frame the live engine reads next, once it is free (None: wait for one), of the frames
+    waiting with a picture (``first`` the oldest of those it has not taken yet, ``newest`` the
+    newest): the newest, the frames before it answered from the tracks it leaves; before any frame
+    was read, the first (so no frame is answered from a later frame's readings); with ``every``
+    (the client waits for each reading: ``answer_within_ms`` 0), each in turn. Only a frame newer
+    than the last one taken (``last_picked``) is read."""
+    pick = newest if any_read and not every else first
+    return pick if pick is not None and pick > last_picked else None
 
 
 @dataclass(frozen=True, slots=True)
 class BackPressure:
-    """When the client is asked to send fewer frames: when more than ``max_share`` of the frames
-    of the last ``window`` were answered from tracks. It is asked for the rate the engine read
-    at over that window (at most ``factor`` times the rate it sent at), never under ``min_fps``."""
+    """When the client is asked to send fewer frames: when more than ``max_share`` of the answers
+    of the last ``window`` carried readings older than ``max_stale_s`` (the engine reads too few of
+    the frames sent to follow the faces). It is asked for the rate the engine read at over that
+    window (at most ``factor`` times the rate it sent at), never under ``min_fps``."""
 
     window: int = 30
     max_share: float = 0.5
+    max_stale_s: float = 0.5
     factor: float = 0.7
     min_fps: float = 2.0
 
 
-def suggested_fps(answers: list[LiveAnswer], sending_fps: float, read_fps: float, policy: BackPressure) -> float | None:
-    """The rate to ask the client for after these answers (the latest last), or None: keep on.
-    ``sending_fps``: the rate frames came at over the window; ``read_fps``: the rate they were read."""
-    recent = answers[-policy.window :]
+def suggested_fps(stale_s: list[float], sending_fps: float, read_fps: float, policy: BackPressure) -> float | None:
+    """The rate to ask the client for after answers whose readings were ``stale_s`` old (the latest
+    last), or None: keep on. ``sending_fps``: the rate frames came at over the window;
+    ``read_fps``: the rate frames were read at."""
+    recent = stale_s[-policy.window :]
     if len(recent) < policy.window or sending_fps <= 0:
         return None
-    share = sum(a is LiveAnswer.TRACKS for a in recent) / len(recent)
+    share = sum(s > policy.max_stale_s for s in recent) / len(recent)
     if share <= policy.max_share:
         return None
     return max(policy.min_fps, round(min(sending_fps * policy.factor, read_fps), 1))

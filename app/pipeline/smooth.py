@@ -119,6 +119,11 @@ class ForwardSmoother:
             return None
         return state.num / state.den
 
+    def value(self, track: int) -> Floats | None:
+        """The track's smoothed value now (a copy), None before its first weighted reading."""
+        state = self._state.get(track)
+        return None if state is None or state.den <= 0 else state.num / state.den
+
     def forget(self, track: int) -> None:
         self._state.pop(track, None)
         if self.baseline is not None:

@@ -99,6 +99,28 @@ class TrackerSettings:
     min_gate_px: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class Coast:
+    """A track as its last detection left it: enough to place its face at a later time without the
+    filter (a copy: the tracker may go on meanwhile)."""
+
+    id: int
+    box: FaceBox  # the last detected box
+    time_s: float  # when it was detected
+    velocity: tuple[float, float, float]  # the filter's px/s of centre x, centre y and height
+
+    def at(self, time_s: float) -> FaceBox:
+        """The last detected box moved and grown at the filter's velocities to ``time_s`` (the
+        filter's own position lags a detection; its velocities are what it adds)."""
+        dt = time_s - self.time_s
+        b = self.box
+        vx, vy, vh = self.velocity
+        h = max(1.0, b.h + vh * dt)
+        w = b.w * h / max(b.h, 1e-6)
+        cx, cy = b.x + b.w / 2 + vx * dt, b.y + b.h / 2 + vy * dt
+        return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), b.score)
+
+
 class _KalmanTrack:
     """Constant velocity and constant growth of (centre x, centre y, height); width from the aspect."""
 
@@ -144,15 +166,12 @@ class _KalmanTrack:
         return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), 1.0)
 
     def extrapolate(self, time_s: float) -> FaceBox:
-        """The last detected box moved and grown at the filter's velocities to ``time_s`` (the
-        filter's own position lags a detection; its velocities are what it adds)."""
-        dt = time_s - self.last_time
-        b = self.last_box
-        vx, vy, vh = self.mean[3:6]
-        h = max(1.0, b.h + vh * dt)
-        w = b.w * h / max(b.h, 1e-6)
-        cx, cy = b.x + b.w / 2 + vx * dt, b.y + b.h / 2 + vy * dt
-        return FaceBox(float(cx - w / 2), float(cy - h / 2), float(w), float(h), b.score)
+        """The last detected box moved and grown at the filter's velocities to ``time_s``."""
+        return self.coast().at(time_s)
+
+    def coast(self) -> Coast:
+        vx, vy, vh = (float(v) for v in self.mean[3:6])
+        return Coast(self.id, self.last_box, self.last_time, (vx, vy, vh))
 
 
 class KalmanTracker:
@@ -226,6 +245,10 @@ class KalmanTracker:
         """Where the faces of the tracks seen in the ``recent_s`` before ``time_s`` should be then
         (each last box extrapolated): the places to look again for a face a detection missed."""
         return [(t.id, t.extrapolate(time_s)) for t in self._tracks if 0.0 <= time_s - t.last_time <= recent_s]
+
+    def seen(self) -> list[Coast]:
+        """The tracks seen in the last detections, as they were then (copies)."""
+        return [t.coast() for t in self._tracks if self._updated is not None and t.last_time == self._updated]
 
     def coast(self, time_s: float) -> list[tuple[int, FaceBox]]:
         """Between detections: each track seen in the last detections, with its box extrapolated to

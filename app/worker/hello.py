@@ -21,6 +21,7 @@ METHODS = ("default", "paper")
 DETECTORS = ("yunet", "haar")
 FUSIONS = ("predominant", "area", "mean")
 MAX_SMOOTH_S = 30.0
+MAX_WITHIN_MS = 10_000.0
 KEYS = (
     "site",
     "robot",
@@ -34,6 +35,7 @@ KEYS = (
     "smooth_tau_s",
     "resume",
     "test",
+    "answer_within_ms",
 )
 
 
@@ -71,6 +73,10 @@ class Hello:
     resume: int | None = None
     #: a test stream (the camera page's try-out): stored excluded from history and site comparisons
     test: bool = False
+    #: how long a frame may wait for its reading before it is answered from the tracks, in ms
+    #: (0: always wait for it: a client that sends a frame only once the last is answered);
+    #: default the server's GROUPMOOD_LIVE_ANSWER_WITHIN_MS
+    answer_within_ms: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -141,6 +147,14 @@ def _smooth(value: Any) -> float | None:
     return float(value)
 
 
+def _within(value: Any) -> float | None:
+    if value is None:
+        return None
+    if not _is_number(value) or not 0 <= value <= MAX_WITHIN_MS:
+        raise HelloError(f"answer_within_ms must be a number of ms from 0 (wait for each reading) to {MAX_WITHIN_MS:g}")
+    return float(value)
+
+
 def _resume(value: Any) -> int | None:
     if value is None:
         return None
@@ -177,6 +191,7 @@ def check_hello(hello: Any, registry: Path | None = None) -> Hello:
         smooth_tau_s=_smooth(hello.get("smooth_tau_s")),
         resume=_resume(hello.get("resume")),
         test=_flag(hello, "test"),
+        answer_within_ms=_within(hello.get("answer_within_ms")),
     )
 
 

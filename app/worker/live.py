@@ -1,50 +1,42 @@
-"""The live engine: analyses robot camera streams frame by frame, inside the worker process.
+"""A live stream's session, inside the worker process: each frame read or answered from its
+tracks, with its faces, the frame emotion and the scene events of the online Algorithm 1, and the
+stream stored as a recording through the worker's single writer.
 
 The web process forwards each websocket's frames over TCP to the worker it picked from the
-registry (``LIVE_HOST:LIVE_PORT``, authenticated with the shared secret ``LIVE_SECRET`` before any
-message is read); this module answers each frame with its
-faces, the frame emotion and the scene events of the online Algorithm 1, and stores the stream
-as a recording through the worker's single writer.
+registry (app/worker/live_server.py); the frames are read and answered on two threads
+(app/worker/live_engine.py), which call :class:`LiveSession`'s ``read`` and ``answer``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import socket
-import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
-from multiprocessing import AuthenticationError
-from multiprocessing.connection import Connection, Listener, answer_challenge, deliver_challenge
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from app.db import repository as repo
 from app.db.models import RecordingStatus
 from app.pipeline.analyzer import FrameAnalyzer
+from app.pipeline.coast import TracksSnapshot, answer_from_tracks
 from app.pipeline.config import PipelineConfig
 from app.pipeline.detect import make_detector
 from app.pipeline.export import face_document
 from app.pipeline.run import build_scenes, scene_emotion, summarise
 from app.pipeline.scenes import OnlineSegmenter, SceneSpan
 from app.pipeline.schedule import LiveAnswer
-from app.pipeline.sources import SourceError, decode_image
+from app.pipeline.sources import SourceError, check_pixels, decode_image, header_size
+from app.pipeline.store import FrameStore
 from app.pipeline.types import Frame, FrameResult, Scene, SourceInfo, Valence
-from app.settings import LOOPBACK
-from app.worker import live_resume, persist
-from app.worker.hello import Hello, HelloError, check_hello
-from app.worker.live_client import ensure_key
+from app.worker import persist
+from app.worker.hello import Hello
+from app.worker.live_engine import Arrival
 from app.worker.live_final import forget_sources, key_frame_path, redraw_key_frames, two_sided_pass, write_key_frame
 from app.worker.live_resume import ResumePoint
-from app.worker.memory import give_back
 from app.worker.runtime import WorkerContext
 
 log = logging.getLogger("groupmood.live")
-
-#: how long a resume waits for the broken session of its recording to finish closing
-RESUME_WAIT_S = 10.0
 
 
 @dataclass
@@ -104,16 +96,20 @@ class LiveSession:
         self.last_flush = time.monotonic()
         self.size = (0, 0)
         self.started = time.monotonic()
-        #: the number and time of the last frame read (not answered from tracks)
-        self.last_read: tuple[int, float] = (0, 0.0)
+        #: the tracks the last frame read left (``process``)
+        self._snapshot = TracksSnapshot(0, 0.0)
+        #: the raw results of the frames answered from the tracks (for the two-sided pass)
+        self.raw_tracks: dict[int, FrameResult] = {}
         #: the running group emotion (the current scene's so far), for ``emotion_changed``
         self.emotion: Valence | None = None
         if resume is not None:
             self.recording_id = resume.recording_id
             self._replay(resume.frames)
+            self.next_number = len(self.frames) + 1
             return
         settings = {**self.config.summary()}
         title = hello.title or f"Live {hello.robot or 'stream'}"
+        self.next_number = 1  # of the next frame to come (the connection's thread)
         self.recording_id: int = ctx.writer.call(
             _create_live,
             title=title,
@@ -132,7 +128,6 @@ class LiveSession:
                 self.scenes += self._scenes_of([span])
         self.emotion = self._running_emotion()
         last = frames[-1].time_s if frames else None
-        self.last_read = (len(frames), last or 0.0)
         if last is not None and not self.fps:  # the clock goes on from the last stored frame
             self.started = time.monotonic() - last - 1e-3
 
@@ -151,34 +146,65 @@ class LiveSession:
         start = self._time(start_frame)
         return {"type": "scene_started", "scene": scene, "start_frame": start_frame, "start_s": start}
 
-    def process(
-        self, jpeg: bytes, client_ts: float | None, seq: int | None = None, mode: str = "read"
-    ) -> dict[str, Any]:
-        """Answer one frame. ``mode`` "tracks" (the web side could not have it read in time:
-        app/pipeline/schedule.py ``live_answer``): answered from the tracks, its picture not even
-        decoded; the answer says so, and how stale its readings are."""
-        number = len(self.frames) + 1
-        read = mode != LiveAnswer.TRACKS or number == 1  # the first frame has no tracks to answer from
-        if read and not jpeg:
-            return {"type": "error", "seq": seq, "message": f"frame {number} came without a picture; it was skipped"}
-        if read:
-            try:  # the size is read from the header first: a decompression bomb is never decoded
-                image = decode_image(jpeg, self.ctx.settings.max_pixels, name=f"frame {number}")
-            except SourceError as exc:
-                return {"type": "error", "seq": seq, "message": f"{exc}; it was skipped"}
-            self.size = (image.shape[1], image.shape[0])
+    def arrive(self, jpeg: bytes, client_ts: float | None, seq: int | None) -> Arrival:
+        """A frame as it comes (the connection's thread): its number and time, or why it is refused
+        (its header is read here; the picture is decoded only if it is read)."""
+        now = time.perf_counter()
+        size = header_size(jpeg) if jpeg else None
+        if size is None:
+            why = "came without a picture" if not jpeg else "is not a JPEG or PNG image"
+            return Arrival(seq, None, 0.0, client_ts, b"", now, error=f"the frame {why}; it was skipped")
+        try:
+            check_pixels(f"frame {self.next_number}", *size, self.ctx.settings.max_pixels)
+        except SourceError as exc:
+            return Arrival(seq, None, 0.0, client_ts, b"", now, error=f"{exc}; it was skipped")
+        number = self.next_number
+        self.next_number += 1
         time_s = (number - 1) / self.fps if self.fps else time.monotonic() - self.started
-        if read:
-            result = self.analyzer.process([Frame(number, image, time_s)])[0]
-            self.last_read = (number, time_s)
+        self.size = size
+        return Arrival(seq, number, time_s, client_ts, jpeg, now)
+
+    def process(self, jpeg: bytes, client_ts: float | None, seq: int | None = None) -> dict[str, Any]:
+        """One frame taken, read and answered at once, on the caller's thread (scripts and tests;
+        streams answer in time on two threads: app/worker/live_engine.py)."""
+        arrival = self.arrive(jpeg, client_ts, seq)
+        if arrival.number is None:
+            return {"type": "error", "seq": seq, "message": arrival.error}
+        try:
+            arrival.result, self._snapshot = self.read(arrival)
+        except SourceError as exc:
+            arrival.failed = str(exc)
+            return self.answer(arrival, LiveAnswer.TRACKS, self._snapshot)
+        return self.answer(arrival, LiveAnswer.READ, None)
+
+    def read(self, arrival: Arrival) -> tuple[FrameResult, TracksSnapshot]:
+        """Read a frame (the reader thread): its result, and the tracks it leaves for the frames
+        after it. SourceError when its picture does not decode."""
+        assert arrival.number is not None
+        image = decode_image(arrival.jpeg, self.ctx.settings.max_pixels, name=f"frame {arrival.number}")
+        result = self.analyzer.process([Frame(arrival.number, image, arrival.time_s)])[0]
+        return result, self.analyzer.snapshot(arrival.number, arrival.time_s)
+
+    def answer(self, arrival: Arrival, mode: LiveAnswer, snapshot: TracksSnapshot | None) -> dict[str, Any]:
+        """Answer a frame (the answerer thread, in order): with its reading (``snapshot`` None), or
+        from the tracks of ``snapshot``; stored, and its scene events worked out."""
+        number, time_s = arrival.number, arrival.time_s
+        assert number is not None and number == len(self.frames) + 1
+        if snapshot is None:
+            assert arrival.result is not None
+            result, read_from = arrival.result, (number, time_s)
         else:
-            result = self.analyzer.from_tracks(number, time_s)
+            reliability = self.analyzer.reliability is not None
+            result, raw = answer_from_tracks(snapshot, number, time_s, self.config, reliability=reliability)
+            if self.final_pass:
+                self.raw_tracks[number] = raw
+            read_from = (snapshot.number, snapshot.time_s)
         self.frames.append(result)
         events: list[dict[str, Any]] = []
         if number == 1:
             events.append(self._scene_started(1, 1))
-        if jpeg:
-            self.keyframes.push(result.biggest_face_area, number, jpeg)
+        if arrival.jpeg:
+            self.keyframes.push(result.biggest_face_area, number, arrival.jpeg)
         for span in self.segmenter.push(result.biggest_face_area):
             events += self._close(span)
             events.append(self._scene_started(span.number + 1, span.end_frame + 1))
@@ -198,23 +224,27 @@ class LiveSession:
                 }
             )
             self.emotion = emotion
-        return {
+        answer = {
             "type": "frame",
-            "seq": seq,
+            "seq": arrival.seq,
             "frame": number,
             "time_s": round(time_s, 3),
-            "client_ts": client_ts,
+            "client_ts": arrival.client_ts,
             "width": self.size[0],
             "height": self.size[1],
-            "answer": str(LiveAnswer.READ if read else LiveAnswer.TRACKS),
-            "stale_frames": number - self.last_read[0],
-            "stale_s": round(time_s - self.last_read[1], 3),
+            "answer": str(mode),
+            "read_frame": read_from[0],
+            "stale_frames": number - read_from[0],
+            "stale_s": round(time_s - read_from[1], 3),
             "faces": [face_document(f) for f in result.faces],
             "emotion": None if result.emotion is None else str(result.emotion),
             "scene": self.segmenter.current_scene,
             "scene_emotion": None if emotion is None else str(emotion),
             "events": events,
         }
+        if arrival.failed:
+            answer["note"] = f"{arrival.failed}: answered from the tracks"
+        return answer
 
     def _scenes_of(self, spans: list[SceneSpan]) -> list[Scene]:
         """The scenes of ``spans`` by this stream's rule (the scene rule, weights and calibration)."""
@@ -258,6 +288,19 @@ class LiveSession:
             )
         self.pending, self.last_flush = [], time.monotonic()
 
+    def _raw_frames(self) -> FrameStore | None:
+        """Every frame as the two-sided pass wants it: the raw readings of the frames read (also of
+        those answered from the tracks before their reading was done), the tracked boxes unread
+        of the others; None when a frame has neither (a stream that was not recorded raw)."""
+        read = {f.number: f for f in self.analyzer.raw_frames or ()}
+        store = FrameStore()
+        for number in range(1, len(self.frames) + 1):
+            frame = read.get(number) or self.raw_tracks.get(number)
+            if frame is None:
+                return None
+            store.append(frame)
+        return store
+
     def finish(self, dropped: int, *, abrupt: bool = False) -> dict[str, Any]:
         """Close the last scene and store the whole analysis; ``abrupt``: the stream broke without
         ``"end"``, so the recording stays resumable."""
@@ -267,8 +310,8 @@ class LiveSession:
         self._flush()
         info = SourceInfo(f"live:{self.recording_id}", len(self.frames), self.fps, *self.size)
         frames: Sequence[FrameResult] = self.frames
-        raw = self.analyzer.raw_frames
-        if self.final_pass and not abrupt and raw is not None and len(raw) == len(self.frames):
+        raw = self._raw_frames()
+        if self.final_pass and not abrupt and raw is not None:
             frames = two_sided_pass(self.ctx, self.recording_id, raw, self.config, self.analyzer.fps)
         analysis = summarise(info, self.config, frames)
         if frames is not self.frames:
@@ -329,144 +372,3 @@ def _note_end(session: Any, *, recording_id: int, dropped: int, abrupt: bool) ->
     if rec is not None:
         total = dropped + int(rec.settings.get("dropped_before_resume", 0))
         rec.settings = {**rec.settings, "dropped_frames": total, "ended": "abrupt" if abrupt else "end"}
-
-
-def with_site_model(ctx: WorkerContext, hello: Hello) -> Hello:
-    """A stream that names no model is read with its site's default model, if the site has one."""
-    if hello.model is not None or not hello.site:
-        return hello
-    from app.db.adaptations import site_default_model
-
-    with ctx.sessions() as session:
-        model = site_default_model(session, site=hello.site, method=hello.method, registry=ctx.settings.registry)
-    return hello if model is None else replace(hello, model=model)
-
-
-def _open_session(ctx: WorkerContext, hello: Hello) -> tuple[LiveSession, dict[str, Any]]:
-    """A new session, or the continuation of ``hello.resume`` when that recording allows it."""
-    resume_id = hello.resume
-    note: dict[str, Any] = {}
-    if resume_id is not None:
-        if live_resume.claim(resume_id, wait_s=RESUME_WAIT_S):
-            try:
-                point = ctx.writer.call(live_resume.load, recording_id=resume_id)
-                session = LiveSession(ctx, hello, point)
-                return session, {"resumed": True, "frames": len(point.frames)}
-            except live_resume.NotResumable as exc:
-                live_resume.release(resume_id)
-                note = {"resumed": False, "resume_refused": str(exc)}
-            except BaseException:  # never leave the recording claimed by a session that did not start
-                live_resume.release(resume_id)
-                raise
-        else:
-            note = {"resumed": False, "resume_refused": f"recording {resume_id} is still streaming"}
-    session = LiveSession(ctx, hello)
-    live_resume.claim(session.recording_id)
-    return session, {**note, "frames": 0}
-
-
-def _serve_connection(ctx: WorkerContext, conn: Connection) -> None:
-    session: LiveSession | None = None
-    dropped = 0
-    ended = False
-    try:
-        hello = conn.recv()
-        if hello.get("type") == "ping":
-            conn.send({"type": "pong", "worker": ctx.worker_id, "job": ctx.current_job})
-            return
-        try:
-            checked = check_hello(hello)
-        except HelloError as exc:
-            conn.send({"type": "error", "message": f"bad first message: {exc}"})
-            return
-        checked = with_site_model(ctx, checked)
-        session, note = _open_session(ctx, checked)
-        conn.send({"type": "ready", "recording": session.recording_id, "settings": session.config.summary(), **note})
-        while True:
-            message = conn.recv()
-            if message[0] == "frame":
-                _, jpeg, client_ts, dropped, *rest = message
-                seq, mode = (rest + [None, "read"])[:2]
-                conn.send(session.process(jpeg, client_ts, seq, mode))
-            elif message[0] == "end":
-                dropped = message[1]
-                ended = True
-                break
-    except (EOFError, ConnectionError):
-        pass  # the web side went away: close the recording below, resumable
-    except Exception:
-        log.exception("live stream failed")
-    finally:
-        if session is not None:
-            try:
-                summary = session.finish(dropped, abrupt=not ended)
-                with contextlib.suppress(OSError, ValueError):
-                    conn.send(summary)
-            except Exception:
-                log.exception("could not close live recording %s", session.recording_id)
-            finally:
-                live_resume.release(session.recording_id)
-        conn.close()
-
-
-class LiveServer:
-    """The worker's TCP listener for live streams; ``address`` is what it registers."""
-
-    def __init__(self, ctx: WorkerContext) -> None:
-        self.ctx = ctx
-        settings = ctx.settings
-        if settings.live_host not in LOOPBACK and not settings.live_secret:
-            raise SystemExit(
-                f"groupmood worker: GROUPMOOD_LIVE_HOST={settings.live_host} lets other machines stream to this "
-                "worker: set GROUPMOOD_LIVE_SECRET to a long random string, the same on every web and worker process"
-            )
-        self._key = ensure_key(settings)
-        self.listener = Listener((settings.live_host, settings.live_port), family="AF_INET", backlog=32)
-        port = self.listener.address[1]
-        host = settings.live_advertise or settings.live_host
-        if host in ("0.0.0.0", "::", ""):
-            host = socket.getfqdn()
-        self.address = f"{host}:{port}"
-        self.streams = 0
-        #: called when ``streams`` changes (the registry hears of it at once, not at the next beat)
-        self.on_change: Callable[[], object] = lambda: None
-        self._count = threading.Lock()
-        self.thread = threading.Thread(target=self._accept, name="live", daemon=True)
-
-    def start(self) -> None:
-        self.thread.start()
-
-    def _accept(self) -> None:
-        while not self.ctx.stop.is_set():
-            try:
-                conn = self.listener.accept()
-            except OSError:
-                if self.ctx.stop.is_set():
-                    return
-                log.exception("live connection refused")
-                continue
-            threading.Thread(target=self._serve, args=(conn,), daemon=True, name="live-stream").start()
-
-    def _serve(self, conn: Connection) -> None:
-        # the handshake runs here, not in the accept loop: a silent client blocks only its thread
-        try:
-            deliver_challenge(conn, self._key)
-            answer_challenge(conn, self._key)
-        except (AuthenticationError, OSError, EOFError):
-            log.warning("live connection failed authentication (GROUPMOOD_LIVE_SECRET differs?)")
-            conn.close()
-            return
-        self._add(1)
-        try:
-            _serve_connection(self.ctx, conn)
-        finally:
-            self._add(-1)
-            give_back()  # the stream's frames and buffers go back to the system (app/worker/memory.py)
-
-    def _add(self, n: int) -> None:
-        with self._count:
-            self.streams += n
-        self.on_change()
-
-    def close(self) -> None:
-        self.listener.close()

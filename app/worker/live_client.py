@@ -4,6 +4,7 @@ listener, authenticated with the shared secret (no model imports: safe in the we
 from __future__ import annotations
 
 import os
+import socket
 from multiprocessing import AuthenticationError
 from multiprocessing.connection import Client, Connection
 from pathlib import Path
@@ -57,9 +58,19 @@ def split_address(address: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
+def no_delay(conn: Connection) -> Connection:
+    """Send each message at once. A connection writes a message bigger than 16 KB (a frame's JPEG)
+    as two sends, its length and then its bytes; with Nagle's algorithm on, the second waits for the
+    peer to acknowledge the first, which a delayed ACK holds back up to 40 ms: every live answer
+    then took 40 ms longer than its work, and a 30 fps stream never caught up."""
+    with socket.socket(fileno=os.dup(conn.fileno())) as sock:  # the same socket, through its own fd
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return conn
+
+
 def connect(settings: Settings, address: str) -> Connection:
     """One connection per stream, to the worker listening at ``address`` ("host:port")."""
-    return Client(split_address(address), family="AF_INET", authkey=read_key(settings))
+    return no_delay(Client(split_address(address), family="AF_INET", authkey=read_key(settings)))
 
 
 def addresses(settings: Settings, session: Session) -> list[str]:

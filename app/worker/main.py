@@ -14,7 +14,7 @@ from app.db.session import make_engine, make_sessionmaker
 from app.settings import Settings
 from app.worker import registry
 from app.worker.ledger import reap, start_reaper
-from app.worker.live import LiveServer
+from app.worker.live_server import LiveServer
 from app.worker.memory import limit_arenas
 from app.worker.queue import make_queue
 from app.worker.retention import start_retention

@@ -17,6 +17,7 @@ from app.pipeline.schedule import (
     far_regions,
     far_search,
     far_search_after,
+    frame_to_read,
     live_answer,
     read_due,
     suggested_fps,
@@ -146,18 +147,43 @@ def test_far_regions_stay_in_the_frame_and_never_overlap(faces: list[tuple[float
             assert not (a.x < b.x + b.w and b.x < a.x + a.w and a.y < b.y + b.h and b.y < a.y + a.h)
 
 
-def test_live_answer_reads_the_newest_frame_and_answers_the_others_from_tracks() -> None:
-    assert live_answer(0, 0.01, 0.1) is LiveAnswer.READ
-    assert live_answer(2, 0.0, 0.1) is LiveAnswer.TRACKS
-    assert live_answer(0, 0.5, 0.1) is LiveAnswer.TRACKS  # waited too long
-    assert live_answer(0, 5.0, 0.0) is LiveAnswer.READ  # no budget
+def _answer(**kw: object) -> LiveAnswer | None:
+    state = {"read": False, "reading": False, "superseded": False, "tracks": True, "waited_s": 0.0, "within_s": 0.05}
+    return live_answer(**{**state, **kw})  # type: ignore[arg-type]
+
+
+def test_a_live_frame_waits_for_its_reading_until_its_time_is_up() -> None:
+    assert _answer(read=True) is LiveAnswer.READ
+    assert _answer(read=True, waited_s=9.0) is LiveAnswer.READ  # done is done, however late
+    assert _answer(reading=True, waited_s=0.01) is None  # being read, still in time: wait
+    assert _answer(reading=True, waited_s=0.05) is LiveAnswer.TRACKS  # time is up: from the tracks
+    assert _answer(waited_s=0.01) is None  # the engine may still take it
+    assert _answer(reading=True, waited_s=9.0, within_s=0.0) is None  # no time limit: wait for it
+
+
+def test_a_live_frame_that_will_not_be_read_is_answered_from_the_tracks_at_once() -> None:
+    assert _answer(superseded=True) is LiveAnswer.TRACKS
+    assert _answer(superseded=True, within_s=0.0) is LiveAnswer.TRACKS
+
+
+def test_before_the_first_reading_there_is_nothing_to_answer_from() -> None:
+    assert _answer(tracks=False, superseded=True, waited_s=9.0) is None
+    assert _answer(tracks=False, read=True) is LiveAnswer.READ
+
+
+def test_the_engine_reads_the_first_frame_then_always_the_newest() -> None:
+    assert frame_to_read(1, 5, 0, any_read=False) == 1  # no frame answered from a later one's readings
+    assert frame_to_read(3, 9, 1, any_read=True) == 9  # 3..8 are answered from the tracks 9 leaves
+    assert frame_to_read(3, 9, 9, any_read=True) is None  # 9 taken already: wait for a newer one
+    assert frame_to_read(None, None, 0, any_read=False) is None
 
 
 def test_back_pressure_asks_for_the_read_rate_only_after_a_long_shortfall() -> None:
-    policy = BackPressure(window=10, max_share=0.5, factor=0.7, min_fps=2.0)
-    read, tracks = LiveAnswer.READ, LiveAnswer.TRACKS
-    assert suggested_fps([tracks] * 9, 30.0, 5.0, policy) is None  # not long enough yet
-    assert suggested_fps([read, tracks] * 5, 30.0, 15.0, policy) is None  # half read: answered well enough
-    assert suggested_fps([read] + [tracks] * 9, 30.0, 8.0, policy) == 8.0  # the rate the engine reads at
-    assert suggested_fps([read] + [tracks] * 9, 10.0, 9.0, policy) == 7.0  # at most 0.7 of what it sent
-    assert suggested_fps([tracks] * 10, 3.0, 0.5, policy) == 2.0  # never under min_fps
+    policy = BackPressure(window=10, max_share=0.5, max_stale_s=0.5, factor=0.7, min_fps=2.0)
+    fresh, old = 0.1, 0.9
+    assert suggested_fps([old] * 9, 30.0, 5.0, policy) is None  # not long enough yet
+    assert suggested_fps([fresh, old] * 5, 30.0, 15.0, policy) is None  # half fresh: answered well enough
+    assert suggested_fps([fresh] * 10, 30.0, 8.0, policy) is None  # from the tracks, but fresh ones
+    assert suggested_fps([fresh] + [old] * 9, 30.0, 8.0, policy) == 8.0  # the rate the engine reads at
+    assert suggested_fps([fresh] + [old] * 9, 10.0, 9.0, policy) == 7.0  # at most 0.7 of what it sent
+    assert suggested_fps([old] * 10, 3.0, 0.5, policy) == 2.0  # never under min_fps

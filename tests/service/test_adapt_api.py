@@ -104,7 +104,7 @@ def test_a_live_stream_that_names_no_model_takes_its_sites_default(client: TestC
     from types import SimpleNamespace
 
     from app.worker.hello import check_hello
-    from app.worker.live import with_site_model
+    from app.worker.live_server import with_site_model
 
     state = client.app.state  # type: ignore[attr-defined]
     model_store.register_adapter(state.settings.registry, "site-hall", Fitted(), DEFAULT_MODEL, SITE, {})

@@ -38,7 +38,8 @@ def test_stream_a_video_and_store_it(client: TestClient, worker: WorkerProcess, 
     frames = jpeg_frames(VIDEOS / "face_noface.mov")
     answers = []
     with client.websocket_connect("/api/v1/stream") as ws:
-        ws.send_text(json.dumps({"site": "Conference", "robot": "pepper-1", "fps": 26, "beta": 10}))
+        hello = {"site": "Conference", "robot": "pepper-1", "fps": 26, "beta": 10, "answer_within_ms": 0}
+        ws.send_text(json.dumps(hello))  # each frame waits for its reading
         ready = ws.receive_json()
         assert ready["type"] == "ready"
         for i, jpeg in enumerate(frames):
@@ -114,16 +115,16 @@ def test_a_burst_faster_than_the_worker_reads_is_answered_in_full_in_order(
     assert message["dropped"] == 0 and message["frames"] == len(frames)
     kinds = [a["answer"] for a in answers]
     assert kinds[0] == "read" and "tracks" in kinds and set(kinds) <= {"read", "tracks"}
-    last_read = 0
     for a in answers:
         if a["answer"] == "read":
-            assert a["stale_frames"] == 0 and a["stale_s"] == 0
-            last_read = a["frame"]
-        else:  # the tracks of the last frame read, moved on to this one's time
-            assert a["stale_frames"] == a["frame"] - last_read >= 1
+            assert a["read_frame"] == a["frame"] and a["stale_frames"] == 0 and a["stale_s"] == 0
+        else:  # the tracks of an earlier frame read, moved on to this one's time
+            assert a["stale_frames"] == a["frame"] - a["read_frame"] >= 1
             assert a["stale_s"] == pytest.approx(a["stale_frames"] / fps, abs=1e-3)
-            assert a["faces"], "the face tracked on the frame read is carried to the frames between"
+            assert a["faces"], "the face tracked on the frame read is carried to the frames after it"
             assert all(f["track"] is not None for f in a["faces"])
+    read_from = [a["read_frame"] for a in answers]
+    assert read_from == sorted(read_from), "no frame is answered from readings older than an earlier frame's"
     stored = client.get(f"/api/v1/recordings/{rid}/frames").json()
     assert [f["number"] for f in stored["data"]] == list(range(1, len(frames) + 1))
 

@@ -1,18 +1,20 @@
 """WS /api/v1/stream: a robot's live camera, answered frame by frame.
 
 The first message is JSON: {"site", "robot", "fps", "beta", "method", "title", "detector", "fusion",
-"model", "smooth_tau_s", "resume", "test"} (all optional; checked field by field in
+"model", "smooth_tau_s", "resume", "test", "answer_within_ms"} (all optional; checked field by field in
 ``app/worker/hello.py``; ``resume``: the recording id of an earlier ``ready``, to continue that
 recording after the stream broke; ``test``: true for a try-out, stored excluded from history). Then frames: binary
 messages of JPEG bytes, or text {"jpeg": base64, "ts": client timestamp}. Each processed frame is
 answered with JSON (``seq``: the number of the message it answers, counting the messages after the
 hello from 1; faces, frame emotion, scene, scene emotion so far, scene_started / scene_ended /
-emotion_changed events, dropped frames). Every frame is answered, in order. When analysis falls
-behind, the newest waiting frame is read and the ones before it are answered from their tracks
-(``"answer": "tracks"``: predicted boxes, last readings; ``stale_s`` / ``stale_frames`` say how
-old the readings are; app/pipeline/schedule.py); only the newest ``ws_queue_frames`` waiting
-frames keep their picture. When most frames have been answered from tracks for a while, an answer
-carries ``slow_down`` (``{"fps": ...}``): the client should send fewer frames.
+emotion_changed events, dropped frames). Every frame is answered, in order, and in time: the
+worker reads the newest frame whenever it is free, and a frame whose reading is not done within
+``GROUPMOOD_LIVE_ANSWER_WITHIN_MS`` of its arrival (or that a newer frame is read instead of) is
+answered from the tracks of the last frame read (``"answer": "tracks"``: boxes moved on to its
+time, the tracks' smoothed readings; ``read_frame``, ``stale_frames`` and ``stale_s`` say whose
+readings and how old; app/worker/live_engine.py, app/pipeline/schedule.py). When most answers
+carry readings older than half a second for a while, an answer carries ``slow_down``
+(``{"fps": ...}``): the client should send fewer frames.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import base64
 import binascii
 import json
 import logging
+import threading
 import time
 from collections import deque
 from typing import Any
@@ -31,7 +34,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from app.api.auth import is_authenticated
 from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
-from app.pipeline.schedule import BackPressure, LiveAnswer, live_answer, suggested_fps
+from app.pipeline.schedule import BackPressure, suggested_fps
 from app.settings import Settings
 from app.worker.hello import HelloError, finite_number, parse_hello
 from app.worker.live_client import NoWorker, open_stream
@@ -53,73 +56,61 @@ def _origin_ok(ws: WebSocket, settings: Settings) -> bool:
     return same or origin in settings.allowed_origins
 
 
-#: a frame waiting for analysis: JPEG bytes (b"" once only its tracks can answer it), client time
-#: stamp, when it arrived, its seq
-Waiting = tuple[bytes, float | None, float, int]
-
-
 class InboxFull(Exception):
     """More frames wait for an answer than ``ws_waiting_max``."""
 
 
-class _Inbox:
-    """The frames waiting for an answer, in order; the newest ``pictures`` keep their JPEG."""
+class _InFlight:
+    """The frames sent to the worker and not answered yet: when each came, and the picture of the
+    newest ``pictures`` (what a dashboard viewer is shown with its answer)."""
 
-    def __init__(self, pictures: int, limit: int) -> None:
-        self.frames: deque[Waiting] = deque()
-        self.pictures = max(1, pictures)
-        self.limit = limit
-        self.dropped = 0  # always 0 now: kept in the answers for older clients
+    def __init__(self, limit: int, pictures: int = 2) -> None:
+        self.limit, self.pictures = limit, pictures
+        self.frames: dict[int, tuple[float, bytes]] = {}  # seq -> (when it came, its JPEG or b"")
         self.seq = 0  # messages received after the hello
-        self.closed = False
-        self.ready = asyncio.Event()
+        self.dropped = 0  # always 0 now: kept in the answers for older clients
 
-    def put(self, jpeg: bytes, ts: float | None, seq: int) -> None:
+    def add(self, jpeg: bytes) -> int:
         if len(self.frames) >= self.limit:
             raise InboxFull(f"{len(self.frames)} frames wait for an answer")
-        self.frames.append((jpeg, ts, time.perf_counter(), seq))
-        if len(self.frames) > self.pictures:  # only its tracks will answer it: let the picture go
-            i = len(self.frames) - self.pictures - 1
-            old = self.frames[i]
-            self.frames[i] = (b"", *old[1:])
-        self.ready.set()
+        self.frames[self.seq] = (time.perf_counter(), jpeg)
+        old = self.seq - self.pictures
+        if old in self.frames:
+            self.frames[old] = (self.frames[old][0], b"")
+        return self.seq
 
-    async def get(self) -> Waiting | None:
-        while not self.frames:
-            if self.closed:
-                return None
-            self.ready.clear()
-            await self.ready.wait()
-        return self.frames.popleft()
+    def answered(self, seq: Any) -> tuple[float, bytes] | None:
+        return self.frames.pop(seq, None) if isinstance(seq, int) else None
 
 
 class _Pressure:
-    """Back-pressure: how the last frames were answered, when they came and when they were read;
-    the rate to ask the client for when it sends more than the engine reads (schedule.py)."""
+    """Back-pressure: how stale the last answers' readings were, when their frames came and which
+    frames were read; the rate to ask the client for when the engine reads too few of the frames
+    it is sent to follow the faces (app/pipeline/schedule.py ``suggested_fps``)."""
 
     def __init__(self, policy: BackPressure | None = None) -> None:
         self.policy = policy or BackPressure()
-        self.answers: deque[LiveAnswer] = deque(maxlen=self.policy.window)
+        self.stale: deque[float] = deque(maxlen=self.policy.window)
+        self.read: deque[int] = deque(maxlen=self.policy.window)
         self.arrivals: deque[float] = deque(maxlen=self.policy.window)
-        self.done: deque[float] = deque(maxlen=self.policy.window)
 
-    def note(self, answer: LiveAnswer, arrived: float, now: float) -> dict[str, Any] | None:
-        self.answers.append(answer)
+    def note(self, answer: dict[str, Any], arrived: float) -> dict[str, Any] | None:
+        self.stale.append(float(answer.get("stale_s") or 0.0))
+        self.read.append(int(answer.get("read_frame") or 0))
         self.arrivals.append(arrived)
-        self.done.append(now)
         span = self.arrivals[-1] - self.arrivals[0]
         sending = (len(self.arrivals) - 1) / span if span > 0 else float(len(self.arrivals))
-        busy = self.done[-1] - self.done[0]
-        reads = sum(a is LiveAnswer.READ for a in self.answers)
-        read_fps = reads / busy if busy > 0 else float(reads)
-        fps = suggested_fps(list(self.answers), sending, read_fps, self.policy)
+        reads = len(set(self.read))
+        read_fps = reads / span if span > 0 else float(reads)
+        fps = suggested_fps(list(self.stale), sending, read_fps, self.policy)
         if fps is None:
             return None
-        for history in (self.answers, self.arrivals, self.done):  # ask again only after another window
+        for history in (self.stale, self.read, self.arrivals):  # ask again only after another window
             history.clear()
         message = (
             f"the server read {reads} of the last {self.policy.window} frames (sent at {sending:.1f} frames/s, "
-            f"read at {read_fps:.1f}); send at most {fps:g} frames/s"
+            f"read at {read_fps:.1f}); most answers were more than {self.policy.max_stale_s:g} s behind; "
+            f"send at most {fps:g} frames/s"
         )
         return {"fps": fps, "message": message}
 
@@ -176,8 +167,9 @@ async def _live(ws: WebSocket, settings: Settings, hello: dict[str, Any], hub: L
         await ws.send_json({"type": "error", "message": str(exc), "retry_after_s": 2})
         await ws.close(code=status.WS_1011_INTERNAL_ERROR)
         return
-    inbox = _Inbox(settings.ws_queue_frames, settings.ws_waiting_max)
+    flight = _InFlight(settings.ws_waiting_max)
     recording_id: int | None = None
+    stop = threading.Event()
     try:
         await asyncio.to_thread(conn.send, hello)
         ready = await asyncio.to_thread(conn.recv)
@@ -187,108 +179,125 @@ async def _live(ws: WebSocket, settings: Settings, hello: dict[str, Any], hub: L
             return
         recording_id = ready["recording"]
         hub.open(recording_id, {"site": hello.get("site"), "robot": hello.get("robot"), "title": hello.get("title")})
-        analyse = asyncio.create_task(_answer(ws, conn, inbox, hub, recording_id))
+        answers = asyncio.create_task(_answer(ws, conn, flight, hub, recording_id, stop))
         try:
-            await _receive(ws, inbox, settings.ws_max_message_bytes, settings.ws_idle_timeout_s)
+            ended = await _receive(ws, conn, flight, settings.ws_max_message_bytes, settings.ws_idle_timeout_s)
+        except BaseException:
+            stop.set()
+            raise
         finally:
-            inbox.closed = True
-            inbox.ready.set()
-            await analyse
-        await asyncio.to_thread(conn.send, ("end", inbox.dropped))
-        summary = await asyncio.to_thread(conn.recv)
-        if inbox.closed and ws.client_state.name == "CONNECTED":
-            await ws.send_json({**summary, "dropped": inbox.dropped})
+            if not stop.is_set():
+                await asyncio.to_thread(conn.send, ("end", flight.dropped))
+            summary = await answers
+        if ended and summary is not None and ws.client_state.name == "CONNECTED":
+            await ws.send_json({**summary, "dropped": flight.dropped})
             await ws.close()
     except (EOFError, OSError):
         log.warning("the worker went away during a live stream")
     except WebSocketDisconnect:
         pass
     finally:
+        stop.set()
         conn.close()
         if recording_id is not None:
             ws.app.state.hub.close(recording_id)
 
 
-async def _receive(ws: WebSocket, inbox: _Inbox, limit: int, idle_s: float) -> None:
+async def _receive(ws: WebSocket, conn: Any, flight: _InFlight, limit: int, idle_s: float) -> bool:
+    """Frames from the client to the worker as they come, until "end" (True) or the stream is
+    closed here (False: too big, too many waiting); the client going away raises."""
     while True:
         try:
             message = await asyncio.wait_for(ws.receive(), idle_s)
         except TimeoutError:  # the stream ends as if the client had said "end": its recording is kept
             reason = f"no frame for {idle_s:g} s (GROUPMOOD_WS_IDLE_TIMEOUT_S): the stream is ended"
             await ws.send_json({"type": "error", "message": reason})
-            return
+            return True
         if message["type"] == "websocket.disconnect":
             raise WebSocketDisconnect(message.get("code", 1000))
         data, text = message.get("bytes"), message.get("text")
         if data is not None:
             if len(data) > limit:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
-                return
-            inbox.seq += 1
-            if not await _put(ws, inbox, data, None):
-                return
+                return False
+            flight.seq += 1
+            if not await _forward(ws, conn, flight, data, None):
+                return False
         elif text is not None:
             if len(text) > limit * 4 // 3 + 1024:
                 await ws.close(code=status.WS_1009_MESSAGE_TOO_BIG, reason=f"frames are limited to {limit} bytes")
-                return
+                return False
             if text.strip() == '"end"' or text.strip() == "end":
-                return
-            inbox.seq += 1
+                return True
+            flight.seq += 1
             try:
                 body = json.loads(text)
                 jpeg, ts = base64.b64decode(body["jpeg"], validate=True), finite_number(body.get("ts"))
             except (ValueError, KeyError, TypeError, RecursionError, binascii.Error):
                 message = 'text frames are {"jpeg": base64, "ts": number}'
-                await ws.send_json({"type": "error", "seq": inbox.seq, "message": message})
+                await ws.send_json({"type": "error", "seq": flight.seq, "message": message})
                 continue
-            if not await _put(ws, inbox, jpeg, ts):
-                return
+            if not await _forward(ws, conn, flight, jpeg, ts):
+                return False
 
 
-async def _put(ws: WebSocket, inbox: _Inbox, jpeg: bytes, ts: float | None) -> bool:
-    """Queue a frame; False (the stream closed) when too many already wait for an answer."""
+async def _forward(ws: WebSocket, conn: Any, flight: _InFlight, jpeg: bytes, ts: float | None) -> bool:
+    """Send a frame to the worker; False (the stream closed) when too many already wait for an answer."""
     try:
-        inbox.put(jpeg, ts, inbox.seq)
-        return True
+        seq = flight.add(jpeg)
     except InboxFull as exc:
         reason = f"{exc}: send fewer frames (follow slow_down)"
         await ws.close(code=status.WS_1008_POLICY_VIOLATION, reason=reason[:120])
         return False
+    await asyncio.to_thread(conn.send, ("frame", jpeg, ts, flight.dropped, seq))
+    return True
 
 
-async def _answer(ws: WebSocket, conn: Any, inbox: _Inbox, hub: LiveHub, recording_id: int) -> None:
-    """Answer every frame, in order: the newest waiting one is read, those before it (and any that
-    lost its picture) are answered from their tracks, which takes the worker a millisecond."""
+def _next_message(conn: Any, stop: threading.Event) -> Any:
+    """The worker's next message, or None once ``stop`` is set (polled: a blocked recv would
+    outlive the stream)."""
+    while not stop.is_set():
+        if conn.poll(0.2):
+            return conn.recv()
+    return None
+
+
+async def _answer(
+    ws: WebSocket, conn: Any, flight: _InFlight, hub: LiveHub, recording_id: int, stop: threading.Event
+) -> dict[str, Any] | None:
+    """Each answer of the worker to the client as it comes (every frame, in order, each within
+    ``live_answer_within_ms`` of its arrival: app/worker/live_engine.py); returns the closing
+    summary (None: the stream was cut)."""
     pressure = _Pressure()
+    client_gone = False
     while True:
-        item = await inbox.get()
-        if item is None:
-            return
-        jpeg, ts, received, seq = item
-        mode = live_answer(len(inbox.frames), time.perf_counter() - received, 0.0)
-        if not jpeg:
-            mode = LiveAnswer.TRACKS
-
-        def roundtrip(jpeg: bytes = jpeg, ts: float | None = ts, seq: int = seq, mode: str = mode) -> dict[str, Any]:
-            conn.send(("frame", jpeg, ts, inbox.dropped, seq, str(mode)))
-            answer: dict[str, Any] = conn.recv()
+        try:
+            answer = await asyncio.to_thread(_next_message, conn, stop)
+        except (EOFError, OSError):
+            return None
+        if answer is None:
+            return None
+        if answer.get("type") == "closed":
             return answer
-
-        answer = await asyncio.to_thread(roundtrip)
-        answer["dropped"] = inbox.dropped
-        answer["latency_ms"] = round((time.perf_counter() - received) * 1000, 1)
-        if answer.get("type") == "frame":
-            slow = pressure.note(LiveAnswer(answer.get("answer", "read")), received, time.perf_counter())
+        came = flight.answered(answer.get("seq"))
+        answer["dropped"] = flight.dropped
+        if came is not None:
+            answer["latency_ms"] = round((time.perf_counter() - came[0]) * 1000, 1)
+        if answer.get("type") == "frame" and came is not None:
+            slow = pressure.note(answer, came[0])
             if slow is not None:
                 answer["slow_down"] = slow
+            jpeg = came[1]
             if jpeg and ws.app.state.settings.blur_faces:  # privacy: viewers never see a face
                 jpeg = await asyncio.to_thread(blurred_jpeg, jpeg, answer.get("faces", []))
             if jpeg:
                 hub.publish(recording_id, answer, jpeg)
+        if client_gone:
+            continue
         try:
             await ws.send_json(answer)
         except (WebSocketDisconnect, RuntimeError):
-            return
+            client_gone = True  # the worker's answers are still read to the end, so it is never blocked
 
 
 @router.websocket("/recordings/{recording_id}/live")
