@@ -79,7 +79,10 @@ class LiveFrames:
             thread.start()
 
     def put(self, arrival: Arrival) -> None:
+        """Take a frame; raises once a thread has stopped (nobody would answer it)."""
         with self._cond:
+            if self.error is not None:
+                raise RuntimeError("the live stream's reader or answerer stopped") from self.error
             self._waiting.append(arrival)
             if arrival.number is not None and arrival.jpeg:
                 self._newest = arrival

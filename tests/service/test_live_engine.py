@@ -7,6 +7,8 @@ import threading
 import time
 from typing import Any
 
+import pytest
+
 from app.pipeline.coast import TracksSnapshot
 from app.pipeline.schedule import LiveAnswer
 from app.worker.live_engine import Arrival, LiveFrames
@@ -101,3 +103,22 @@ def test_a_frame_refused_at_arrival_gets_its_error_in_its_place() -> None:
     engine.frames.close()
     engine.frames.join()
     assert engine.answers[0]["frame"] == 1 and engine.answers[1] == {"type": "error", "seq": 2, "message": "not a JPEG"}
+
+
+def test_a_reader_that_breaks_ends_the_stream_instead_of_leaving_frames_unanswered() -> None:
+    def broken(arrival: Arrival) -> tuple[object, TracksSnapshot]:
+        raise ZeroDivisionError("a defect in the analyzer")
+
+    sent: list[dict[str, Any]] = []
+    frames = LiveFrames(broken, lambda a, m, s: {"frame": a.number}, sent.append, 0.05)
+    frames.put(Arrival(1, 1, 0.0, None, b"jpeg", time.perf_counter()))
+    deadline = time.monotonic() + WAIT_S
+    while frames.error is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    with pytest.raises(RuntimeError, match="stopped") as info:  # not a frame nobody would answer
+        frames.put(Arrival(2, 2, 0.1, None, b"jpeg", time.perf_counter()))
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    frames.close()
+    frames.join()
+    assert sent == []
