@@ -200,9 +200,12 @@ def _ws_close(serve: ServeProcess, hello: str | None) -> str:
         try:
             while True:
                 messages.append(json.loads(ws.recv(timeout=PATIENCE_S)).get("type", "?"))
+                if messages == ["ready"]:  # the idle time-out counts from here (the worker made the recording)
+                    started = time.monotonic()
         except ConnectionClosed as closed:
             code = closed.rcvd.code if closed.rcvd else None
-    return f"close {code} after {time.monotonic() - started:.1f} s ({', '.join(messages)})"
+    since = "since ready" if messages[:1] == ["ready"] else "since connecting"
+    return f"close {code} after {time.monotonic() - started:.1f} s {since} ({', '.join(messages)})"
 
 
 def case_forwarded(serve: ServeProcess, token_serve: ServeProcess) -> str:
@@ -351,7 +354,7 @@ def main() -> int:
             ("4 body trickled, 1 byte/s", "408 within 5 s", lambda: case_body(serve)),
             ("4 65th connection from one address", "503", lambda: case_connections(serve)),
             ("4 websocket never says hello", "close 1008 within 2 s", lambda: _ws_close(serve, None)),
-            ("4 hello, then no frame", "error, closed within 2 s", lambda: _ws_close(serve, '{"site": "idle"}')),
+            ("4 hello, then no frame", "error after 2 s idle, closed", lambda: _ws_close(serve, '{"site": "idle"}')),
             ("6 15 wrong tokens, new X-Forwarded-For each", "429 after 10", lambda: case_forwarded(serve, token)),
             ("7 security headers on /", "all four", lambda: case_headers_present(serve)),
             (

@@ -310,9 +310,11 @@ class LiveSession:
         self._flush()
         info = SourceInfo(f"live:{self.recording_id}", len(self.frames), self.fps, *self.size)
         frames: Sequence[FrameResult] = self.frames
-        raw = self._raw_frames()
-        if self.final_pass and not abrupt and raw is not None:
+        raw = self._raw_frames() if self.final_pass and not abrupt else None
+        if raw is not None:
             frames = two_sided_pass(self.ctx, self.recording_id, raw, self.config, self.analyzer.fps)
+        elif self.final_pass and not abrupt:
+            log.warning("live recording %s: a frame has no raw reading; forward answers kept", self.recording_id)
         analysis = summarise(info, self.config, frames)
         if frames is not self.frames:
             redraw_key_frames(self.ctx, self.recording_id, analysis)

@@ -86,8 +86,8 @@ class LiveFrames:
             self._waiting.append(arrival)
             if arrival.number is not None and arrival.jpeg:
                 self._newest = arrival
-            if len(self._waiting) > PICTURES and self._waiting[-PICTURES - 1] is not self._reading:
-                self._waiting[-PICTURES - 1].jpeg = b""
+            if len(self._waiting) > PICTURES:
+                self._let_picture_go(self._waiting[-PICTURES - 1])
             self._cond.notify_all()
 
     def close(self) -> None:
@@ -188,6 +188,15 @@ class LiveFrames:
                 self._send({"type": "error", "seq": head.seq, "message": head.error})
                 continue
             self._send(self._answer(head, mode, snapshot))
+
+    def _let_picture_go(self, arrival: Arrival) -> None:
+        """A waiting frame that will be answered from the tracks lets its picture go; not the one
+        being read, nor the first before any was taken (it is read first: nothing to answer from)."""
+        if arrival is self._reading:
+            return
+        if not self._picked and arrival is next((a for a in self._waiting if a.number and a.jpeg), None):
+            return
+        arrival.jpeg = b""
 
     def _snapshot_for(self, number: int) -> TracksSnapshot:
         """The newest snapshot taken at or before frame ``number`` (the oldest kept, if none was)."""

@@ -5,13 +5,24 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
+import cv2
 import pytest
 
+from app.db import repository as repo
+from app.db.migrate import upgrade
+from app.db.session import make_engine, make_sessionmaker
 from app.pipeline.coast import TracksSnapshot
 from app.pipeline.schedule import LiveAnswer
+from app.settings import Settings
+from app.worker.hello import Hello
+from app.worker.live import LiveSession
 from app.worker.live_engine import Arrival, LiveFrames
+from app.worker.runtime import WorkerContext
+from app.worker.writer import Writer
+from tests.conftest import VIDEOS
 
 WAIT_S = 10.0  # a bound on every wait: a defect fails the test, never hangs it
 
@@ -122,3 +133,47 @@ def test_a_reader_that_breaks_ends_the_stream_instead_of_leaving_frames_unanswer
     frames.close()
     frames.join()
     assert sent == []
+
+
+def test_a_stream_answered_partly_from_tracks_still_gets_its_two_sided_pass(tmp_path: Path) -> None:
+    """A real session and analyzer, 20 frames at once: most are answered from the tracks, yet every
+    frame has what the recording's two-sided pass needs (a late reading, or its tracked boxes)."""
+    settings = Settings(data_dir=tmp_path)
+    engine = make_engine(settings.db_url)
+    upgrade(engine)
+    sessions = make_sessionmaker(engine)
+    writer = Writer(sessions)
+    ctx = WorkerContext(settings, sessions, writer, queue=None)  # type: ignore[arg-type]
+    try:
+        live = LiveSession(ctx, Hello(model="minixception", fps=10.0))
+        sent: list[dict[str, Any]] = []
+        frames = LiveFrames(live.read, live.answer, sent.append, 0.05)
+        for seq, jpeg in enumerate(video_jpegs(20), 1):
+            frames.put(live.arrive(jpeg, None, seq))
+        frames.close()
+        frames.join()
+        assert [a["frame"] for a in sent] == list(range(1, 21)) and frames.error is None
+        kinds = [a["answer"] for a in sent]
+        assert kinds[0] == "read" and "tracks" in kinds  # frames 2-12 let their pictures go, waiting
+        assert all(a["stale_frames"] >= 0 for a in sent), "no frame answered from a later frame's readings"
+        raw = live._raw_frames()
+        assert raw is not None and [f.number for f in raw] == list(range(1, 21))
+        closed = live.finish(0)
+        assert closed["frames"] == 20
+        with sessions() as session:
+            stored = repo.get_recording(session, recording_id=live.recording_id)
+            assert stored is not None and stored.status == "done" and stored.frames == 20
+    finally:
+        writer.close()
+        engine.dispose()
+
+
+def video_jpegs(count: int) -> list[bytes]:
+    cap = cv2.VideoCapture(str(VIDEOS / "single_face.mp4"))
+    jpegs = []
+    while len(jpegs) < count:
+        ok, image = cap.read()
+        assert ok
+        jpegs.append(cv2.imencode(".jpg", cv2.resize(image, (320, 180)))[1].tobytes())
+    cap.release()
+    return jpegs
