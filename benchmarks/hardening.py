@@ -84,27 +84,39 @@ def one_stream(port: int, jpegs: list[bytes]) -> dict[str, Any]:
     return last
 
 
-def stream_burst(port: int, streams: int, jpegs: list[bytes]) -> None:
-    threads = [threading.Thread(target=one_stream, args=(port, jpegs)) for _ in range(streams)]
+def stream_burst(port: int, streams: int, jpegs: list[bytes]) -> int:
+    """``streams`` streams at once; how many ended as they should (every frame answered, ``closed``)."""
+    ends: list[dict[str, Any]] = []
+
+    def run() -> None:
+        try:
+            ends.append(one_stream(port, jpegs))
+        except Exception as exc:  # a stream that breaks is counted, not the end of the run
+            ends.append({"type": "broken", "error": str(exc)})
+
+    threads = [threading.Thread(target=run) for _ in range(streams)]
     for t in threads:
         t.start()
     for t in threads:
         t.join(600)
+    return sum(e.get("type") == "closed" and e.get("frames") == len(jpegs) for e in ends)
 
 
-def worker_memory(serve: ServeProcess, streams: int, rounds: int = 2, frames_each: int = 30) -> list[float]:
+def worker_memory(
+    serve: ServeProcess, streams: int, rounds: int = 2, frames_each: int = 30
+) -> tuple[list[float], list[int]]:
     """The worker's RSS (MB): after one warm-up stream, then after each round of ``streams`` parallel
-    streams has ended (a few seconds later)."""
+    streams has ended (a few seconds later); and how many streams of each round ended as they should."""
     pid = serve.worker_pid()
     jpegs = frames(frames_each)
     one_stream(serve.port, jpegs[:10])
     time.sleep(2)
-    seen = [rss_mb(pid)]
+    seen, closed = [rss_mb(pid)], []
     for _ in range(rounds):
-        stream_burst(serve.port, streams, jpegs)
+        closed.append(stream_burst(serve.port, streams, jpegs))
         time.sleep(3)
         seen.append(rss_mb(pid))
-    return seen
+    return seen, closed
 
 
 # ---- the cases ---------------------------------------------------------------------------------
@@ -373,11 +385,11 @@ def main() -> int:
                 except Exception as exc:  # a case that breaks is a result, not the end of the run
                     got = f"ERROR {type(exc).__name__}: {exc}"
                 print(f"{name:<46} {expected:<34} {got}", flush=True)
-            seen = worker_memory(serve, args.streams)
+            seen, closed = worker_memory(serve, args.streams)
             rounds = " -> ".join(f"{mb:.0f}" for mb in seen)
             print(
                 f"{'5 worker RSS, MB: baseline -> after each round':<46} {'within 10% of baseline':<34} {rounds} "
-                f"({args.streams} streams x 30 frames per round)",
+                f"({args.streams} streams x 30 frames per round; {' and '.join(map(str, closed))} ended in full)",
                 flush=True,
             )
             token.stop()

@@ -1,6 +1,8 @@
 """The worker gives back the memory of live streams once they end: after a burst of parallel streams
 its RSS is back within 10% of its baseline (one stream's worth, models loaded). Before the fix,
-every stream's thread kept its freed memory in its own malloc arena (app/worker/memory.py)."""
+every stream's thread kept its freed memory in its own malloc arena (app/worker/memory.py). The
+burst is 16 streams at once, more than the web process's 6 executor threads: a stream that held
+one of them while it lasted once left no thread to send frames, and none of the 16 ended."""
 
 from __future__ import annotations
 
@@ -20,5 +22,6 @@ def serve(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServeProcess]:
 
 
 def test_worker_memory_comes_back_after_a_burst_of_streams(serve: ServeProcess) -> None:
-    baseline, *after = worker_memory(serve, streams=10, rounds=1, frames_each=10)
+    (baseline, *after), closed = worker_memory(serve, streams=16, rounds=1, frames_each=10)
+    assert closed == [16], "every stream of the burst ends with every frame answered"
     assert max(after) <= baseline * 1.10, f"worker RSS {baseline:.0f} MB -> {', '.join(f'{mb:.0f}' for mb in after)}"

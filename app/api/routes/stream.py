@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import binascii
+import contextlib
 import json
 import logging
 import threading
@@ -172,14 +173,17 @@ async def _live(ws: WebSocket, settings: Settings, hello: dict[str, Any], hub: L
     stop = threading.Event()
     try:
         await asyncio.to_thread(conn.send, hello)
-        ready = await asyncio.to_thread(conn.recv)
+        inbox = _WorkerMessages(conn, stop)
+        ready = await inbox.get()
+        if ready is None:
+            raise EOFError("the worker closed the stream before it was ready")
         await ws.send_json(ready)
         if ready.get("type") != "ready":
             await ws.close(code=status.WS_1003_UNSUPPORTED_DATA, reason="bad first message")
             return
         recording_id = ready["recording"]
         hub.open(recording_id, {"site": hello.get("site"), "robot": hello.get("robot"), "title": hello.get("title")})
-        answers = asyncio.create_task(_answer(ws, conn, flight, hub, recording_id, stop))
+        answers = asyncio.create_task(_answer(ws, inbox, flight, hub, recording_id))
         try:
             ended = await _receive(ws, conn, flight, settings.ws_max_message_bytes, settings.ws_idle_timeout_s)
         except BaseException:
@@ -253,17 +257,41 @@ async def _forward(ws: WebSocket, conn: Any, flight: _InFlight, jpeg: bytes, ts:
     return True
 
 
-def _next_message(conn: Any, stop: threading.Event) -> Any:
-    """The worker's next message, or None once ``stop`` is set (polled: a blocked recv would
-    outlive the stream)."""
-    while not stop.is_set():
-        if conn.poll(0.2):
-            return conn.recv()
-    return None
+class _WorkerMessages:
+    """The worker's messages of one stream, read by a thread of their own (not one of the event
+    loop's few executor threads: a stream holds it as long as it lasts, and a few streams holding
+    them all would leave no thread to send their frames) and handed to the loop; None once the
+    connection ends or ``stop`` is set."""
+
+    def __init__(self, conn: Any, stop: threading.Event) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._queue: asyncio.Queue[Any] = asyncio.Queue()
+        self._conn, self._stop = conn, stop
+        threading.Thread(target=self._pump, name="live-answers", daemon=True).start()
+
+    async def get(self) -> Any:
+        return await self._queue.get()
+
+    def _pump(self) -> None:
+        try:
+            while not self._stop.is_set():
+                if self._conn.poll(0.2):  # polled: a blocked recv would outlive the stream
+                    message = self._conn.recv()
+                    self._hand(message)
+                    if isinstance(message, dict) and message.get("type") == "closed":
+                        return
+        except (EOFError, OSError):
+            pass
+        finally:
+            self._hand(None)
+
+    def _hand(self, message: Any) -> None:
+        with contextlib.suppress(RuntimeError):  # the loop is gone: nobody is waiting any more
+            self._loop.call_soon_threadsafe(self._queue.put_nowait, message)
 
 
 async def _answer(
-    ws: WebSocket, conn: Any, flight: _InFlight, hub: LiveHub, recording_id: int, stop: threading.Event
+    ws: WebSocket, inbox: _WorkerMessages, flight: _InFlight, hub: LiveHub, recording_id: int
 ) -> dict[str, Any] | None:
     """Each answer of the worker to the client as it comes (every frame, in order, each within
     ``live_answer_within_ms`` of its arrival: app/worker/live_engine.py); returns the closing
@@ -271,10 +299,7 @@ async def _answer(
     pressure = _Pressure()
     client_gone = False
     while True:
-        try:
-            answer = await asyncio.to_thread(_next_message, conn, stop)
-        except (EOFError, OSError):
-            return None
+        answer = await inbox.get()
         if answer is None:
             return None
         if answer.get("type") == "closed":
