@@ -122,8 +122,8 @@ class LiveFrames:
                     first = next((a for a in self._waiting if a.number and a.number > picked and a.jpeg), None)
                     every = self.within_s <= 0
                     pick = frame_to_read(
-                        first and first.number,
-                        self._newest and self._newest.number,
+                        first.number if first else None,
+                        self._newest.number if self._newest else None,
                         picked,
                         any_read=bool(self._snapshots),
                         every=every,

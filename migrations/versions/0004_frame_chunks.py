@@ -108,8 +108,8 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    from app.db.chunks import frame_result
     from app.db import chunks
+    from app.db.chunks import frame_result
     from app.pipeline.export import face_document
 
     op.create_table(

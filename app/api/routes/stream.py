@@ -238,8 +238,8 @@ async def _receive(ws: WebSocket, conn: Any, flight: _InFlight, limit: int, idle
                 body = json.loads(text)
                 jpeg, ts = base64.b64decode(body["jpeg"], validate=True), finite_number(body.get("ts"))
             except (ValueError, KeyError, TypeError, RecursionError, binascii.Error):
-                message = 'text frames are {"jpeg": base64, "ts": number}'
-                await ws.send_json({"type": "error", "seq": flight.seq, "message": message})
+                why = 'text frames are {"jpeg": base64, "ts": number}'
+                await ws.send_json({"type": "error", "seq": flight.seq, "message": why})
                 continue
             if not await _forward(ws, conn, flight, jpeg, ts):
                 return False
@@ -303,7 +303,8 @@ async def _answer(
         if answer is None:
             return None
         if answer.get("type") == "closed":
-            return answer
+            summary: dict[str, Any] = answer
+            return summary
         came = flight.answered(answer.get("seq"))
         answer["dropped"] = flight.dropped
         if came is not None:
