@@ -98,6 +98,26 @@ def latest_job(session: Session, *, recording_id: int) -> Job | None:
     return session.scalar(select(Job).where(Job.recording_id == recording_id).order_by(Job.id.desc()).limit(1))
 
 
+def latest_jobs(session: Session, *, recording_ids: Sequence[int]) -> dict[int, Job]:
+    """The latest job of each of ``recording_ids`` (one query for a page of recordings, not one each)."""
+    if not recording_ids:
+        return {}
+    newest = (
+        select(func.max(Job.id).label("id")).where(Job.recording_id.in_(recording_ids)).group_by(Job.recording_id)
+    ).subquery()
+    return {job.recording_id: job for job in session.scalars(select(Job).join(newest, Job.id == newest.c.id))}
+
+
+def scenes_of(session: Session, *, recording_ids: Sequence[int]) -> dict[int, list[SceneRow]]:
+    """The scenes of each of ``recording_ids``, in order (one query for a page of recordings)."""
+    found: dict[int, list[SceneRow]] = {rid: [] for rid in recording_ids}
+    if recording_ids:
+        query = select(SceneRow).where(SceneRow.recording_id.in_(recording_ids))
+        for row in session.scalars(query.order_by(SceneRow.recording_id, SceneRow.number)):
+            found[row.recording_id].append(row)
+    return found
+
+
 def list_recordings(
     session: Session,
     *,

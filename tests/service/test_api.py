@@ -51,6 +51,8 @@ def test_upload_analyse_read_export_delete(client: TestClient, worker: WorkerPro
     redone = wait_for(client, rid, {"done", "failed"})
     assert redone["settings"]["method"] == "paper" and redone["settings"]["detector"] == "haar"
     assert redone["job"]["id"] != done["job"]["id"]
+    listed = client.get("/api/v1/recordings").json()["data"]  # jobs and scenes fetched for the whole page
+    assert listed == [client.get(f"/api/v1/recordings/{rid}").json()] and listed[0]["job"]["id"] == redone["job"]["id"]
     assert client.get(f"/api/v1/recordings/{rid}/frames").json()["count"] == 72  # replaced, not duplicated
     analyses = client.get(f"/api/v1/recordings/{rid}/analyses").json()["data"]
     assert [a["settings"]["method"] for a in analyses] == ["paper", "default"]  # both kept, newest first

@@ -230,7 +230,9 @@ def list_recordings(
     rows, count = repo.list_recordings(
         session, site=site, status=status_, start=start, end=end, offset=offset, limit=limit
     )
-    return RecordingsPublic(data=[_public(session, r) for r in rows], count=count)
+    ids = [r.id for r in rows]
+    jobs, scenes = repo.latest_jobs(session, recording_ids=ids), repo.scenes_of(session, recording_ids=ids)
+    return RecordingsPublic(data=[recording_public(r, jobs.get(r.id), scenes[r.id]) for r in rows], count=count)
 
 
 @router.get("/{recording_id}", response_model=RecordingPublic, responses=ONE)
