@@ -6,6 +6,7 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.gzip import GZipMiddleware
@@ -45,6 +46,8 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # the event loop's pool for plain-function routes (app/api/routing.py), per loop
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.web_threads
         yield
         if engine is not None:
             engine.dispose()  # PostgreSQL: the pooled connections closed, not left to the GC
@@ -62,6 +65,7 @@ def create_app(
     app.state.engine = engine
     app.state.queue = queue or make_queue(settings)
     app.state.hub = LiveHub()
+    app.state.inline_reads = settings.inline_reads if settings.inline_reads is not None else _on_sqlite(sessions)
     api = [Depends(require_token)]
     app.include_router(recordings.router, prefix="/api/v1", dependencies=api)
     app.include_router(scenes.router, prefix="/api/v1", dependencies=api)
@@ -90,6 +94,11 @@ def create_app(
     except ImportError:  # the dashboard is optional for API-only deployments
         pass
     return app
+
+
+def _on_sqlite(sessions: sessionmaker[Session]) -> bool:
+    bind = sessions.kw.get("bind")
+    return bind is not None and bind.dialect.name == "sqlite"
 
 
 def _install_auth(app: FastAPI, settings: Settings) -> None:

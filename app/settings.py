@@ -48,6 +48,13 @@ class Settings(BaseSettings):
     # -- self-healing and hostile input (docs/guides/access.md) --
     #: added to the worker's CPU niceness: the web process keeps answering while a job runs
     worker_nice: int = Field(10, ge=0, le=19)
+    #: threads of the web process for the routes' blocking work (database reads, pictures). They
+    #: share one GIL: 30 readers got 190 answers/s with 1-2 threads, 145 with 4 and 120 with 40
+    #: (docs/benchmarks/hardening.md); 2 keeps one slow route (a report) from holding up the rest
+    web_threads: int = Field(2, ge=1, le=64)
+    #: quick reads (lists, a recording, its timeline and frames) on the event loop instead of a
+    #: thread (app/api/routing.py); None: when the database is SQLite
+    inline_reads: bool | None = None
     #: malloc arenas of the worker process (glibc; 0: its default of 8 per core): each live stream
     #: is a thread, and memory freed in a thread's own arena was kept after the stream ended
     worker_malloc_arenas: int = Field(2, ge=0, le=64)

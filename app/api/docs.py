@@ -8,7 +8,9 @@ from html import escape
 from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
-router = APIRouter(include_in_schema=False)
+from app.api.routing import ThreadedRoute
+
+router = APIRouter(include_in_schema=False, route_class=ThreadedRoute)
 
 PAGE = """<!doctype html>
 <html lang="en">

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 from app.api.schemas import JobPublic, RecordingPublic, ScenePublic, SharesPublic
 from app.db.models import Job, Recording, SceneRow
@@ -11,8 +12,19 @@ from app.pipeline.export import span_fields
 from app.pipeline.shares import Shares, combine, from_mix
 from app.pipeline.types import decode_warning
 
+S = TypeVar("S", bound=ScenePublic)
 
-def scene_shares(row: SceneRow) -> Shares:
+
+class SceneCounts(Protocol):
+    """What a scene's shares are made of: a stored scene, or a row of just these columns."""
+
+    @property
+    def mix(self) -> dict[str, Any] | None: ...
+    @property
+    def people(self) -> int: ...
+
+
+def scene_shares(row: SceneCounts) -> Shares:
     """A stored scene's shares (its label counts are kept in ``mix["labels"]``; none before they were)."""
     mix: dict[str, Any] = row.mix or {}
     labels = mix.get("labels")
@@ -21,11 +33,19 @@ def scene_shares(row: SceneRow) -> Shares:
 
 def span_public(shares: Shares, emotion: str | None) -> dict[str, Any]:
     """``shares``, ``confidence`` and ``low_confidence`` of a scene or recording answer."""
+    public, confidence, low = _span_public(shares, emotion)
+    return {"shares": public, "confidence": confidence, "low_confidence": low}
+
+
+@functools.lru_cache(maxsize=4096)
+def _span_public(shares: Shares, emotion: str | None) -> tuple[SharesPublic, float | None, bool]:
+    """A pure function of the counts, kept for the lists that repeat it on every read (a finished
+    scene's counts never change). The model it returns is shared: it is never changed after."""
     fields = span_fields(shares, emotion)
-    return {**fields, "shares": SharesPublic.model_validate(fields["shares"])}
+    return SharesPublic.model_validate(fields["shares"]), fields["confidence"], fields["low_confidence"]
 
 
-def recording_public(rec: Recording, job: Job | None, scenes: Sequence[SceneRow]) -> RecordingPublic:
+def recording_public(rec: Recording, job: Job | None, scenes: Sequence[SceneCounts]) -> RecordingPublic:
     """The recording with its shares: its scenes' together (None before it has scenes)."""
     span = span_public(combine(scene_shares(r) for r in scenes), rec.emotion) if scenes else {}
     progress = 1.0 if rec.status == "done" else (job.progress if job else 0.0)
@@ -66,9 +86,10 @@ def analysis_version(rec: Recording) -> str:
     return str(round(rec.finished_at.timestamp() * 1000)) if rec.finished_at else "0"
 
 
-def scene_public(row: SceneRow, rec: Recording) -> ScenePublic:
+def scene_public(row: SceneRow, rec: Recording, schema: type[S] = ScenePublic, /, **more: Any) -> S:  # type: ignore[assignment]
+    """A scene as ``schema`` (ScenePublic or a subclass, whose further fields are ``more``)."""
     url = f"/api/v1/recordings/{row.recording_id}/scenes/{row.number}/keyframe.jpg?v={analysis_version(rec)}"
-    return ScenePublic(
+    return schema(
         number=row.number,
         start_frame=row.start_frame,
         end_frame=row.end_frame,
@@ -80,6 +101,7 @@ def scene_public(row: SceneRow, rec: Recording) -> ScenePublic:
         start_s=row.start_s,
         end_s=row.end_s,
         keyframe_url=url if row.keyframe_path else None,
+        **more,
     )
 
 

@@ -8,7 +8,7 @@ from datetime import datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import Row, delete, func, select, update
 from sqlalchemy.orm import Session, defer
 
 from app.db import chunks
@@ -108,12 +108,14 @@ def latest_jobs(session: Session, *, recording_ids: Sequence[int]) -> dict[int, 
     return {job.recording_id: job for job in session.scalars(select(Job).join(newest, Job.id == newest.c.id))}
 
 
-def scenes_of(session: Session, *, recording_ids: Sequence[int]) -> dict[int, list[SceneRow]]:
-    """The scenes of each of ``recording_ids``, in order (one query for a page of recordings)."""
-    found: dict[int, list[SceneRow]] = {rid: [] for rid in recording_ids}
+def scene_counts_of(session: Session, *, recording_ids: Sequence[int]) -> dict[int, list[Row[Any]]]:
+    """The counts (``mix``, ``people``) of each of ``recording_ids``' scenes, in order: one query for
+    a page of recordings, and plain rows, not scene objects (a list needs no more of them)."""
+    found: dict[int, list[Row[Any]]] = {rid: [] for rid in recording_ids}
     if recording_ids:
-        query = select(SceneRow).where(SceneRow.recording_id.in_(recording_ids))
-        for row in session.scalars(query.order_by(SceneRow.recording_id, SceneRow.number)):
+        query = select(SceneRow.recording_id, SceneRow.mix, SceneRow.people)
+        query = query.where(SceneRow.recording_id.in_(recording_ids))
+        for row in session.execute(query.order_by(SceneRow.recording_id, SceneRow.number)):
             found[row.recording_id].append(row)
     return found
 

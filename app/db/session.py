@@ -19,11 +19,19 @@ def normalise_url(url: str) -> str:
     return url
 
 
+#: SQLite connections each engine keeps open (a connection is a file handle and a page cache)
+SQLITE_POOL = 16
+
+
 def make_engine(url: str) -> Engine:
     url = normalise_url(url)
     if not url.startswith("sqlite"):
         return create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=10)
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+    # connections kept open, not closed and reopened past 5 (each new one runs the PRAGMAs below):
+    # enough for the web process's threads and its streamed responses at once
+    engine = create_engine(
+        url, connect_args={"check_same_thread": False, "timeout": 30}, pool_size=SQLITE_POOL, max_overflow=SQLITE_POOL
+    )
 
     @event.listens_for(engine, "connect")
     def _pragmas(dbapi_connection: Any, _record: Any) -> None:

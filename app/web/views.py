@@ -23,6 +23,7 @@ from app.api.auth import (
     session_key,
     token_matches,
 )
+from app.api.routing import ThreadedRoute, quick
 from app.pipeline.config import PipelineConfig
 from app.pipeline.models import available_models
 from app.resources import templates_dir
@@ -32,7 +33,7 @@ from app.web.glossary import term
 
 templates = Jinja2Templates(directory=str(templates_dir()))
 templates.env.globals["term"] = term  # {{ term("valence") }}: a word with its definition on hover
-router = APIRouter(include_in_schema=False)
+router = APIRouter(include_in_schema=False, route_class=ThreadedRoute)
 #: the defaults the analysis forms show
 DEFAULTS = PipelineConfig()
 
@@ -113,6 +114,7 @@ async def logout(request: Request) -> Response:
 
 
 @router.get("/", response_class=HTMLResponse)
+@quick
 def recordings_page(request: Request) -> HTMLResponse:
     return _page(
         request,
@@ -124,6 +126,7 @@ def recordings_page(request: Request) -> HTMLResponse:
 
 
 @router.get("/recordings/{recording_id}", response_class=HTMLResponse)
+@quick
 def timeline_page(request: Request, recording_id: int) -> HTMLResponse:
     return _page(
         request,

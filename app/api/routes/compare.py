@@ -9,9 +9,10 @@ from pydantic import BaseModel, Field
 
 from app.api.compare import CompareError, compare, parse_pick
 from app.api.deps import SessionDep
+from app.api.routing import ThreadedRoute
 from app.api.schemas import SharesPublic, UtcDatetime, error_responses
 
-router = APIRouter(tags=["compare"], responses=error_responses(404, 422))
+router = APIRouter(tags=["compare"], responses=error_responses(404, 422), route_class=ThreadedRoute)
 
 Side = Annotated[str, Query(max_length=30, description="a recording id, or RECORDING:ANALYSIS (default: its latest)")]
 

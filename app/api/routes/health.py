@@ -9,10 +9,11 @@ from sqlalchemy import text
 
 from app.api.auth import is_authenticated
 from app.api.deps import QueueDep, SessionDep, SettingsDep
+from app.api.routing import ThreadedRoute
 from app.api.schemas import Health
 from app.worker.live_client import ping
 
-router = APIRouter(tags=["health"])
+router = APIRouter(tags=["health"], route_class=ThreadedRoute)
 
 
 @router.get("/health", response_model=Health)

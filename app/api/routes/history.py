@@ -20,18 +20,21 @@ from app.api.deps import RecordingId, SessionDep, SettingsDep, Since, Until
 from app.api.history import aggregate
 from app.api.routes.recordings import _get as get_or_404
 from app.api.routes.recordings import _public as recording_answer
+from app.api.routing import ThreadedRoute
 from app.api.schemas import HistoryPublic, RecordingPatch, RecordingPublic, error_responses
 from app.db import history
 from app.db import repository as repo
 from app.worker.retention import remove_files
 
-router = APIRouter(prefix="/history", tags=["history"], responses=error_responses(422))
-recordings = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
+router = APIRouter(prefix="/history", tags=["history"], responses=error_responses(422), route_class=ThreadedRoute)
+recordings = APIRouter(
+    prefix="/recordings", tags=["recordings"], responses=error_responses(422), route_class=ThreadedRoute
+)
 
 Text = Annotated[str | None, Query(max_length=200)]
 
 
-def history_filter(
+async def history_filter(
     site: Text = None,
     start: Since = None,
     end: Until = None,

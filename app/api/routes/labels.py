@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.agreement import agreement
 from app.api.deps import MAX_INT, RecordingId, SessionDep, SettingsDep
+from app.api.routing import ThreadedRoute
 from app.api.schemas import UtcDatetime, error_responses
 from app.db import repository as repo
 from app.db.models import LabelRow, Recording
@@ -22,7 +23,7 @@ from app.pipeline import labels as staff
 from app.pipeline.evaluate import LabelsError
 from app.pipeline.labels import FACE_MATCH_IOU, LABELS, StaffLabel
 
-router = APIRouter(prefix="/recordings", tags=["labels"], responses=error_responses(422))
+router = APIRouter(prefix="/recordings", tags=["labels"], responses=error_responses(422), route_class=ThreadedRoute)
 ONE = error_responses(404, 422)
 #: the largest labels file taken (a label a frame of a long recording fits easily)
 MAX_FILE_BYTES = 20 * 1024 * 1024

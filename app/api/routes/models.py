@@ -14,10 +14,11 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 
 from app.api.deps import SessionDep, SettingsDep
+from app.api.routing import ThreadedRoute
 from app.api.schemas import error_responses
 from app.db import adaptations as store
 
-router = APIRouter(prefix="/models", tags=["models"], responses=error_responses(422))
+router = APIRouter(prefix="/models", tags=["models"], responses=error_responses(422), route_class=ThreadedRoute)
 
 ModelName = Annotated[
     str,

@@ -30,6 +30,7 @@ from app.api.deps import (
 from app.api.edge import private_image_headers, refuse_control
 from app.api.frame_docs import api_frames, document_head, document_tail, stream_csv, stream_document
 from app.api.frames import face_jpeg, frame_jpeg
+from app.api.routing import ThreadedRoute, quick, whole_or_streamed
 from app.api.schemas import (
     AnalysesPublic,
     AnalysisPublic,
@@ -54,7 +55,7 @@ from app.db.models import Recording, RecordingStatus
 from app.pipeline.export import FACES_CSV_COLUMNS, face_rows, faces_csv_name, person_document, recording_fields
 from app.pipeline.models import ModelError, check_model_name
 
-router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422))
+router = APIRouter(prefix="/recordings", tags=["recordings"], responses=error_responses(422), route_class=ThreadedRoute)
 #: the errors of a route that reads one recording
 ONE = error_responses(404, 422)
 #: the multipart body of POST /recordings, as the upload parser reads it (it is not a FastAPI form)
@@ -218,6 +219,7 @@ async def upload_recording(request: Request, session: SessionDep, settings: Sett
 
 
 @router.get("", response_model=RecordingsPublic)
+@quick
 def list_recordings(
     session: SessionDep,
     site: str | None = None,
@@ -231,11 +233,12 @@ def list_recordings(
         session, site=site, status=status_, start=start, end=end, offset=offset, limit=limit
     )
     ids = [r.id for r in rows]
-    jobs, scenes = repo.latest_jobs(session, recording_ids=ids), repo.scenes_of(session, recording_ids=ids)
+    jobs, scenes = repo.latest_jobs(session, recording_ids=ids), repo.scene_counts_of(session, recording_ids=ids)
     return RecordingsPublic(data=[recording_public(r, jobs.get(r.id), scenes[r.id]) for r in rows], count=count)
 
 
 @router.get("/{recording_id}", response_model=RecordingPublic, responses=ONE)
+@quick
 def get_recording(recording_id: RecordingId, session: SessionDep) -> Any:
     return _public(session, _get(session, recording_id))
 
@@ -262,13 +265,13 @@ def _json_frames(parts: Iterator[Packed], spans: list[tuple[int, int, int]]) -> 
     summary="The frames start..end with their faces (streamed; the timeline asks only for the window it shows)",
     responses=ONE,
 )
+@quick
 def get_frames(
     recording_id: RecordingId, request: Request, session: SessionDep, start: FrameBound = None, end: FrameBound = None
 ) -> Any:
     _get(session, recording_id)
     spans = repo.scene_spans(session, recording_id=recording_id)
-    body = _json_frames(_stream_frames(request, recording_id, start, end), spans)
-    return StreamingResponse(body, media_type="application/json")
+    return whole_or_streamed(_json_frames(_stream_frames(request, recording_id, start, end), spans), "application/json")
 
 
 @router.get(
@@ -277,6 +280,7 @@ def get_frames(
     summary="Per-bin aggregates of frames start..end for a timeline of `bins` columns (the zoom level shown)",
     responses=error_responses(404, 422, reasons={422: "also: end is before start"}),
 )
+@quick
 def get_timeline(
     recording_id: RecordingId,
     session: SessionDep,
@@ -318,6 +322,7 @@ def get_analyses(
 
 
 @router.get("/{recording_id}/scenes", response_model=ScenesPublic, responses=ONE)
+@quick
 def get_scenes(recording_id: RecordingId, session: SessionDep) -> Any:
     rec = _get(session, recording_id)
     rows = repo.scenes(session, recording_id=recording_id)
@@ -369,6 +374,7 @@ def export_csv(recording_id: RecordingId, request: Request, session: SessionDep)
     summary="Each face track that lasts, as a person: time span, face sizes, shares, emotion, key face",
     responses=ONE,
 )
+@quick
 def get_people(recording_id: RecordingId, session: SessionDep) -> Any:
     rec = _get(session, recording_id)
     has_video = rec.kind == "upload" and bool(rec.source_path) and Path(rec.source_path).is_file()

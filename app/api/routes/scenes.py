@@ -10,21 +10,25 @@ from fastapi import APIRouter, Query
 
 from app.api.deps import Offset, SessionDep
 from app.api.routes.history import FilterDep
+from app.api.routing import ThreadedRoute, quick
 from app.api.schemas import SceneHistoryItem, SceneHistoryPublic, error_responses
 from app.api.views import scene_public
 from app.db import history
 
-router = APIRouter(prefix="/scenes", tags=["scenes"], responses=error_responses(422))
+router = APIRouter(prefix="/scenes", tags=["scenes"], responses=error_responses(422), route_class=ThreadedRoute)
 
 
 @router.get("", response_model=SceneHistoryPublic)
+@quick
 def scene_history(
     session: SessionDep, f: FilterDep, offset: Offset = 0, limit: Annotated[int, Query(ge=1, le=5000)] = 500
 ) -> Any:
     rows, count = history.scenes(session, f, offset=offset, limit=limit)
     data = [
-        SceneHistoryItem(
-            **scene_public(h.scene, h.recording).model_dump(),
+        scene_public(
+            h.scene,
+            h.recording,
+            SceneHistoryItem,
             recording_id=h.recording.id,
             recording_title=h.recording.title,
             site=h.recording.site.name if h.recording.site else None,

@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.api.deps import MAX_INT, FrameNumber, QueueDep, RecordingId, SessionDep, SettingsDep
 from app.api.edge import private_image_headers
 from app.api.frames import face_jpeg
+from app.api.routing import ThreadedRoute
 from app.api.schemas import UtcDatetime, error_responses
 from app.db import adaptations as store
 from app.db import repository as repo
@@ -26,7 +27,7 @@ from app.pipeline.models import DEFAULT_MODEL, ModelError, check_model_name
 from app.pipeline.types import FaceBox
 from app.worker.adapt_steps import parent_model
 
-router = APIRouter(tags=["adaptation"], responses=error_responses(422))
+router = APIRouter(tags=["adaptation"], responses=error_responses(422), route_class=ThreadedRoute)
 
 SiteName = Annotated[
     str, PathParam(min_length=1, max_length=200, description="the site's name, URL-encoded (as recordings name it)")

@@ -35,12 +35,13 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from app.api.auth import is_authenticated
 from app.api.frames import blurred_jpeg
 from app.api.live_hub import LiveHub
+from app.api.routing import ThreadedRoute
 from app.pipeline.schedule import BackPressure, suggested_fps
 from app.settings import Settings
 from app.worker.hello import HelloError, finite_number, parse_hello
 from app.worker.live_client import NoWorker, open_stream
 
-router = APIRouter(tags=["live"])
+router = APIRouter(tags=["live"], route_class=ThreadedRoute)
 #: RFC 6455 close code 1013: the server is overloaded; the client may retry later
 WS_1013_TRY_AGAIN_LATER = 1013
 log = logging.getLogger("groupmood.stream")
