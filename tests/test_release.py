@@ -86,7 +86,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/_data/static/css/app.css",
         "app/_data/migrations/env.py",
         "app/_data/alembic.ini",
-        "app/assets/models/yunet_s_640_640.onnx",
+        "app/assets/models/yunet_s.onnx",
         "app/assets/models/minixception_ft.pt",
         "app/assets/models/faceapi_ft.pt",
         "app/assets/models/face_expression_model.bin",

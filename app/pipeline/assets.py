@@ -7,7 +7,9 @@ from pathlib import Path
 from app.resources import assets_dir
 
 ASSETS = assets_dir()
-YUNET_MODEL = ASSETS / "models" / "yunet_s_640_640.onnx"
+#: YuNet (libfacedetection) with a free input size: the published yunet_s_640_640.onnx with its
+#: declared shapes freed, weights untouched (scripts/yunet_dynamic.py)
+YUNET_MODEL = ASSETS / "models" / "yunet_s.onnx"
 MINIXCEPTION_WEIGHTS = ASSETS / "models" / "fer_minixception.pt"
 #: mini-Xception with its head fine-tuned on all of faces-dev (benchmarks/finetune.py --everyone);
 #: half the default ensemble

@@ -89,6 +89,9 @@ class PipelineConfig:
     #: With ``scene_rule="weighted"``: each frame weighs its fused confidence (False: every frame
     #: with a face counts the same).
     weigh_frames_by_confidence: bool = True
+    #: Where YuNet runs: "onnxruntime" (default; the same faces as OpenCV's, to 0.001 px, in less
+    #: than half the CPU, docs/benchmarks/speed.md) or "opencv" (``cv2.FaceDetectorYN``, as before).
+    detector_runtime: str = "onnxruntime"
     #: Detector score threshold (YuNet) and the smallest face side in pixels that is kept.
     score_threshold: float = 0.4
     min_face_px: int = 16

@@ -13,6 +13,7 @@ from app.pipeline.config import DetectorName, PipelineConfig
 from app.pipeline.protocols import FaceDetector
 from app.pipeline.schedule import Region
 from app.pipeline.types import FaceBox, Image
+from app.pipeline.yunet import YuNetSession
 
 
 def _scale_for(image: Image, max_side: int) -> float:
@@ -32,13 +33,16 @@ FAR_BIG_MIN_SCORE = 0.6
 #: detect_near: the region searched is this many (scaled) face heights square; scaled at most so much
 NEAR_SPAN = 3
 NEAR_MAX_SCALE = 3.0
-#: YuNet nets kept, one per input size: the frame, its far search, the second look, and the far
-#: regions (their sides rounded, schedule.far_regions, so a few sizes recur)
+#: OpenCV nets kept (``runtime="opencv"``), one per input size: the frame, its far search, the
+#: second look, and the far regions (their sides rounded, schedule.far_regions, so a few recur)
 NET_CACHE = 24
+#: where YuNet runs: ONNX Runtime (app/pipeline/yunet.py; the same faces in less than half the
+#: time) or OpenCV's ``FaceDetectorYN`` (what the engine used before; kept for comparison)
+RUNTIMES = ("onnxruntime", "opencv")
 
 
 class YuNetDetector:
-    """OpenCV's ``FaceDetectorYN`` with the YuNet ONNX model shipped in the package."""
+    """YuNet, the ONNX model shipped in the package, on ONNX Runtime (or OpenCV's ``FaceDetectorYN``)."""
 
     name = "yunet"
 
@@ -53,10 +57,18 @@ class YuNetDetector:
         far_scale: float = 0.0,
         far_below_px: int = 40,
         near_px: int = 0,
+        runtime: str = "onnxruntime",
     ) -> None:
+        if runtime not in RUNTIMES:
+            raise ValueError(f"unknown YuNet runtime {runtime!r}: one of {', '.join(RUNTIMES)}")
         self._model = str(model)
         self._thresholds = (score_threshold, nms_threshold)
         self._nets: dict[tuple[int, int], cv2.FaceDetectorYN] = {}  # one per input size (resizing costs)
+        self._session = (
+            YuNetSession(model, score_threshold=score_threshold, nms_threshold=nms_threshold)
+            if runtime == "onnxruntime"
+            else None
+        )
         self.max_side = max_side
         self.min_face_px = min_face_px
         self.far_scale = far_scale
@@ -153,6 +165,11 @@ class YuNetDetector:
 
     def _run(self, image: Image) -> list[FaceBox]:
         """YuNet's raw boxes on ``image`` as it is (unclipped, its own pixels)."""
+        if self._session is not None:
+            return [
+                FaceBox(float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[14]))
+                for r in self._session.run(image)
+            ]
         size = (image.shape[1], image.shape[0])
         net = self._nets.get(size)
         if net is None:
@@ -220,4 +237,5 @@ def make_detector(config: PipelineConfig) -> FaceDetector:
         far_scale=config.far_search_scale,
         far_below_px=config.far_search_below_px,
         near_px=config.track_look_px,
+        runtime=config.detector_runtime,
     )
