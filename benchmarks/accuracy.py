@@ -544,6 +544,14 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         ),
         "speed: detection at most 7.5/s": replace(default, max_detects_per_s=7.5),
         "speed: stable reliable tracks read at most 5/s": replace(default, stable_reads_per_s=5.0),
+        "speed: stable reliable tracks read at most 7.5/s": replace(default, stable_reads_per_s=7.5),
+        "speed: whole-frame far search on every frame that calls for it (the default before)": replace(
+            default, far_frame_every=1
+        ),
+        "speed: whole-frame far search on at most every 4th frame, regions between": replace(
+            default, far_frame_every=4
+        ),
+        "speed: far search of the scaled-up frame on one thread": replace(default, detector_far_threads=0),
         "speed: all three": replace(default, far_frame_per_s=3.0, max_detects_per_s=7.5, stable_reads_per_s=5.0),
     }
 

@@ -99,12 +99,13 @@ class FrameAnalyzer:
         )
         self.times = StageTimes()
         self.reads = config.read_policy()
-        self.far = config.far_policy()
+        self.far = config.far_policy(self.fps)
         # stage 1 (detect) writes _read_at, stage 2 (fuse) _runs: each dict has one writer
         self._read_at: dict[int, float] = {}  # track -> when a face of it was last read
         self._runs: dict[int, tuple[int, int]] = {}  # track -> (valence of its latest readings, how many in a row)
         self._detected_at: float | None = None  # when faces were last detected
         self._far_frame_at: float | None = None  # when the whole frame was last searched for far faces
+        self._far_found: list[FaceBox] = []  # the small faces that search found
 
     def process(self, frames: Sequence[Frame]) -> list[FrameResult]:
         """Analyse frames in order; all their judgeable faces go through the classifier in one batch."""
@@ -171,7 +172,7 @@ class FrameAnalyzer:
         (app/pipeline/schedule.py): while a tracked face smaller than ``far_search_below_px`` is
         about, the whole frame scaled up (the scale a group's faces were found at stays the same
         until they are all near, rather than switching back and forth as the nearest one crosses)
-        or, between whole-frame searches (``far_frame_per_s``), the frame at its own scale plus
+        or, between whole-frame searches (``far_frame_per_s``, ``far_frame_every``), the frame at its own scale plus
         the regions around the small tracked faces; with no small face tracked, the frame at its
         own scale and, if no face found there is near, the whole frame scaled up. Then each face
         tracked a moment ago that none of them covers is looked for again around where its track
@@ -182,25 +183,40 @@ class FrameAnalyzer:
         if far is not None and cfg.far_search_scale > 1.0 and self.tracker is not None:
             smallest = self.tracker.smallest_recent()
             plan = schedule.far_search(now, self._far_frame_at, smallest, self.far)
-            regions = getattr(self.detector, "detect_regions", None)
-            if plan is FarSearch.REGIONS and regions is not None:
+            if plan is FarSearch.REGIONS:
                 boxes = self._plain(image)
-                height, width = image.shape[:2]
-                expected = [b for _, b in self.tracker.expected(now)]
-                areas = schedule.far_regions(expected, width, height, self.far.region_pad, below_px=self.far.below_px)
-                boxes += [b for b in regions(image, areas) if not any(b.same_face(o) for o in boxes)]
+                boxes += self._far_regions(image, now, boxes)
             elif plan is not FarSearch.NONE:
-                boxes = list(far(image))
-                self._far_frame_at = now
+                boxes = self._far_frame(far(image), now)
             elif self.far.frame_per_s > 0 and hasattr(self.detector, "detect_plain"):
                 boxes = self._plain(image)
                 biggest = max((b.h for b in boxes), default=None)
                 if schedule.far_search_after(now, self._far_frame_at, biggest, self.far):
-                    self._far_frame_at = now
-                    boxes += [b for b in far(image) if not any(b.same_face(o) for o in boxes)]
+                    boxes += [b for b in self._far_frame(far(image), now) if not any(b.same_face(o) for o in boxes)]
+                elif biggest is None or biggest < self.far.below_px:
+                    boxes += self._far_regions(image, now, boxes)
         if boxes is None:
             boxes = list(self.detector.detect(image))
         return self._look_again(image, now, boxes)
+
+    def _far_frame(self, found: list[FaceBox], now: float) -> list[FaceBox]:
+        """A whole-frame far search's faces; its small ones are kept for the region searches until
+        the next (a weak far face starts no track, yet it is where a far group is)."""
+        self._far_frame_at = now
+        self._far_found = [b for b in found if b.h < self.far.below_px]
+        return found
+
+    def _far_regions(self, image: Image, now: float, boxes: list[FaceBox]) -> list[FaceBox]:
+        """The far search around where small faces are expected: the tracks' small faces, and the
+        small faces the last whole-frame search found (within the tracker's recent window)."""
+        regions = getattr(self.detector, "detect_regions", None)
+        if regions is None or self.tracker is None:
+            return []
+        height, width = image.shape[:2]
+        tracked = [b for _, b in self.tracker.expected(now)]
+        expected = schedule.far_targets(tracked, self._far_found, now, self._far_frame_at, self.far)
+        areas = schedule.far_regions(expected, width, height, self.far.region_pad, below_px=self.far.below_px)
+        return [b for b in regions(image, areas) if not any(b.same_face(o) for o in boxes)]
 
     def _plain(self, image: Image) -> list[FaceBox]:
         plain = getattr(self.detector, "detect_plain", self.detector.detect)

@@ -111,6 +111,14 @@ class PipelineConfig:
     #: each side of where their tracks expect them (app/pipeline/schedule.py).
     far_frame_per_s: float = 0.0
     far_region_pad: float = 1.5
+    #: ...and on at most every ``far_frame_every``-th frame (1: every frame that calls for it). 2
+    #: (the default): on held-out walkthroughs every other frame read more frames right than every
+    #: frame (15 fps 76.2% against 74.5%, 30 fps 74.5% against 73.8%) at half the search's cost
+    #: (docs/benchmarks/speed.md); every fourth frame read fewer at 30 fps.
+    far_frame_every: int = 2
+    #: ONNX Runtime threads for YuNet on inputs bigger than a 640x480 frame (the far search's
+    #: frame scaled up): the classifier's core is often idle meanwhile. The same faces either way.
+    detector_far_threads: int = 2
     #: Relative margin added around a face box before it is cropped for the classifier: on still
     #: photos (and in the training tools) ``crop_margin``; on video frames ``frame_crop_margin``
     #: (the bare box reads best there, a 0.2 margin best on photos: both measured, docs/changelog.md).
@@ -228,6 +236,10 @@ class PipelineConfig:
             raise ValueError(f"stable_reads_per_s must be 0 (as other tracks) or more, got {self.stable_reads_per_s}")
         if not self.far_frame_per_s >= 0:
             raise ValueError(f"far_frame_per_s must be 0 (every frame) or more, got {self.far_frame_per_s}")
+        if self.far_frame_every < 1:
+            raise ValueError(f"far_frame_every must be 1 (every frame) or more, got {self.far_frame_every}")
+        if self.detector_far_threads < 0:
+            raise ValueError(f"detector_far_threads must be 0 (one session) or more, got {self.detector_far_threads}")
         if self.stable_after < 1:
             raise ValueError(f"stable_after must be 1 or more readings, got {self.stable_after}")
         if not self.max_detects_per_s >= 0:
@@ -273,8 +285,14 @@ class PipelineConfig:
             return ReadPolicy(per_s=0.0)
         return ReadPolicy(self.max_reads_per_s, self.stable_reads_per_s, self.stable_after, self.stable_reliability)
 
-    def far_policy(self) -> FarPolicy:
-        return FarPolicy(float(self.far_search_below_px), self.far_frame_per_s, self.far_region_pad)
+    def far_policy(self, fps: float) -> FarPolicy:
+        """When and where to search for far faces on video of ``fps`` frames a second: the whole
+        frame at most ``far_frame_per_s`` times a second and on every ``far_frame_every``-th frame
+        (the stricter of the two), the regions around small faces between."""
+        rates = [
+            r for r in (self.far_frame_per_s, fps / self.far_frame_every if self.far_frame_every > 1 else 0) if r > 0
+        ]
+        return FarPolicy(float(self.far_search_below_px), min(rates, default=0.0), self.far_region_pad)
 
     def for_live(self) -> PipelineConfig:
         """A live stream: the far-face search no wider than ``live_far_search_scale``."""

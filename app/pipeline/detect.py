@@ -58,6 +58,7 @@ class YuNetDetector:
         far_below_px: int = 40,
         near_px: int = 0,
         runtime: str = "onnxruntime",
+        far_threads: int = 0,
     ) -> None:
         if runtime not in RUNTIMES:
             raise ValueError(f"unknown YuNet runtime {runtime!r}: one of {', '.join(RUNTIMES)}")
@@ -65,7 +66,12 @@ class YuNetDetector:
         self._thresholds = (score_threshold, nms_threshold)
         self._nets: dict[tuple[int, int], cv2.FaceDetectorYN] = {}  # one per input size (resizing costs)
         self._session = (
-            YuNetSession(model, score_threshold=score_threshold, nms_threshold=nms_threshold)
+            YuNetSession(
+                model,
+                score_threshold=score_threshold,
+                nms_threshold=nms_threshold,
+                big_threads=far_threads,
+            )
             if runtime == "onnxruntime"
             else None
         )
@@ -238,4 +244,5 @@ def make_detector(config: PipelineConfig) -> FaceDetector:
         far_below_px=config.far_search_below_px,
         near_px=config.track_look_px,
         runtime=config.detector_runtime,
+        far_threads=config.detector_far_threads,
     )

@@ -104,6 +104,9 @@ class FarPolicy:
     below_px: float = 40.0
     frame_per_s: float = 0.0
     region_pad: float = 1.5
+    #: how long the small faces a whole-frame search found are searched around after it (the
+    #: tracker's recent window for its own faces)
+    found_keep_s: float = 0.5
 
 
 def far_search(
@@ -130,6 +133,24 @@ def far_search_after(
     if biggest_found is not None and biggest_found >= policy.below_px:
         return False
     return policy.frame_per_s <= 0 or due(now, last_frame_search, policy.frame_per_s)
+
+
+def far_targets(
+    tracked: list[FaceBox],
+    found: list[FaceBox],
+    now: float,
+    found_at: float | None,
+    policy: FarPolicy,
+) -> list[FaceBox]:
+    """The faces a region search looks around: where the tracks expect their faces (``tracked``),
+    and the small faces the last whole-frame search found at ``found_at`` (``found``) for
+    ``found_keep_s`` after it, those no tracked face covers. A far face detected weakly starts no
+    track, yet it is where a far group is: without it, such a face would be looked for again only
+    at the next whole-frame search."""
+    targets = list(tracked)
+    if found_at is None or not 0.0 <= now - found_at <= policy.found_keep_s:
+        return targets
+    return targets + [b for b in found if b.h < policy.below_px and not any(b.same_face(t) for t in tracked)]
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,12 +39,14 @@ class YuNetSession:
         nms_threshold: float = 0.3,
         top_k: int = 5000,
         threads: int = 1,
+        big_threads: int = 0,
+        big_pixels: int = 640 * 480,
     ) -> None:
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        options.log_severity_level = 3
-        self._session = ort.InferenceSession(str(model), options, providers=["CPUExecutionProvider"])
+        self._session = _session(model, threads)
+        #: inputs of more than ``big_pixels`` (the far search's frame scaled up) run on a session
+        #: of ``big_threads`` threads (0: the one session): the classifier's core is often idle then
+        self._big = _session(model, big_threads) if big_threads > 0 else self._session
+        self.big_pixels = big_pixels
         self._input = self._session.get_inputs()[0].name
         self.score_threshold = score_threshold
         self.nms_threshold = nms_threshold
@@ -58,7 +60,8 @@ class YuNetSession:
         pad_w = ((width - 1) // DIVISOR + 1) * DIVISOR
         blob = np.zeros((1, 3, pad_h, pad_w), np.float32)
         blob[0, :, :height, :width] = np.moveaxis(image, -1, 0)
-        outputs = self._session.run(None, {self._input: blob})
+        session = self._big if pad_h * pad_w > self.big_pixels else self._session
+        outputs = session.run(None, {self._input: blob})
         n = len(STRIDES)
         rows = []
         for i, stride in enumerate(STRIDES):
@@ -97,3 +100,12 @@ class YuNetSession:
                 r, c = np.divmod(np.arange(rows * cols, dtype=np.float32), np.float32(cols))
                 grid = self._grids[key] = (c, r)
         return grid
+
+
+def _session(model: Path, threads: int) -> ort.InferenceSession:
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")  # no busy wait on the other core
+    return ort.InferenceSession(str(model), options, providers=["CPUExecutionProvider"])

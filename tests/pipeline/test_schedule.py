@@ -17,6 +17,7 @@ from app.pipeline.schedule import (
     far_regions,
     far_search,
     far_search_after,
+    far_targets,
     frame_to_read,
     live_answer,
     read_due,
@@ -114,6 +115,21 @@ def test_far_search_after_the_detector_only_when_nobody_is_near() -> None:
     assert far_search_after(0.2, 0.0, 30.0, FarPolicy(frame_per_s=0.0))
 
 
+def test_far_targets_keep_the_small_faces_a_whole_frame_search_found_for_a_moment() -> None:
+    policy = FarPolicy(below_px=40.0, frame_per_s=7.5, found_keep_s=0.5)
+    tracked = [FaceBox(100, 100, 24, 30, 0.9)]
+    found = [
+        FaceBox(101, 102, 24, 30, 0.9),  # the tracked face, found again: not twice
+        FaceBox(400, 120, 22, 26, 0.45),  # weak: no track started, yet a far face
+        FaceBox(300, 200, 80, 90, 0.9),  # near: the plain detector finds it
+    ]
+    targets = far_targets(tracked, found, now=1.2, found_at=1.0, policy=policy)
+    assert targets == [tracked[0], found[1]]
+    assert far_targets(tracked, found, now=1.6, found_at=1.0, policy=policy) == tracked  # too long ago
+    assert far_targets(tracked, found, now=0.9, found_at=1.0, policy=policy) == tracked  # the clock went back
+    assert far_targets([], found, now=1.0, found_at=None, policy=policy) == []
+
+
 def test_far_regions_cover_each_small_face_and_merge_a_group() -> None:
     group = [FaceBox(100, 200, 20, 24, 0.9), FaceBox(140, 205, 20, 24, 0.9), FaceBox(180, 198, 22, 26, 0.9)]
     alone = FaceBox(500, 50, 20, 24, 0.9)
@@ -187,3 +203,22 @@ def test_back_pressure_asks_for_the_read_rate_only_after_a_long_shortfall() -> N
     assert suggested_fps([fresh] + [old] * 9, 30.0, 8.0, policy) == 8.0  # the rate the engine reads at
     assert suggested_fps([fresh] + [old] * 9, 10.0, 9.0, policy) == 7.0  # at most 0.7 of what it sent
     assert suggested_fps([old] * 10, 3.0, 0.5, policy) == 2.0  # never under min_fps
+
+
+def test_the_whole_frame_far_search_rate_follows_the_frame_rate_and_the_stricter_cap() -> None:
+    from app.pipeline.config import PipelineConfig
+
+    default = PipelineConfig()
+    assert default.far_policy(15.0).frame_per_s == 7.5  # every other frame
+    assert default.far_policy(30.0).frame_per_s == 15.0
+    assert PipelineConfig(far_frame_per_s=3.0).far_policy(30.0).frame_per_s == 3.0  # the per-second cap is stricter
+    assert PipelineConfig(far_frame_per_s=20.0).far_policy(30.0).frame_per_s == 15.0
+    assert PipelineConfig(far_frame_every=1).far_policy(15.0).frame_per_s == 0.0  # every frame that calls for it
+    fps = 15.0
+    searched, last = [], None
+    for n in range(30):  # a far group in sight throughout: the whole frame on every other frame
+        now = n / fps
+        if far_search(now, last, 24.0, default.far_policy(fps)) is FarSearch.FRAME:
+            searched.append(n)
+            last = now
+    assert searched == list(range(0, 30, 2))

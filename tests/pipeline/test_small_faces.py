@@ -106,3 +106,23 @@ def test_the_far_search_around_tracked_faces_finds_what_the_whole_frame_search_f
     kept = [w for w in whole if any(same(w, b) for b in found)]
     assert len(kept) >= len(whole) - 1  # the faces found on the whole frame, found again in place
     assert len(found) <= 5 and all(b.h < 2 * face_px for b in found)  # five people, no big false face
+
+
+def test_between_whole_frame_searches_a_weakly_found_far_group_is_searched_around(shared: Path) -> None:
+    """A far face found weakly by a whole-frame far search starts no track; the frames until the
+    next whole-frame search look for it again around where it was (schedule.far_targets) instead
+    of not at all."""
+    from app.pipeline.analyzer import FrameAnalyzer
+    from app.pipeline.types import Frame
+
+    frame = group_at(20)
+    # no face starts a track (every face found is as weak as a far one often is); every frame detected
+    config = PipelineConfig.for_method("default", far_frame_per_s=7.5, track_high_score=1.01, max_detects_per_s=0)
+    detector = make_detector(config)
+    plain = detector.detect_plain(frame)  # type: ignore[attr-defined]
+    analyzer = FrameAnalyzer(config, detector, classifier=None, fps=30.0)  # type: ignore[arg-type]
+    found = [analyzer.detect([Frame(n, frame, (n - 1) / 30)]).per_frame[0].boxes for n in (1, 2, 3)]
+    assert len(found[0]) > len(plain)  # the whole frame, scaled up, finds faces the plain pass misses
+    for later in found[1:]:  # not due for the whole frame again (7.5 a second at 30 fps)
+        assert len(later) >= len(found[0]) > len(plain)
+        assert all(b.h < 40 for b in later)

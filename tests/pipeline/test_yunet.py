@@ -39,9 +39,9 @@ def in_order(rows: np.ndarray) -> np.ndarray:
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]
 
 
-@pytest.mark.parametrize("scale", [1.0, 2.0, 0.5, 0.37])
-def test_onnxruntime_gives_opencvs_faces_on_real_frames(scale: float) -> None:
-    session = YuNetSession(YUNET_MODEL, score_threshold=0.4)
+@pytest.mark.parametrize(("scale", "big_threads"), [(1.0, 0), (2.0, 0), (2.0, 2), (0.5, 0), (0.37, 0)])
+def test_onnxruntime_gives_opencvs_faces_on_real_frames(scale: float, big_threads: int) -> None:
+    session = YuNetSession(YUNET_MODEL, score_threshold=0.4, big_threads=big_threads)
     faces = 0
     for frame in demo_frames():
         image = frame if scale == 1.0 else cv2.resize(frame, None, fx=scale, fy=scale)
