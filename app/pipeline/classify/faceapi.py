@@ -49,11 +49,12 @@ class _SepConv(nn.Module):
     def __init__(self, cin: int, cout: int, stride: int = 1) -> None:
         super().__init__()
         self.stride = stride
-        self.depthwise = nn.Conv2d(cin, cin, 3, stride=stride, groups=cin, bias=False)
+        # stride 1: 'same' is one pixel on every side, which the convolution pads itself (no copy)
+        self.depthwise = nn.Conv2d(cin, cin, 3, stride=stride, groups=cin, bias=False, padding=int(stride == 1))
         self.pointwise = nn.Conv2d(cin, cout, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out: torch.Tensor = self.pointwise(self.depthwise(_same_pad(x, self.stride)))
+        out: torch.Tensor = self.pointwise(self.depthwise(x if self.stride == 1 else _same_pad(x, self.stride)))
         return out
 
 
@@ -191,11 +192,13 @@ def resize_bilinear_tf(image: npt.NDArray[np.float32], size: int) -> npt.NDArray
 
     y0, y1, fy = axis(h)
     x0, x1, fx = axis(w)
+    # separable: the output's rows first (from two source rows each), then its columns; the same
+    # bilinear weights as the four-corner form, in a third of the work
     img = image.astype(np.float64)
-    fx3 = fx[None, :, None]
-    top = img[y0][:, x0] + (img[y0][:, x1] - img[y0][:, x0]) * fx3
-    bottom = img[y1][:, x0] + (img[y1][:, x1] - img[y1][:, x0]) * fx3
-    out: npt.NDArray[np.float32] = (top + (bottom - top) * fy[:, None, None]).astype(np.float32)
+    top, bottom = img[y0], img[y1]
+    rows = top + (bottom - top) * fy[:, None, None]
+    left, right = rows[:, x0], rows[:, x1]
+    out: npt.NDArray[np.float32] = (left + (right - left) * fx[None, :, None]).astype(np.float32)
     return out
 
 
