@@ -8,8 +8,11 @@ docs/benchmarks/group-emotion.md.
 1. The held-out people (benchmarks/finetune.py's split: outside all training) are split in two
    halves by person. Walkthroughs of half A (``calA_*``) fit the logistic maps, walkthroughs of half
    B (``calB_*``) measure the expected calibration error (ECE, 10 bins) before and after, and a
-   reliability diagram of both is drawn (``--out``/reliability.png).
-   - a frame's confidence: the logistic of its raw confidence (fuse.frame_confidence);
+   reliability diagram of both is drawn (``--out``/reliability.png). Both halves are filmed at each
+   ``--fit-fps`` and fitted and measured together: one map serves every frame rate.
+   - a frame's confidence: the logistic of the fused mass of its emotion (fuse.frame_confidence,
+     ``PipelineConfig.frame_calibration``); "before" is the figure frames carried until then, the
+     mean of their faces' reliability times mass (fuse.frame_weight, what the weighted rule weighs);
    - a scene's and a recording's: the logistic of the share of its frames with its emotion
      (``PipelineConfig.span_calibration``; the raw figure is the share itself).
 2. The table: the standard walkthroughs of benchmarks/accuracy.py (all held-out people; half of
@@ -31,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from app.pipeline.config import PipelineConfig, SceneRule
+from app.pipeline.fuse import frame_weight
 from app.pipeline.run import analyze, summarise
 from app.pipeline.sources import open_source
 from app.pipeline.types import Analysis
@@ -80,6 +84,18 @@ def score(
     if frame_map is not None:
         s.frame_confidence = [(logistic(c, frame_map), r) for c, r in s.frame_confidence]
     return s
+
+
+def weight_pairs(analyses: list[Analysis], walks: list[Walkthrough]) -> list[tuple[float, bool]]:
+    """(fuse.frame_weight, right) of every frame with a face in sight: the frame confidence before
+    it was calibrated, scored as a confidence."""
+    pairs = []
+    for a, w in zip(analyses, walks, strict=True):
+        for f, truth in zip(a.frames, w.frames, strict=True):
+            weight = frame_weight(f.faces, f.emotion)
+            if truth.valence is not None and weight is not None:
+                pairs.append((weight, f.emotion is truth.valence))
+    return pairs
 
 
 def reliability_points(pairs: list[tuple[float, bool]], bins: int = 10) -> tuple[list[float], list[float], list[int]]:
@@ -144,6 +160,9 @@ def main() -> None:
     parser.add_argument("--fps", type=float, nargs="+", default=[15.0, 30.0], help="frame rates of the table")
     parser.add_argument("--videos", type=int, default=10, help="walkthroughs of the table (3 groups each)")
     parser.add_argument("--fit-videos", type=int, default=5, help="walkthroughs of each half for the calibration")
+    parser.add_argument(
+        "--fit-fps", type=float, nargs="+", default=[15.0, 30.0], help="frame rates of the calibration walkthroughs"
+    )
     parser.add_argument("--model", default=HELDOUT_DEFAULT, help="emotion model (default: the held-out twin)")
     parser.add_argument("--out", type=Path, default=OUT, help="videos, calibration.json and reliability.png")
     parser.add_argument(
@@ -159,7 +178,8 @@ def main() -> None:
         parser.error(f"{args.faces}: no labels.csv here; give the faces-dev folder with --faces")
     args.out.mkdir(parents=True, exist_ok=True)
     use_heldout_models()
-    default = PipelineConfig.for_method("default", model=args.model)
+    # the frames carry the raw mass (frame_calibration 0 0): the maps are applied when scoring
+    default = replace(PipelineConfig.for_method("default", model=args.model), frame_calibration=(0.0, 0.0))
     engines = Engines()
     people = held_out(load_people(args.faces))
 
@@ -183,6 +203,7 @@ def main() -> None:
         ):
             config = replace(calibrated, scene_rule=rule)
             row = table_row(name, fps, score(runs, walks, config, frame_map))
+            row["frame_ece_before"] = ece(weight_pairs(runs, walks))
             rows.append(row)
             print("  " + "  ".join(f"{k} {v}" for k, v in row.items() if k != "spans"), flush=True)
     report["table"] = rows
@@ -202,8 +223,10 @@ def calibrate(
     and after, the reliability diagram)."""
     half_a, half_b = halves(people)
     print(f"held-out people: {len(people)} photos; half A {len(half_a)}, half B {len(half_b)}", flush=True)
-    fit_walks = walkthroughs(half_a, args.fit_videos, args.out, prefix="calA")
-    test_walks = walkthroughs(half_b, args.fit_videos, args.out, prefix="calB")
+    fit_walks, test_walks = [], []
+    for fps in args.fit_fps:  # the same maps serve every frame rate: fitted on all of them together
+        fit_walks += walkthroughs(half_a, args.fit_videos, args.out, prefix="calA", fps=fps)
+        test_walks += walkthroughs(half_b, args.fit_videos, args.out, prefix="calB", fps=fps)
     fit_runs = run_walks(fit_walks, default, engines)
     test_runs = run_walks(test_walks, default, engines)
     raw = replace(default, span_calibration=(0.0, 0.0))
@@ -213,7 +236,22 @@ def calibrate(
     span_map = fit_logistic(*_xy(span_x))
     calibrated = replace(default, span_calibration=span_map)
     before = score(test_runs, test_walks, raw, None)
+    current = score(test_runs, test_walks, replace(default, span_calibration=PipelineConfig().span_calibration), None)
     after = score(test_runs, test_walks, calibrated, frame_map)
+    by_fps = {}
+    n = args.fit_videos
+    for i, fps in enumerate(args.fit_fps):
+        runs, walks = test_runs[i * n : (i + 1) * n], test_walks[i * n : (i + 1) * n]
+        raw_fps, after_fps = score(runs, walks, raw, None), score(runs, walks, calibrated, frame_map)
+        by_fps[f"{fps:g}"] = {
+            "frames": len(raw_fps.frame_confidence),
+            "frame_accuracy": round(float(np.mean([r for _, r in raw_fps.frame_confidence])), 4),
+            "frame_ece_before": ece(weight_pairs(runs, walks)),
+            "frame_ece_raw_mass": ece(raw_fps.frame_confidence),
+            "frame_ece_after": ece(after_fps.frame_confidence),
+            "span_ece_before": ece(raw_fps.span_confidence),
+            "span_ece_after": ece(after_fps.span_confidence),
+        }
     report |= {
         "frame_map": frame_map,
         "span_map": span_map,
@@ -222,22 +260,27 @@ def calibrate(
             "walks": len(test_walks),
             "frames": len(before.frame_confidence),
             "spans": len(before.span_confidence),
-            "frame_ece_before": ece(before.frame_confidence),
+            "frame_ece_before": ece(weight_pairs(test_runs, test_walks)),
+            "frame_ece_raw_mass": ece(before.frame_confidence),
             "frame_ece_after": ece(after.frame_confidence),
             "span_ece_before": ece(before.span_confidence),
+            "span_ece_current_default": ece(current.span_confidence),
             "span_ece_after": ece(after.span_confidence),
         },
+        "test_by_fps": by_fps,
     }
     print(f"calibration (fit on half A, measured on half B): {json.dumps(report, indent=1)}", flush=True)
     diagram(
         {
             "frames (half B walkthroughs)": {
-                "raw": before.frame_confidence,
+                "before (reliability x mass)": weight_pairs(test_runs, test_walks),
+                "raw (fused mass)": before.frame_confidence,
                 "calibrated": after.frame_confidence,
             },
             "scenes and recordings (half B)": {
                 "raw (share of the emotion)": before.span_confidence,
-                "calibrated": after.span_confidence,
+                "the default's map": current.span_confidence,
+                "refitted here": after.span_confidence,
             },
         },
         args.out / "reliability.png",

@@ -207,7 +207,7 @@ class FramePublic(BaseModel):
     scene: int
     faces: list[FacePublic]
     biggest_area: float = Field(0.0, description="area of the biggest detected face, judged or not (px²)")
-    confidence: float | None = Field(None, description="how sure the frame emotion is, 0-1")
+    confidence: float | None = Field(None, description="how likely the frame emotion is right, 0-1 (calibrated)")
 
 
 class FramesPublic(BaseModel):

@@ -76,8 +76,8 @@ class PipelineConfig:
     polar_weight: float = 1.5
     #: Scene and video emotion: "frames" (default) the predominant valence of the frames with a
     #: face, each counting once (the paper's rule; a frame majority beat the weighting on held-out
-    #: walkthroughs, docs/benchmarks/group-emotion.md); "weighted" each frame weighs its fused
-    #: confidence (``weigh_frames_by_confidence``) and a polar frame ``polar_weight`` times a neutral.
+    #: walkthroughs, docs/benchmarks/group-emotion.md); "weighted" each frame weighs its
+    #: fuse.frame_weight (``weigh_frames_by_confidence``) and a polar frame ``polar_weight`` times a neutral.
     scene_rule: SceneRule = SceneRule.FRAMES
     #: A scene's and a recording's confidence (how likely its emotion is right) is the share of its
     #: frames with a face that have that emotion, through a logistic map ``1 / (1 + exp(-(a *
@@ -86,8 +86,14 @@ class PipelineConfig:
     #: 12 scenes and recordings of half the held-out people, it took the calibration error of the
     #: other half's from 0.20 to 0.12 (docs/benchmarks/group-emotion.md; few spans: a rough map).
     span_calibration: tuple[float, float] = (4.7598, -2.5003)
-    #: With ``scene_rule="weighted"``: each frame weighs its fused confidence (False: every frame
-    #: with a face counts the same).
+    #: A frame's confidence (how likely its emotion is right) is the fused mass of its emotion
+    #: through the logistic map ``1 / (1 + exp(-(a * mass + b)))`` fitted on walkthroughs of half
+    #: the held-out people at 15 and 30 fps (benchmarks/calibration.py); (0, 0): the mass itself.
+    #: On the other half's it took the calibration error from 0.27 (the figure frames carried
+    #: before, fuse.frame_weight) to 0.10 (docs/benchmarks/group-emotion.md).
+    frame_calibration: tuple[float, float] = (4.2483, -1.4568)
+    #: With ``scene_rule="weighted"``: each frame weighs fuse.frame_weight (the mean of its faces'
+    #: reliability times mass; False: every frame with a face counts the same).
     weigh_frames_by_confidence: bool = True
     #: Where YuNet runs: "onnxruntime" (default; the same faces as OpenCV's, to 0.001 px, in less
     #: than half the CPU, docs/benchmarks/speed.md) or "opencv" (``cv2.FaceDetectorYN``, as before).

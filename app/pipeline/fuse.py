@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Protocol
 
@@ -78,13 +79,31 @@ def fuse_faces(faces: Sequence[Face], *, fusion: Fusion, polar_weight: float) ->
     return VALENCES[int(np.argmax(fused))], _as_mass(fused)
 
 
-def frame_confidence(faces: Sequence[Face], emotion: Valence | None) -> float | None:
-    """How sure the frame's emotion is: the mean over its faces of reliability times the mass the
-    face gives that emotion (0-1). None without faces or without reliabilities."""
+def frame_weight(faces: Sequence[Face], emotion: Valence | None) -> float | None:
+    """The weight of a frame under ``scene_rule="weighted"``: the mean over its faces of reliability
+    times the mass the face gives the frame's emotion (0-1; the frame confidence before issue 25's
+    calibration, kept so that rule gives the answers it gave). None without faces or reliabilities."""
     if emotion is None or not faces or any(f.reliability is None for f in faces):
         return None
     k = VALENCES.index(emotion)
     return float(sum(float(f.reliability or 0.0) * f.valence_probs[k] for f in faces) / len(faces))
+
+
+def frame_confidence(
+    faces: Sequence[Face], emotion: Valence | None, mass: ValenceMass, calibration: tuple[float, float]
+) -> float | None:
+    """How likely the frame's emotion is right, 0-1: the fused mass of that emotion (``mass``, the
+    reliability-weighted mean of the faces' valence masses) through the logistic ``calibration``
+    (a, b): ``1 / (1 + exp(-(a * mass + b)))``, fitted on held-out walkthroughs
+    (benchmarks/calibration.py); (0, 0): the mass itself. None without faces, and where the method
+    computes no reliabilities (the paper's: nothing was fitted for it)."""
+    if emotion is None or not faces or any(f.reliability is None for f in faces):
+        return None
+    m = mass[VALENCES.index(emotion)]
+    a, b = calibration
+    if a == 0 and b == 0:
+        return m
+    return 1.0 / (1.0 + math.exp(-(a * m + b)))
 
 
 def _as_mass(v: np.ndarray) -> ValenceMass:
@@ -115,5 +134,5 @@ def fused_result(
     every detection). ``read_only``: fuse only the faces actually read (raw frames)."""
     voters = [f for f in faces if f.reliability != 0.0] if read_only else faces
     emotion, mass = fuse_faces(voters, fusion=config.fusion, polar_weight=config.polar_weight)
-    confidence = frame_confidence(voters, emotion)
+    confidence = frame_confidence(voters, emotion, mass, config.frame_calibration)
     return FrameResult(frame.number, frame.time_s, frame.file, tuple(faces), emotion, mass, area, confidence)

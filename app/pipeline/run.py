@@ -13,7 +13,7 @@ import numpy as np
 from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, valence_changes
 from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig, SceneRule
-from app.pipeline.fuse import fused_result, make_face, predominant
+from app.pipeline.fuse import frame_weight, fused_result, make_face, predominant
 from app.pipeline.people import people_of
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.scenes import SceneSpan, count_people, segment_scenes
@@ -133,7 +133,7 @@ def scene_emotion(
 
     ``rule`` FRAMES (default): each frame counts once (``polar_weight`` and ``by_confidence`` are
     not used). WEIGHTED: a polar frame counts ``polar_weight`` times a neutral one and, with
-    ``by_confidence``, each frame weighs its fused confidence (far, uncertain frames count less).
+    ``by_confidence``, each frame weighs its :func:`~app.pipeline.fuse.frame_weight` (far, uncertain frames count less).
     Ties go to the frames' summed valence mass, then positive, negative, neutral."""
     weighted = rule is SceneRule.WEIGHTED
     emotions, masses, weights = [], [], []
@@ -141,7 +141,8 @@ def scene_emotion(
         if f.emotion is not None:
             emotions.append(f.emotion)
             masses.append(f.valence_probs)
-            weights.append(f.confidence if weighted and by_confidence and f.confidence is not None else 1.0)
+            weight = frame_weight(f.faces, f.emotion) if weighted and by_confidence else None
+            weights.append(1.0 if weight is None else weight)
     return predominant(emotions, polar_weight=polar_weight if weighted else 1.0, tiebreak=masses, weights=weights)
 
 

@@ -91,7 +91,7 @@ def recording_caveats(f: RecordingFacts) -> list[str]:
     if unsure:
         out.append(
             f"{len(unsure)} {'frame was' if len(unsure) == 1 else 'frames were'} read with low confidence (below "
-            f"{LOW_CONFIDENCE:.0%}): small, turned or blurred faces."
+            f"{LOW_CONFIDENCE:.0%} likely right): faces that disagree, or small, turned or blurred ones."
         )
     if f.video.get("low_confidence"):
         out.append(

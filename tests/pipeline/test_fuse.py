@@ -1,9 +1,11 @@
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from app.pipeline.config import Fusion
-from app.pipeline.fuse import face_weights, frame_confidence, fuse_faces, predominant
+from app.pipeline.fuse import face_weights, frame_confidence, frame_weight, fuse_faces, predominant
 from app.pipeline.types import Face, FaceBox, Valence
 from tests.fakes import one_hot
 
@@ -79,11 +81,27 @@ def test_without_reliabilities_every_face_counts_the_same() -> None:
     faces = [reliable("sad", None), reliable("sad", None), reliable("happy", None)]
     assert face_weights(faces).tolist() == [1.0, 1.0, 1.0]
     assert fuse_faces(faces, fusion=Fusion.PREDOMINANT, polar_weight=1.5)[0] is NEG
-    assert frame_confidence(faces, NEG) is None
+    assert frame_confidence(faces, NEG, (0.2, 0.3, 0.5), (4.0, -1.0)) is None  # nothing fitted for it
+    assert frame_weight(faces, NEG) is None
 
 
-def test_frame_confidence_is_bounded_and_grows_with_reliability() -> None:
-    low = frame_confidence([reliable("happy", 0.3), reliable("happy", 0.4)], P)
-    high = frame_confidence([reliable("happy", 0.9), reliable("happy", 0.8)], P)
+def test_frame_weight_is_bounded_and_grows_with_reliability() -> None:
+    low = frame_weight([reliable("happy", 0.3), reliable("happy", 0.4)], P)
+    high = frame_weight([reliable("happy", 0.9), reliable("happy", 0.8)], P)
     assert low is not None and high is not None and 0.0 < low < high <= 1.0
-    assert frame_confidence([], None) is None
+    assert frame_weight([], None) is None
+
+
+def test_frame_confidence_is_the_fused_mass_of_its_emotion_through_its_calibration() -> None:
+    faces = [reliable("happy", 0.6), reliable("sad", 0.4)]
+    emotion, mass = fuse_faces(faces, fusion=Fusion.PREDOMINANT, polar_weight=1.5)
+    assert emotion is P
+    assert frame_confidence(faces, emotion, mass, (0.0, 0.0)) == pytest.approx(mass[0])
+    calibrated = frame_confidence(faces, emotion, mass, (4.0, -1.5))
+    assert calibrated == pytest.approx(1 / (1 + math.exp(-(4.0 * mass[0] - 1.5))))
+    # monotone: a frame whose faces agree more is more confident, and it stays a probability
+    agreed = [reliable("happy", 0.6), reliable("happy", 0.4)]
+    e2, m2 = fuse_faces(agreed, fusion=Fusion.PREDOMINANT, polar_weight=1.5)
+    surer = frame_confidence(agreed, e2, m2, (4.0, -1.5))
+    assert calibrated is not None and surer is not None and 0.0 < calibrated < surer < 1.0
+    assert frame_confidence([], None, (0.0, 0.0, 0.0), (4.0, -1.5)) is None

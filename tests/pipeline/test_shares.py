@@ -32,14 +32,15 @@ P, N, NEG = Valence.POSITIVE, Valence.NEUTRAL, Valence.NEGATIVE
 LABEL = {P: "happy", N: "neutral", NEG: "sad"}
 
 
-def frame(number: int, valence: Valence | None, *, track: int = 1, confidence: float = 0.8) -> FrameResult:
-    """One frame holding one face of ``valence`` (None: no face), 100 px tall, on ``track``."""
+def frame(number: int, valence: Valence | None, *, track: int = 1, reliability: float = 0.9) -> FrameResult:
+    """One frame holding one face of ``valence`` (None: no face), 100 px tall, on ``track``, read
+    with ``reliability`` (so fuse.frame_weight is ``reliability``; its confidence the mass, 1)."""
     if valence is None:
         return FrameResult(number, number / 10, None, (), None)
     probs = tuple(float(p) for p in one_hot(LABEL[valence]))
-    face = Face(FaceBox(10, 10, 100, 100, 0.9), probs, track, 0.9)
+    face = Face(FaceBox(10, 10, 100, 100, 0.9), probs, track, reliability)
     mass = (float(valence is P), float(valence is N), float(valence is NEG))
-    return FrameResult(number, number / 10, None, (face,), valence, mass, None, confidence)
+    return FrameResult(number, number / 10, None, (face,), valence, mass, None, 1.0)
 
 
 def recording(valences: list[Valence | None], config: PipelineConfig | None = None, **kw: float):  # type: ignore[no-untyped-def]
@@ -94,17 +95,21 @@ def test_a_recording_of_equal_thirds_is_mixed_and_shows_all_three_shares(tmp_pat
 def test_the_frame_rule_counts_each_frame_once_and_the_old_weighting_stays_available() -> None:
     # 10 confidently read happy frames, 12 sad ones read with little confidence
     valences = [P] * 10 + [NEG] * 12
-    frames = [frame(i + 1, v, confidence=0.9 if v is P else 0.3) for i, v in enumerate(valences)]
+    frames = [frame(i + 1, v, reliability=0.9 if v is P else 0.3) for i, v in enumerate(valences)]
     assert scene_emotion(frames, 1.5) is NEG  # the default: a frame majority
     weighted = scene_emotion(frames, 1.5, by_confidence=True, rule=SceneRule.WEIGHTED)
-    # today's answer (before the frame rule), written out: confidences as weights, polar 1.5x
-    today = predominant(
+    # the answer before the frame rule, written out: each frame weighs the mean of its faces'
+    # reliability times mass (the frame confidence of that time), a polar frame 1.5x
+    before = predominant(
         [f.emotion for f in frames if f.emotion],
         polar_weight=1.5,
         tiebreak=[f.valence_probs for f in frames],
-        weights=[f.confidence or 1.0 for f in frames],
+        weights=[sum((x.reliability or 0) * max(x.valence_probs) for x in f.faces) / len(f.faces) for f in frames],
     )
-    assert weighted is today is P
+    assert weighted is before is P
+    # the calibrated frame confidence the frames now carry does not move that rule
+    recalibrated = [replace(f, confidence=0.01) for f in frames]
+    assert scene_emotion(recalibrated, 1.5, by_confidence=True, rule=SceneRule.WEIGHTED) is P
     info = SourceInfo("x", len(frames), 10.0, 320, 240)
     assert summarise(info, PipelineConfig(), frames).emotion is NEG
     old = summarise(info, PipelineConfig(scene_rule=SceneRule.WEIGHTED), frames)
