@@ -19,6 +19,9 @@ MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
 FACEAPI_FT = ASSETS / "models" / "faceapi_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
+#: face-api.js's face recognition network (dlib's ResNet, 128-d descriptors), its weights quantised
+#: to fit one small file (scripts/convert_face_recognition.py)
+FACE_RECOGNITION_WEIGHTS = ASSETS / "models" / "face_recognition_q4.npz"
 #: the demo `serve --demo` loads: a robot walking up to three groups (scripts/make_demo.py)
 DEMO_VIDEO = ASSETS / "demo" / "walkthrough.mp4"
 

@@ -202,13 +202,13 @@ def resize_bilinear_tf(image: npt.NDArray[np.float32], size: int) -> npt.NDArray
     return out
 
 
-def faceapi_input(rgb: Image) -> npt.NDArray[np.float32]:
-    """One RGB uint8 crop (h, w, 3) -> the 112x112x3 float32 tensor face-api feeds its network,
-    before normalisation (values 0..255)."""
+def faceapi_input(rgb: Image, size: int = INPUT_SIZE) -> npt.NDArray[np.float32]:
+    """One RGB uint8 crop (h, w, 3) -> the size x size x 3 float32 tensor face-api feeds its network
+    (NetInput.toBatchTensor(size, true)), before normalisation (values 0..255)."""
     square = pad_to_square(rgb.astype(np.float32))
-    if square.shape[0] == INPUT_SIZE:
+    if square.shape[0] == size:
         return square
-    return resize_bilinear_tf(square, INPUT_SIZE)
+    return resize_bilinear_tf(square, size)
 
 
 def normalise(batch: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
