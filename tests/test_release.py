@@ -92,6 +92,8 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/assets/models/face_expression_model.bin",
         "app/assets/models/reliability-default.json",
         "app/assets/models/anchors-faceapi-ft_minixception-ft.npz",
+        "app/assets/models/face_recognition_int8.1.npz",
+        "app/assets/models/face_recognition_int8.3.npz",
         "app/assets/demo/walkthrough.mp4",
     ):
         assert name in names, f"{name} is not in {release.wheel.name}"
@@ -107,6 +109,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "LICENSE.face-api",
         "LICENSE.faceapi-ft",
         "LICENSE.anchors-faceapi-ft_minixception-ft",
+        "LICENSE.face-recognition",
     }
     assert not any("__pycache__" in n or n.startswith(("tests/", "benchmarks/")) for n in names)
 

@@ -20,8 +20,8 @@ FACEAPI_FT = ASSETS / "models" / "faceapi_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
 #: face-api.js's face recognition network (dlib's ResNet, 128-d descriptors), its weights quantised
-#: to fit one small file (scripts/convert_face_recognition.py)
-FACE_RECOGNITION_WEIGHTS = ASSETS / "models" / "face_recognition_q4.npz"
+#: to int8 in shards of under 2 MB: face_recognition_int8.1.npz, .2.npz, ... (scripts/convert_face_recognition.py)
+FACE_RECOGNITION_WEIGHTS = ASSETS / "models" / "face_recognition_int8"
 #: the demo `serve --demo` loads: a robot walking up to three groups (scripts/make_demo.py)
 DEMO_VIDEO = ASSETS / "demo" / "walkthrough.mp4"
 

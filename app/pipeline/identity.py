@@ -12,10 +12,11 @@ Input (face-api's ``NetInput.toBatchTensor(150, true)``): the RGB crop zero-padd
 square, resized to 150x150 as TensorFlow's legacy bilinear resize does, then
 (x - [122.782, 117.001, 104.298]) / 255 — the expression network's preprocessing at another size.
 
-The weights ship quantised (``scripts/convert_face_recognition.py``): per output channel,
-symmetric, 4 bits for the big convolutions and 8 bits for the first convolution and the final
-matrix, with float32 scales and biases. ``load_tfjs`` reads face-api's own manifest and binary
-(float32 after its uint8 dequantisation), which the quantised file is checked against.
+The weights ship quantised (``scripts/convert_face_recognition.py``): int8 per output channel,
+symmetric, with float32 scales and biases, in shards of under 2 MB (4 MB in all; 4 bits would fit
+one file but moves distances by up to 0.1, too much against a 0.6 threshold). ``load_tfjs``
+reads face-api's own manifest and binary (float32 after its uint8 dequantisation), which the
+quantised weights are checked against.
 """
 
 from __future__ import annotations
@@ -177,8 +178,8 @@ def quantise(folded: Folded, bits: dict[str, int]) -> dict[str, npt.NDArray[np.g
     return out
 
 
-def dequantise(arrays: dict[str, npt.NDArray[np.generic]] | np.lib.npyio.NpzFile) -> Folded:
-    """The arrays of ``quantise`` (or its .npz) -> float32 weights by layer name."""
+def dequantise(arrays: dict[str, npt.NDArray[np.generic]]) -> Folded:
+    """The arrays of ``quantise`` -> float32 weights by layer name."""
     folded: Folded = {}
     for name in LAYERS:
         try:
@@ -206,14 +207,24 @@ def load_tfjs(manifest: Path) -> FaceRecognitionNet:
     return FaceRecognitionNet().load_folded(fold_tfjs(read_tfjs_weights(manifest)))
 
 
-def load_quantised(path: Path = FACE_RECOGNITION_WEIGHTS) -> FaceRecognitionNet:
-    """The shipped quantised weights (or another .npz of ``quantise``)."""
-    if not path.is_file():
+def shards(prefix: Path = FACE_RECOGNITION_WEIGHTS) -> list[Path]:
+    """The .npz files of quantised weights: PREFIX.1.npz, PREFIX.2.npz, ... in order."""
+    found = [p for p in prefix.parent.glob(f"{prefix.name}.*.npz") if p.name[len(prefix.name) + 1 : -4].isdigit()]
+    return sorted(found, key=lambda p: int(p.name[len(prefix.name) + 1 : -4]))
+
+
+def load_quantised(prefix: Path = FACE_RECOGNITION_WEIGHTS) -> FaceRecognitionNet:
+    """The shipped quantised weights (or other shards PREFIX.N.npz of ``quantise``'s arrays)."""
+    files = shards(prefix)
+    if not files:
         raise FileNotFoundError(
-            f"{path}: no face recognition weights; make them with scripts/convert_face_recognition.py"
+            f"{prefix}.1.npz: no face recognition weights; make them with scripts/convert_face_recognition.py"
         )
-    with np.load(path) as arrays:
-        return FaceRecognitionNet().load_folded(dequantise(arrays))
+    arrays: dict[str, npt.NDArray[np.generic]] = {}
+    for path in files:
+        with np.load(path) as part:
+            arrays.update({k: part[k] for k in part.files})
+    return FaceRecognitionNet().load_folded(dequantise(arrays))
 
 
 def describer_input(crops: Sequence[Image]) -> npt.NDArray[np.float32]:
