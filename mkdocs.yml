@@ -62,6 +62,7 @@ nav:
       - Speed: benchmarks/speed.md
       - Reading groups: benchmarks/group-emotion.md
       - Reading faces: benchmarks/reader.md
+      - Telling people apart: benchmarks/identity.md
       - Teaching it a site: benchmarks/adapt.md
       - Service and dashboard: benchmarks/dashboard.md
       - Hardening: benchmarks/hardening.md

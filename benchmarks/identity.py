@@ -118,7 +118,10 @@ def main() -> None:
         labels.append(p.label)
     test = np.array([f in test_files for f in files])
     is_lfw = np.array([LFW_NAME.search(Path(f).stem) is not None for f in files])  # else a film still
-    print(f"{len(files)} photos ({cropper.found} with a YuNet face), held out {test.sum()} of {len(set(who))} people")
+    print(
+        f"{len(files)} photos ({cropper.found} with a YuNet face), held out: {test.sum()} photos of "
+        f"{len({who[k] for k in np.flatnonzero(test)})} of the {len(set(who))} people"
+    )
 
     report: dict[str, object] = {"photos": len(files), "held_out_photos": int(test.sum()), "margin": config.crop_margin}
     for size in args.sizes:
