@@ -29,8 +29,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from app.pipeline.assets import YUNET_MODEL
+from app.pipeline.crops import crop_aligned
 from app.pipeline.identity import FACEAPI_THRESHOLD, FaceDescriber, distance, load_quantised, load_tfjs
-from app.pipeline.types import Image
+from app.pipeline.types import FaceBox, Image
+from app.pipeline.yunet import YuNetSession
 from benchmarks.accuracy import held_out
 from benchmarks.faces import LFW_NAME
 from benchmarks.shared import faces_dev
@@ -89,6 +92,17 @@ def speed(describer: FaceDescriber, crops: list[Image], batch: int, repeats: int
     return {"wall_ms": 1000 * wall / n, "cpu_ms": 1000 * cpu / n}
 
 
+def aligned_crop(session: YuNetSession, image: Image, margin: float) -> Image:
+    """The biggest YuNet face, rotated about its centre so that its eyes are level; the whole photo
+    when YuNet finds none."""
+    rows = session.run(image)
+    if not len(rows):
+        return image
+    r = max(rows, key=lambda row: float(row[2] * row[3]))
+    box = FaceBox(float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[14]))
+    return crop_aligned(image, box, ((float(r[4]), float(r[5])), (float(r[6]), float(r[7]))), margin)
+
+
 def main() -> None:
     from app.pipeline.config import PipelineConfig
     from app.training.faces import FaceCropper
@@ -98,6 +112,9 @@ def main() -> None:
     parser.add_argument("--manifest", type=Path, help="face-api's own weights manifest instead of the shipped int8")
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="face heights to test (0: as is)")
     parser.add_argument("--margin", type=float, default=None, help="crop margin (default: the photo margin, 0.2)")
+    parser.add_argument(
+        "--aligned", action="store_true", help="rotate each crop so that YuNet's eyes are level (crop_aligned)"
+    )
     parser.add_argument("--repeats", type=int, default=40, help="batches timed for the speed figures")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/out/identity.json"))
     args = parser.parse_args()
@@ -107,13 +124,14 @@ def main() -> None:
     test_files = {p.file for p in held_out(everyone)}
     config = PipelineConfig() if args.margin is None else PipelineConfig(crop_margin=args.margin)
     cropper = FaceCropper(config)
+    session = YuNetSession(YUNET_MODEL) if args.aligned else None
     files, crops, who, labels = [], [], [], []
     for p in everyone:
         image = cv2.imread(str(args.faces / "images" / p.file), cv2.IMREAD_COLOR)
         if image is None:
             continue
         files.append(p.file)
-        crops.append(cropper.crop(image))
+        crops.append(aligned_crop(session, image, config.crop_margin) if session else cropper.crop(image))
         who.append(identity(p.file))
         labels.append(p.label)
     test = np.array([f in test_files for f in files])
@@ -123,7 +141,12 @@ def main() -> None:
         f"{len({who[k] for k in np.flatnonzero(test)})} of the {len(set(who))} people"
     )
 
-    report: dict[str, object] = {"photos": len(files), "held_out_photos": int(test.sum()), "margin": config.crop_margin}
+    report: dict[str, object] = {
+        "photos": len(files),
+        "held_out_photos": int(test.sum()),
+        "margin": config.crop_margin,
+        "aligned": args.aligned,
+    }
     for size in args.sizes:
         d = describe_all(describer, [shrink(c, size) for c in crops])
         row: dict[str, object] = {}

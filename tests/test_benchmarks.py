@@ -204,3 +204,19 @@ def test_everyone_benchmark_scores_the_twin_against_the_recipe_with_more_people(
     ]
     assert fits[0].read_text() == fits[1].read_text()
     assert (models / "minixception-plus-a.pt").is_file()
+
+
+def test_identity_benchmark_scores_distances_as_roc_and_error_rates() -> None:
+    import numpy as np
+
+    from benchmarks.identity import rates, roc, shrink
+
+    apart = roc(np.array([0.1, 0.2, 0.3]), np.array([0.7, 0.8]))
+    assert apart["auc"] == 1.0 and apart["eer"] == 0.0 and 0.3 <= apart["eer_threshold"] < 0.7
+    assert roc(np.array([0.9]), np.array([0.1, 0.2]))["auc"] == 0.0
+    assert roc(np.array([0.5, 0.5]), np.array([0.5]))["auc"] == 0.5  # ties count half
+    assert rates(np.array([0.2, 0.7]), np.array([0.5, 0.9, 0.6]), 0.6) == {"far": 2 / 3, "frr": 0.5}
+    crop = np.random.default_rng(0).integers(0, 256, (100, 80, 3), dtype=np.uint8)
+    small = shrink(crop, 24)
+    assert small.shape == crop.shape and not np.array_equal(small, crop)
+    assert shrink(crop, 0) is crop
