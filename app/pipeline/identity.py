@@ -250,14 +250,15 @@ class FaceDescriber:
     def __init__(self, net: FaceRecognitionNet | None = None, *, threads: int | None = 1) -> None:
         if threads is not None:
             torch.set_num_threads(threads)
-        self.net = net if net is not None else load_quantised()
+        # channels-last runs this network's 3x3 convolutions about a fifth faster on the CPU
+        self.net = (net if net is not None else load_quantised()).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
 
     def describe(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
         """(n, 128) float32 descriptors of n BGR (or grey) crops, any size (one batch)."""
         if not crops:
             return np.empty((0, DESCRIPTOR_SIZE), np.float32)
         with torch.inference_mode():
-            x = torch.from_numpy(describer_input(crops)).permute(0, 3, 1, 2).contiguous()
+            x = torch.from_numpy(describer_input(crops)).permute(0, 3, 1, 2)  # (n, h, w, c) memory: channels-last
             out: npt.NDArray[np.float32] = self.net(x).numpy()
         return out
 
