@@ -115,6 +115,9 @@ def main() -> None:
     parser.add_argument(
         "--aligned", action="store_true", help="rotate each crop so that YuNet's eyes are level (crop_aligned)"
     )
+    parser.add_argument(
+        "--thresholds", type=float, nargs="*", default=[0.45, 0.5, 0.55], help="more thresholds to report FAR/FRR at"
+    )
     parser.add_argument("--repeats", type=int, default=40, help="batches timed for the speed figures")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/out/identity.json"))
     args = parser.parse_args()
@@ -186,6 +189,7 @@ def main() -> None:
                 **roc(held["dist"][k_same], held["dist"][k_diff]),
                 "at_0.6": rates(held["dist"][k_same], held["dist"][k_diff], FACEAPI_THRESHOLD),
                 "at_fitted": rates(held["dist"][k_same], held["dist"][k_diff], fitted["eer_threshold"]),
+                "at": {str(t): rates(held["dist"][k_same], held["dist"][k_diff], t) for t in args.thresholds},
             }
             for name, keep in (("same_expression", True), ("other_expression", False)):
                 sub = held["dist"][k_same & (held["same_label"] == keep)]
@@ -219,6 +223,11 @@ def main() -> None:
                 f"{k['other_expression']['mean']:.3f} (AUC {k['other_expression']['auc']:.3f}, "
                 f"{k['other_expression']['pairs']})"
             )
+            if args.thresholds:
+                print(
+                    "      FAR / FRR "
+                    + "  ".join(f"at {t}: {v['far']:.1%} / {v['frr']:.1%}" for t, v in k["at"].items())
+                )
     sample = [crops[k] for k in np.flatnonzero(test)[:64]]
     report["speed"] = {f"batch_{b}": speed(describer, sample, b, args.repeats) for b in (1, 8)}
     for b, v in report["speed"].items():  # type: ignore[attr-defined]
