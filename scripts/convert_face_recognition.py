@@ -9,8 +9,9 @@ and dequantised as tfjs does, each convolution's scale layer is folded into it, 
 weights are quantised per output channel, symmetrically, to int8 (app.pipeline.identity.quantise;
 ``--bits 4`` gives the big layers 4 bits); biases and scales stay float32. The arrays go into
 compressed shards OUT.1.npz, OUT.2.npz, ... of at most --max-mb each, whole layers in order (a
-shipped file may take 2 MB; int8 is 4.0 MB in all, three shards). 4 bits would fit one 2.3 MB
-file but moves the distances between faces by up to 0.1 (0.01 with int8), so it is not shipped.
+shipped file may take 2 MB; int8 is 4.0 MB in all, three shards). 4 bits (the big layers; 8 for
+the 16 layers of at most 50,000 weights) is still 2.3 MB, one shard of 2 MB and more, and moves the
+distances between faces by up to 0.1 (0.01 with int8), so it is not shipped.
 
 It prints the file size and how far the quantised network's descriptors are from the float32
 port's on the recorded reference crops (tests/data/face_recognition_reference.json) and their
@@ -93,6 +94,11 @@ def main() -> None:
     small = FaceDescriber(load_quantised(args.out)).describe(crops).astype(np.float64)
     n = len(recorded)
     print(f"float32 port vs face-api (recorded): max |descriptor diff| {np.abs(exact[:n] - recorded).max():.2e}")
+    d_rec = distance(recorded[:, None], recorded[None])
+    print(
+        f"quantised vs face-api (recorded, {n} crops): max |descriptor diff| {np.abs(small[:n] - recorded).max():.4f}, "
+        f"max |distance diff| {np.abs(distance(small[:n, None], small[None, :n]) - d_rec).max():.4f}"
+    )
     d_exact, d_small = distance(exact[:, None], exact[None]), distance(small[:, None], small[None])
     print(
         f"quantised vs float32 on {len(crops)} crops: max |descriptor diff| {np.abs(small - exact).max():.4f} "

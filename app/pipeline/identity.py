@@ -13,8 +13,8 @@ square, resized to 150x150 as TensorFlow's legacy bilinear resize does, then
 (x - [122.782, 117.001, 104.298]) / 255 — the expression network's preprocessing at another size.
 
 The weights ship quantised (``scripts/convert_face_recognition.py``): int8 per output channel,
-symmetric, with float32 scales and biases, in shards of under 2 MB (4 MB in all; 4 bits would fit
-one file but moves distances by up to 0.1, too much against a 0.6 threshold). ``load_tfjs``
+symmetric, with float32 scales and biases, in shards of under 2 MB (4 MB in all; 4 bits would
+still be 2.3 MB and moves distances by up to 0.1, too much against a 0.6 threshold). ``load_tfjs``
 reads face-api's own manifest and binary (float32 after its uint8 dequantisation), which the
 quantised weights are checked against.
 """

@@ -14,9 +14,10 @@ from app.pipeline.identity import DESCRIPTOR_SIZE, FaceDescriber, distance, shar
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 REFERENCE = json.loads((DATA / "face_recognition_reference.json").read_text())
-#: the int8 weights' largest descriptor difference from the float32 port on the 8 recorded crops and
-#: their mirror images was 0.0079 (distances: 0.0105; scripts/convert_face_recognition.py), and the
-#: float32 port is within 4e-7 of face-api; the tolerances leave about twice that
+#: the int8 weights' largest descriptor difference from face-api's recorded descriptors was 0.0079
+#: (distances: 0.0073), and from the float32 port on those crops and their mirror images 0.0079
+#: (distances: 0.0105; scripts/convert_face_recognition.py prints them); the float32 port is within
+#: 4e-7 of face-api. The tolerances leave about twice the largest difference seen
 DESCRIPTOR_ATOL = 0.02
 DISTANCE_ATOL = 0.025
 
