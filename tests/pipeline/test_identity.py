@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.pipeline.assets import FACE_RECOGNITION_WEIGHTS
-from app.pipeline.identity import DESCRIPTOR_SIZE, FaceDescriber, distance, shards
+from app.pipeline.identity import DESCRIPTOR_SIZE, FaceDescriber, distance, load_quantised, shards
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 REFERENCE = json.loads((DATA / "face_recognition_reference.json").read_text())
@@ -98,3 +98,12 @@ def test_distance_is_euclidean_and_broadcasts() -> None:
     out = distance(a, b)
     assert out.shape == (2, 3)
     np.testing.assert_allclose(out, [[0, 0, 0], [5, 5, 5]])
+
+
+def test_missing_or_incomplete_weights_say_how_to_make_them(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="convert_face_recognition.py"):
+        load_quantised(tmp_path / "face_recognition_int8")
+    first = shards(FACE_RECOGNITION_WEIGHTS)[0]
+    (tmp_path / "w.1.npz").write_bytes(first.read_bytes())  # one shard of three
+    with pytest.raises(ValueError, match="lack .*convert_face_recognition.py"):
+        load_quantised(tmp_path / "w")
