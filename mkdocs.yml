@@ -63,6 +63,7 @@ nav:
       - Reading groups: benchmarks/group-emotion.md
       - Reading faces: benchmarks/reader.md
       - Telling people apart: benchmarks/identity.md
+      - Changes of expression and person: benchmarks/changes.md
       - Teaching it a site: benchmarks/adapt.md
       - Service and dashboard: benchmarks/dashboard.md
       - Hardening: benchmarks/hardening.md

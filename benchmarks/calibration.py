@@ -17,7 +17,8 @@ docs/benchmarks/group-emotion.md.
      (``PipelineConfig.span_calibration``; the raw figure is the share itself).
 2. The table: the standard walkthroughs of benchmarks/accuracy.py (all held-out people; half of
    them were in the fit, by person, in other walks) at each ``--fps``, the default (scene rule
-   ``frames``) and the rule before (``weighted``), each with the fitted span calibration.
+   ``frames``) and the rule before (``weighted``), each with the maps the product ships
+   (``--maps``: these instead).
 
 The engine runs once per walkthrough; the scene rules differ only in the summary, which is
 recomputed from the same frames (app.pipeline.run.summarise).
@@ -189,8 +190,11 @@ def main() -> None:
         frame_map, span_map = (args.maps[0], args.maps[1]), (args.maps[2], args.maps[3])
         report |= {"frame_map": frame_map, "span_map": span_map, "fit": "given (--maps; 0 0: raw)"}
         frame_map = None if frame_map == (0.0, 0.0) else frame_map
-    else:
-        frame_map, span_map = calibrate(args, default, engines, people, report)
+    else:  # fit and report the maps; the table scores the product as it ships
+        calibrate(args, default, engines, people, report)
+        shipped = PipelineConfig()
+        frame_map, span_map = shipped.frame_calibration, shipped.span_calibration
+        report |= {"table_maps": {"frame": frame_map, "span": span_map, "from": "PipelineConfig (shipped)"}}
     calibrated = replace(default, span_calibration=span_map)
     # 2. the table: standard walkthroughs at each fps, both scene rules, calibrated spans
     rows = []

@@ -85,6 +85,15 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         "or many unsure ones; higher: fewer, later changes; 0: the smoothing runs across changes)",
     )
     p.add_argument(
+        "--identity-every",
+        type=float,
+        default=None,
+        metavar="S",
+        help="how often, in seconds, each face track's face is described to catch another person taking "
+        "an earlier one's place (the track is cut there and its smoothing restarts; faces of 32 px or "
+        f"more; default {DEFAULTS.identity_every_s:g}; 0: never, a little faster)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -112,6 +121,7 @@ OPTION_OF = {
     "far_search_scale": "--far-search",
     "smooth_tau_s": "--smooth",
     "smooth_change_penalty": "--change-penalty",
+    "identity_every_s": "--identity-every",
     "beta": "--beta",
 }
 
@@ -139,6 +149,7 @@ def _engine_config(args: argparse.Namespace) -> PipelineConfig:
         far_search_scale=args.far_search,
         smooth_tau_s=args.smooth,
         smooth_change_penalty=args.change_penalty,
+        identity_every_s=args.identity_every,
     )
 
 

@@ -14,11 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.pipeline import schedule
+from app.pipeline.appearance import AppearanceLog, Describer
 from app.pipeline.baseline import participant_baseline
 from app.pipeline.coast import TracksSnapshot
 from app.pipeline.config import PipelineConfig
 from app.pipeline.crops import crop_face
 from app.pipeline.fuse import fused_result, make_face
+from app.pipeline.identity import default_describer
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.quality import sharpness
 from app.pipeline.reliability import load_reliability, reading_features
@@ -79,6 +81,7 @@ class FrameAnalyzer:
         fps: float | None = None,
         two_sided: bool = False,
         record_raw: bool = False,
+        describer: Describer | None = None,
     ) -> None:
         self.config = config
         self.detector = detector
@@ -90,6 +93,11 @@ class FrameAnalyzer:
         #: ``record_raw`` (a live stream that is stored): besides each frame's forward answer, the
         #: frame as ``two_sided`` would have given it, kept here for one two-sided pass at the end
         self.raw_frames: FrameStore | None = FrameStore() if record_raw and config.smoothing and not self.raw else None
+        #: each track's face descriptors, for a recording's two-sided pass to cut tracks where the
+        #: person changes (``describer``: by default face-api's recognition network,
+        #: app/pipeline/identity.py). Not on live streams: it would lengthen their frames' answers.
+        policy = config.appearance_policy() if self.raw else None
+        self.appearance = None if policy is None else AppearanceLog(policy, describer or default_describer())
         self.smoother = (
             ForwardSmoother(
                 config.smooth_tau_s, config.reliability_power, valence_changes(config), participant_baseline(config)
@@ -151,7 +159,11 @@ class FrameAnalyzer:
                     crops.append(crop)
                 found.judged.append(ok)
                 found.sharpness.append(sharp)
+                if self.appearance is not None:
+                    self.appearance.offer(track, now, box.h, crop)
             per_frame.append(found)
+        if self.appearance is not None:
+            self.appearance.flush()
         self.times.detect += time.perf_counter() - t0
         stamps = tuple(FrameStamp(f.number, f.time_s, f.file) for f in frames)
         return DetectedBatch(stamps, per_frame, crops)

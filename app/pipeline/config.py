@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 
+from app.pipeline.appearance import AppearancePolicy
 from app.pipeline.models import DEFAULT_MODEL
 from app.pipeline.schedule import FarPolicy, ReadPolicy
 from app.pipeline.track import TrackerSettings
@@ -159,6 +160,17 @@ class PipelineConfig:
     #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
     #: longer kernel pays (docs/benchmarks/group-emotion.md): 8 and 2 s, chosen on three sets of walkthroughs.
     smooth_change_penalty: float = 8.0
+    #: Where a track's *person* changes (two people passing through one place), the smoother
+    #: restarts and the rest of the track becomes a new person (app/pipeline/appearance.py): each
+    #: track's face is described (a face-recognition descriptor, app/pipeline/identity.py) at most
+    #: every ``identity_every_s`` seconds (0: off) when at least ``identity_min_px`` tall, and the
+    #: track is cut where the mean descriptors before and after lie more than
+    #: ``identity_threshold`` apart (``identity_min_side`` samples each side at least).
+    #: Recordings only (the two-sided pass; not live streams, nor their final pass).
+    identity_every_s: float = 0.5
+    identity_min_px: float = 32.0
+    identity_threshold: float = 0.6
+    identity_min_side: int = 2
     #: Each person's own baseline (app/pipeline/baseline.py): before a track is smoothed, its
     #: readings' neutral/negative boundary is moved by the person's resting expression, estimated
     #: from the track itself (no labels), by at most ``baseline_max_shift`` in log-odds (0: off).
@@ -232,6 +244,13 @@ class PipelineConfig:
             raise ValueError(f"smooth_tau_s must be 0 (off) or more seconds, got {self.smooth_tau_s}")
         if not self.smooth_change_penalty >= 0:
             raise ValueError(f"smooth_change_penalty must be 0 (off) or more, got {self.smooth_change_penalty}")
+        if not self.identity_every_s >= 0:
+            raise ValueError(f"identity_every_s must be 0 (off) or more seconds, got {self.identity_every_s}")
+        if not self.identity_threshold > 0 or self.identity_min_side < 1:
+            raise ValueError(
+                f"identity_threshold must be above 0 and identity_min_side at least 1, got "
+                f"{self.identity_threshold} and {self.identity_min_side}"
+            )
         if not self.baseline_max_shift >= 0:
             raise ValueError(f"baseline_max_shift must be 0 (off) or more, got {self.baseline_max_shift}")
         if not self.track_max_age_s >= 0:
@@ -283,6 +302,14 @@ class PipelineConfig:
             centre_dist_per_s=self.track_centre_dist_per_s,
             max_scale_change=self.track_max_scale_change,
             min_gate_px=self.track_min_gate_px,
+        )
+
+    def appearance_policy(self) -> AppearancePolicy | None:
+        """How tracks are checked for a change of person (None: not checked; needs smoothing)."""
+        if not self.smoothing or self.identity_every_s <= 0:
+            return None
+        return AppearancePolicy(
+            self.identity_every_s, self.identity_min_px, self.identity_threshold, self.identity_min_side
         )
 
     def read_policy(self) -> ReadPolicy:

@@ -21,6 +21,7 @@ quantised weights are checked against.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -261,6 +262,12 @@ class FaceDescriber:
             x = torch.from_numpy(describer_input(crops)).permute(0, 3, 1, 2)  # (n, h, w, c) memory: channels-last
             out: npt.NDArray[np.float32] = self.net(x).numpy()
         return out
+
+
+@functools.cache
+def default_describer() -> FaceDescriber:
+    """The shipped network, loaded once per process (the analyzer of every recording shares it)."""
+    return FaceDescriber()
 
 
 def distance(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float64]:

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from app.pipeline.analyzer import DetectedBatch, FrameAnalyzer, valence_changes
+from app.pipeline.appearance import AppearanceLog, cut_indices
 from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig, SceneRule
 from app.pipeline.fuse import frame_weight, fused_result, make_face, predominant
@@ -26,10 +27,14 @@ from app.pipeline.types import Analysis, Frame, FrameResult, Scene, SourceInfo, 
 Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
 
 
-def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> FrameStore:
+def smooth_recording(
+    frames: FrameStore, config: PipelineConfig, fps: float, appearance: AppearanceLog | None = None
+) -> FrameStore:
     """The two-sided pass over a recording analysed with ``FrameAnalyzer(two_sided=True)``: each
     track's readings smoothed both ways (app/pipeline/smooth.py), faces with no reading near them
-    dropped, each frame fused again. One pass per track over packed columns: memory stays flat."""
+    dropped, each frame fused again. With ``appearance`` (the analyzer's descriptors of each track)
+    a track is also cut where its person changes, and each later person gets a track number of its
+    own. One pass per track over packed columns: memory stays flat."""
     cols = frames.face_columns()
     times = np.where(np.isnan(cols.time), (cols.number - 1) / fps, cols.time)
     reliability = np.nan_to_num(cols.reliability, nan=1.0)
@@ -39,9 +44,12 @@ def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> 
     changes, baseline = valence_changes(config), participant_baseline(config)
     order = np.argsort(cols.track, kind="stable")
     starts = np.flatnonzero(np.diff(cols.track[order], prepend=-2))
+    tracks = cols.track.copy()  # a track's later people renumbered after the last track
+    fresh = int(tracks.max(initial=-1)) + 1
     for idx in np.split(order, starts[1:]):
         if not len(idx) or cols.track[idx[0]] < 0:
             continue
+        people = [] if appearance is None else cut_indices(times[idx], appearance.cut_times(int(cols.track[idx[0]])))
         values, mass = two_sided(
             times[idx],
             np.column_stack([cols.probs[idx], reliability[idx]]),
@@ -49,8 +57,11 @@ def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> 
             config.smooth_tau_s,
             changes,
             baseline,
+            people,
         )
         probs[idx], smoothed_r[idx], keep[idx] = values[:, :-1], values[:, -1], mass > 0
+        for part in np.split(idx, people)[1:]:
+            tracks[part], fresh = fresh, fresh + 1
     has_reliability = config.reliability
     out = FrameStore()
     k = 0
@@ -58,7 +69,8 @@ def smooth_recording(frames: FrameStore, config: PipelineConfig, fps: float) -> 
         faces = []
         for face in frame.faces:
             if keep[k]:
-                faces.append(make_face(face.box, probs[k], face.track, smoothed_r[k] if has_reliability else None))
+                track = face.track if face.track is None else int(tracks[k])
+                faces.append(make_face(face.box, probs[k], track, smoothed_r[k] if has_reliability else None))
             k += 1
         out.append(fused_result(frame, faces, frame.biggest_face_area, config))
     return out
@@ -232,7 +244,7 @@ def analyze(
             progress(len(results), expected)
     smooth_s = time.perf_counter()
     if two_way:
-        results = smooth_recording(results, config, fps)
+        results = smooth_recording(results, config, fps, analyzer.appearance)
     smooth_s = time.perf_counter() - smooth_s
     wall = time.perf_counter() - started
     info = replace(source.info, frames=len(results), decode_errors=source.decode_errors)

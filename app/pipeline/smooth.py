@@ -19,6 +19,7 @@ the filter when its best state switches (a CUSUM-like test with ``penalty`` as i
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,14 +150,21 @@ def two_sided(
     tau_s: float,
     changes: ChangeModel | None = None,
     baseline: Baseline | None = None,
+    people: Sequence[int] = (),
 ) -> tuple[Floats, Floats]:
     """Smoothed readings of one track, (n, k), and the kernel mass behind each (0: no reading near).
 
     ``times`` ascending (n,), ``readings`` (n, k), ``weights`` (n,) (0 for frames with no reading).
-    With ``baseline`` the readings (their first 7 columns) are first corrected by the person's
-    resting expression over the whole track; with ``changes`` the track is cut where its expression
-    changes and each part smoothed alone.
+    ``people``: indices where another person takes the track over (app/pipeline/appearance.py):
+    each person's part is smoothed alone, as a track of its own. With ``baseline`` the readings
+    (their first 7 columns) are first corrected by the person's resting expression over the whole
+    track; with ``changes`` the track is cut where its expression changes and each part smoothed alone.
     """
+    if len(people):
+        values, mass = np.zeros(readings.shape), np.zeros(len(times))
+        for part in np.split(np.arange(len(times)), list(people)):
+            values[part], mass[part] = two_sided(times[part], readings[part], weights[part], tau_s, changes, baseline)
+        return values, mass
     if baseline is not None:
         readings, _ = baseline.correct_track(readings, weights)
     if changes is not None and len(times) > 1:

@@ -185,7 +185,7 @@ def _analyse(
             raise Interrupted
     flush()
     if two_way:
-        results = smooth_recording(results, config, fps)
+        results = smooth_recording(results, config, fps, analyzer.appearance)
         for start in range(0, len(results), ctx.settings.frame_batch):
             pending = [results[i] for i in range(start, min(start + ctx.settings.frame_batch, len(results)))]
             flush()
