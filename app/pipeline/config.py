@@ -90,9 +90,9 @@ class PipelineConfig:
     #: A frame's confidence (how likely its emotion is right) is the fused mass of its emotion
     #: through the logistic map ``1 / (1 + exp(-(a * mass + b)))`` fitted on walkthroughs of half
     #: the held-out people at 15 and 30 fps (benchmarks/calibration.py); (0, 0): the mass itself.
-    #: On the other half's it took the calibration error from 0.27 (the figure frames carried
-    #: before, fuse.frame_weight) to 0.10 (docs/benchmarks/group-emotion.md).
-    frame_calibration: tuple[float, float] = (4.2483, -1.4568)
+    #: On the other half's it took the calibration error from 0.29 (the figure frames carried
+    #: before, fuse.frame_weight) to 0.085 (docs/benchmarks/group-emotion.md).
+    frame_calibration: tuple[float, float] = (4.2981, -1.473)
     #: With ``scene_rule="weighted"``: each frame weighs fuse.frame_weight (the mean of its faces'
     #: reliability times mass; False: every frame with a face counts the same).
     weigh_frames_by_confidence: bool = True
