@@ -22,6 +22,7 @@ from app.pipeline.classify.adapter import (
 )
 from app.pipeline.classify.ensemble import JOIN, EnsembleClassifier
 from app.pipeline.classify.faceapi import FACEAPI_LABELS, FaceApiExpressionNet, faceapi_input, load_faceapi, normalise
+from app.pipeline.classify.facerec import FaceRecEmotionNet
 from app.pipeline.classify.minixception import MiniXception, fold_batchnorm
 from app.pipeline.classify.vggface import VGGFACE_MEAN_RGB, VGGFace
 from app.pipeline.crops import to_input
@@ -34,6 +35,7 @@ ARCHS: dict[str, type[nn.Module]] = {
     "minixception": MiniXception,
     "vggface": VGGFace,
     "faceapi": FaceApiExpressionNet,
+    "facerec": FaceRecEmotionNet,
 }
 #: how crops become network input. face-api pads the crop to a centred square itself (zeros), so
 #: it sees the face box at its true aspect ratio; the others stretch the crop to a square.
@@ -41,6 +43,7 @@ PREPROCESS = {
     "minixception": {"size": 64, "color": "gray", "scale": "minus1_1"},
     "vggface": {"size": 224, "color": "rgb", "scale": "vggface_mean"},
     "faceapi": {"size": 112, "color": "rgb", "scale": "faceapi", "square": "pad"},
+    "facerec": {"size": 150, "color": "rgb", "scale": "faceapi", "square": "pad"},
 }
 
 
@@ -56,7 +59,7 @@ def _prepare(crops: Sequence[Image], preprocess: dict[str, Any]) -> torch.Tensor
     batch = np.empty((len(crops), size, size, 3), dtype=np.float32)
     if preprocess["scale"] == "faceapi":
         for i, crop in enumerate(crops):
-            batch[i] = faceapi_input(_rgb(crop))
+            batch[i] = faceapi_input(_rgb(crop), size)
         normalise(batch)
     else:
         for i, crop in enumerate(crops):
@@ -80,7 +83,7 @@ class TorchEmotionClassifier:
     #: face-api (112x112 RGB), measured on a loaded machine (`--model faceapi`): fastest a crop at
     #: 16 (177 ms against 215 at 8 and 250 at 32, minixception-ft 52 ms then), +38 MB at 16, +20 MB
     #: at 8, +55 MB at 32. VGG-16 at 224x224 takes tens of MB a crop.
-    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8, "FaceApiExpressionNet": 16}
+    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8, "FaceApiExpressionNet": 16, "FaceRecEmotionNet": 16}
 
     def __init__(
         self,
@@ -130,7 +133,11 @@ class TorchEmotionClassifier:
         if arch not in ARCHS:
             raise ModelError(f"{path}: unknown architecture {arch!r}; known: {', '.join(ARCHS)}")
         labels = tuple(blob["labels"])
-        net = ARCHS[arch](num_classes=len(labels))
+        shape = {k: int(v) for k, v in dict(blob.get("arch_args") or {}).items()}  # e.g. facerec's depth, grid
+        try:
+            net = ARCHS[arch](num_classes=len(labels), **shape)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"{path}: a {arch} cannot be built with {shape} ({exc})") from None
         try:
             net.load_state_dict(blob["state_dict"])
         except RuntimeError as exc:
@@ -185,9 +192,17 @@ def padded_batch(n: int) -> int:
 
 
 def save_model(
-    path: Path, net: nn.Module, *, arch: str, labels: Sequence[str], name: str, meta: dict[str, Any]
+    path: Path,
+    net: nn.Module,
+    *,
+    arch: str,
+    labels: Sequence[str],
+    name: str,
+    meta: dict[str, Any],
+    arch_args: dict[str, int] | None = None,
 ) -> None:
-    """Write a model file atomically: a reader never sees half a file."""
+    """Write a model file atomically: a reader never sees half a file. ``arch_args``: what the
+    architecture is built with besides its classes (a ``facerec`` model's depth and grid)."""
     blob = {
         "format": MODEL_FORMAT,
         "arch": arch,
@@ -195,6 +210,7 @@ def save_model(
         "name": name,
         "preprocess": PREPROCESS[arch],
         "meta": meta,
+        "arch_args": dict(arch_args or {}),
         "state_dict": net.state_dict(),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
