@@ -89,6 +89,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/assets/models/yunet_s.onnx",
         "app/assets/models/minixception_ft.pt",
         "app/assets/models/faceapi_ft.pt",
+        "app/assets/models/facerec_ft.pt",
         "app/assets/models/face_expression_model.bin",
         "app/assets/models/reliability-default.json",
         "app/assets/models/anchors-faceapi-ft_minixception-ft.npz",
@@ -110,6 +111,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "LICENSE.faceapi-ft",
         "LICENSE.anchors-faceapi-ft_minixception-ft",
         "LICENSE.face-recognition",
+        "LICENSE.facerec-ft",
     }
     assert not any("__pycache__" in n or n.startswith(("tests/", "benchmarks/")) for n in names)
 

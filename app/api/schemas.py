@@ -83,7 +83,7 @@ class AnalysisSettings(BaseModel):
         None,
         max_length=200,
         description="faceapi-ft+minixception-ft (default), faceapi-ft, minixception-ft, minixception, faceapi, "
-        "a registered name, or names joined by + (an ensemble)",
+        "facerec-ft, a registered name, or names joined by + (an ensemble)",
     )
     smooth_tau_s: Number = Field(
         None,

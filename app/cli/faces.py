@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--model",
         default="faceapi-ft+minixception-ft",
         help="faceapi-ft+minixception-ft (the default method's), faceapi-ft, minixception-ft, minixception, "
-        "faceapi, a name or a file",
+        "faceapi, facerec-ft, a name or a file",
     )
     ef.add_argument("--out", type=Path, default=Path("evaluation"), help="folder for the confusion matrix PNG")
 

@@ -17,6 +17,9 @@ MINIXCEPTION_FT = ASSETS / "models" / "minixception_ft.pt"
 #: the face-api.js expression network, the whole of it fine-tuned on all of faces-dev + faces-extra
 #: (benchmarks/finetune.py --backbone faceapi --full --everyone)
 FACEAPI_FT = ASSETS / "models" / "faceapi_ft.pt"
+#: an emotion head on the face recognition network's first layers (app/pipeline/classify/facerec.py),
+#: fitted on all of faces-dev + faces-extra seen as video frames (benchmarks/frhead.py --everyone)
+FACEREC_FT = ASSETS / "models" / "facerec_ft.pt"
 #: the face-api.js expression network as published (tfjs manifest + uint8-quantised weights)
 FACEAPI_MANIFEST = ASSETS / "models" / "face_expression_model-weights_manifest.json"
 #: face-api.js's face recognition network (dlib's ResNet, 128-d descriptors), its weights quantised

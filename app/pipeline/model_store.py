@@ -20,7 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, MINIXCEPTION_FT, MINIXCEPTION_WEIGHTS
+from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, FACEREC_FT, MINIXCEPTION_FT, MINIXCEPTION_WEIGHTS
 from app.pipeline.models import BUNDLED, CHOICES, REGISTERED_NAME, ModelError
 
 #: the files of each bundled model, for its size (face-api's weights sit beside its manifest)
@@ -29,6 +29,7 @@ _BUNDLED_FILES: dict[str, tuple[Path, ...]] = {
     "minixception-ft": (MINIXCEPTION_FT,),
     "faceapi": (FACEAPI_MANIFEST, FACEAPI_MANIFEST.with_name("face_expression_model.bin")),
     "faceapi-ft": (FACEAPI_FT,),
+    "facerec-ft": (FACEREC_FT,),
 }
 #: what ``site_model_name`` puts before the site's slug
 SITE_PREFIX = "site-"

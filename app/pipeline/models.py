@@ -6,15 +6,16 @@ import os
 import re
 from pathlib import Path
 
-from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, MINIXCEPTION_FT
+from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, FACEREC_FT, MINIXCEPTION_FT
 
 #: names that need no file: the bundled models
-BUNDLED = ("minixception", "minixception-ft", "faceapi", "faceapi-ft")
+BUNDLED = ("minixception", "minixception-ft", "faceapi", "faceapi-ft", "facerec-ft")
 #: the default method's model (PipelineConfig.model; the paper's method reads with minixception)
 DEFAULT_MODEL = "faceapi-ft+minixception-ft"
 #: what a user picks from (the dashboard's lists), the default first: name -> what it is
 CHOICES: dict[str, str] = {
     DEFAULT_MODEL: "both fine-tuned networks together (default)",
+    f"{DEFAULT_MODEL}+facerec-ft": "the default's two and the face recognition head: far faces read better, slower",
     "faceapi-ft": "face-api.js network, fine-tuned",
     "minixception-ft": "mini-Xception, fine-tuned",
     "faceapi": "face-api.js network, as published",
@@ -53,6 +54,8 @@ def resolve_model(model: str) -> Path | None:
         return FACEAPI_MANIFEST
     if model == "faceapi-ft":
         return FACEAPI_FT
+    if model == "facerec-ft":
+        return FACEREC_FT
     path = Path(model)
     if path.suffix == ".pt" or path.exists():
         return path
