@@ -497,6 +497,8 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
         "smoothing 0.5 s": replace(default, smooth_tau_s=0.5),
         "smoothing 1 s": replace(default, smooth_tau_s=1.0),
         "smoothing 3 s": replace(default, smooth_tau_s=3.0),
+        "no gap filling (holes in a track stay holes)": replace(default, fill_gaps_s=0.0),
+        "gap filling up to 1.5 s": replace(default, fill_gaps_s=1.5),
         "no change cuts (the kernel runs across changes)": replace(default, smooth_change_penalty=0.0),
         "no change cuts, smoothing 1 s (the default before)": replace(
             default, smooth_change_penalty=0.0, smooth_tau_s=1.0

@@ -95,6 +95,15 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         f"more; default {DEFAULTS.identity_every_s:g}; 0: never, a little faster)",
     )
     p.add_argument(
+        "--fill-gaps",
+        type=float,
+        default=None,
+        metavar="S",
+        help="where the detector misses a tracked face for at most S seconds and finds it again, put it "
+        "back, its box and reading taken between the two sides (recordings, once read; default "
+        f"{DEFAULTS.fill_gaps_s:g}; 0: only faces detected or followed between detections)",
+    )
+    p.add_argument(
         "--method",
         choices=[m.value for m in Method],
         default="default",
@@ -123,6 +132,7 @@ OPTION_OF = {
     "smooth_tau_s": "--smooth",
     "smooth_change_penalty": "--change-penalty",
     "identity_every_s": "--identity-every",
+    "fill_gaps_s": "--fill-gaps",
     "beta": "--beta",
 }
 
@@ -151,6 +161,7 @@ def _engine_config(args: argparse.Namespace) -> PipelineConfig:
         smooth_tau_s=args.smooth,
         smooth_change_penalty=args.change_penalty,
         identity_every_s=args.identity_every,
+        fill_gaps_s=args.fill_gaps,
     )
 
 

@@ -90,9 +90,9 @@ class PipelineConfig:
     #: A frame's confidence (how likely its emotion is right) is the fused mass of its emotion
     #: through the logistic map ``1 / (1 + exp(-(a * mass + b)))`` fitted on walkthroughs of half
     #: the held-out people at 15 and 30 fps (benchmarks/calibration.py); (0, 0): the mass itself.
-    #: On the other half's it took the calibration error from 0.29 (the figure frames carried
-    #: before, fuse.frame_weight) to 0.085 (docs/benchmarks/group-emotion.md).
-    frame_calibration: tuple[float, float] = (4.2981, -1.473)
+    #: On the other half's it took the calibration error from 0.28 (the figure frames carried
+    #: before, fuse.frame_weight) to 0.092 (docs/benchmarks/group-emotion.md).
+    frame_calibration: tuple[float, float] = (4.2703, -1.4401)
     #: With ``scene_rule="weighted"``: each frame weighs fuse.frame_weight (the mean of its faces'
     #: reliability times mass; False: every frame with a face counts the same).
     weigh_frames_by_confidence: bool = True
@@ -176,6 +176,11 @@ class PipelineConfig:
     #: from the track itself (no labels), by at most ``baseline_max_shift`` in log-odds (0: off).
     #: Forward on a live stream, over the whole track for a recording.
     baseline_max_shift: float = 0.0
+    #: A hole of at most this many seconds between two readings of a track (the detector missed a
+    #: far or turning face for a few frames) is filled by the two-sided pass: box and smoothed
+    #: reading interpolated in time (app/pipeline/gaps.py; 0: off). Recordings and a live
+    #: stream's stored final pass, not its live answer.
+    fill_gaps_s: float = 0.6
     reliability_power: float = 4.0
     #: Give each reading a reliability (app/pipeline/reliability.py) and weigh faces by it in fusion.
     reliability: bool = True
@@ -253,6 +258,8 @@ class PipelineConfig:
             )
         if not self.baseline_max_shift >= 0:
             raise ValueError(f"baseline_max_shift must be 0 (off) or more, got {self.baseline_max_shift}")
+        if not self.fill_gaps_s >= 0:
+            raise ValueError(f"fill_gaps_s must be 0 (off) or more seconds, got {self.fill_gaps_s}")
         if not self.track_max_age_s >= 0:
             raise ValueError(f"track_max_age_s must be 0 or more seconds, got {self.track_max_age_s}")
         if not self.max_reads_per_s >= 0:

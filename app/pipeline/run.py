@@ -15,6 +15,7 @@ from app.pipeline.appearance import AppearanceLog, cut_indices
 from app.pipeline.baseline import participant_baseline
 from app.pipeline.config import PipelineConfig, SceneRule
 from app.pipeline.fuse import frame_weight, fused_result, make_face, predominant
+from app.pipeline.gaps import gap_fills
 from app.pipeline.people import people_of
 from app.pipeline.protocols import EmotionClassifier, FaceDetector
 from app.pipeline.scenes import SceneSpan, count_people, segment_scenes
@@ -22,7 +23,7 @@ from app.pipeline.shares import combine, frame_shares, span_confidence
 from app.pipeline.smooth import two_sided
 from app.pipeline.sources import FrameSource
 from app.pipeline.store import FrameStore
-from app.pipeline.types import Analysis, Frame, FrameResult, Scene, SourceInfo, Valence
+from app.pipeline.types import Analysis, FaceBox, Frame, FrameResult, Scene, SourceInfo, Valence
 
 Progress = Callable[[int, int | None], None]  # (frames done, frames expected or None)
 
@@ -32,9 +33,10 @@ def smooth_recording(
 ) -> FrameStore:
     """The two-sided pass over a recording analysed with ``FrameAnalyzer(two_sided=True)``: each
     track's readings smoothed both ways (app/pipeline/smooth.py), faces with no reading near them
-    dropped, each frame fused again. With ``appearance`` (the analyzer's descriptors of each track)
-    a track is also cut where its person changes, and each later person gets a track number of its
-    own. One pass per track over packed columns: memory stays flat."""
+    dropped, short holes in a track filled (app/pipeline/gaps.py), each frame fused again. With
+    ``appearance`` (the analyzer's descriptors of each track) a track is also cut where its person
+    changes, and each later person gets a track number of its own. One pass per track over packed
+    columns: memory stays flat."""
     cols = frames.face_columns()
     times = np.where(np.isnan(cols.time), (cols.number - 1) / fps, cols.time)
     reliability = np.nan_to_num(cols.reliability, nan=1.0)
@@ -46,6 +48,8 @@ def smooth_recording(
     starts = np.flatnonzero(np.diff(cols.track[order], prepend=-2))
     tracks = cols.track.copy()  # a track's later people renumbered after the last track
     fresh = int(tracks.max(initial=-1)) + 1
+    frame_times = frames.frame_times(fps)
+    fills: dict[int, list[tuple[FaceBox, np.ndarray, int]]] = {}  # frame index -> faces put back
     for idx in np.split(order, starts[1:]):
         if not len(idx) or cols.track[idx[0]] < 0:
             continue
@@ -60,18 +64,31 @@ def smooth_recording(
             people,
         )
         probs[idx], smoothed_r[idx], keep[idx] = values[:, :-1], values[:, -1], mass > 0
-        for part in np.split(idx, people)[1:]:
-            tracks[part], fresh = fresh, fresh + 1
+        for n, part in enumerate(np.split(idx, people)):
+            if n:
+                tracks[part], fresh = fresh, fresh + 1
+            kept = part[keep[part]]
+            holes = gap_fills(
+                cols.frame[kept],
+                cols.box[kept],
+                np.column_stack([probs[kept], smoothed_r[kept]]),
+                frame_times,
+                config.fill_gaps_s,
+            )
+            for f, box, v in zip(holes.frame.tolist(), holes.box, holes.values, strict=True):
+                fills.setdefault(f, []).append((FaceBox(*(float(x) for x in box)), v, int(tracks[part[0]])))
     has_reliability = config.reliability
     out = FrameStore()
     k = 0
-    for frame in frames:
+    for i, frame in enumerate(frames):
         faces = []
         for face in frame.faces:
             if keep[k]:
                 track = face.track if face.track is None else int(tracks[k])
                 faces.append(make_face(face.box, probs[k], track, smoothed_r[k] if has_reliability else None))
             k += 1
+        for box, v, track in fills.get(i, ()):
+            faces.append(make_face(box, v[:-1], track, float(v[-1]) if has_reliability else None))
         out.append(fused_result(frame, faces, frame.biggest_face_area, config))
     return out
 

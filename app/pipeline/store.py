@@ -119,13 +119,19 @@ class FrameStore(Sequence[FrameResult]):
             probs=np.frombuffer(self._probs, dtype=np.float32).astype(np.float64).reshape(n_faces, 7),
             reliability=np.frombuffer(self._reliability, dtype=np.float32).astype(np.float64),
             height=np.frombuffer(self._boxes, dtype=np.float32).astype(np.float64).reshape(n_faces, 5)[:, 3],
+            box=np.frombuffer(self._boxes, dtype=np.float32).astype(np.float64).reshape(n_faces, 5),
         )
+
+    def frame_times(self, fps: float) -> npt.NDArray[np.float64]:
+        """Each frame's time in seconds: its own, else from its number at ``fps``."""
+        t = np.frombuffer(self._time, dtype=np.float64)
+        return np.where(np.isnan(t), (np.frombuffer(self._number, dtype=np.int32) - 1) / fps, t)
 
 
 @dataclass(frozen=True, slots=True)
 class FaceColumns:
     """Per face: its frame index (0-based), track (-1: none), frame time (NaN: none), frame number,
-    probabilities (n, 7), reliability (NaN: none) and height."""
+    probabilities (n, 7), reliability (NaN: none), height and box (n, 5: x, y, w, h, score)."""
 
     frame: npt.NDArray[np.int64]
     track: npt.NDArray[np.int64]
@@ -134,3 +140,4 @@ class FaceColumns:
     probs: npt.NDArray[np.float64]
     reliability: npt.NDArray[np.float64]
     height: npt.NDArray[np.float64]
+    box: npt.NDArray[np.float64]

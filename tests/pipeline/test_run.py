@@ -113,14 +113,14 @@ def test_a_change_of_expression_is_cut_cleanly_and_the_long_kernel_stays_on_each
 
 def test_frames_without_faces_have_no_emotion_and_video_is_predominant() -> None:
     frames, boxes = walk([(HAPPY,)], 6)
-    boxes[2] = []
+    boxes[5] = []  # the last frame: after the track's last face (a hole inside a track is filled: test_gaps.py)
     analysis = analyze(
         ListSource(frames),
         PipelineConfig(fusion=Fusion.AREA, **UNGATED),
         ScriptedDetector(boxes),
         BrightnessClassifier(),
     )
-    assert analysis.frames[2].emotion is None and analysis.frames[2].faces == ()
+    assert analysis.frames[5].emotion is None and analysis.frames[5].faces == ()
     assert analysis.emotion is Valence.POSITIVE
 
 
