@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from app.pipeline import shares as sh
-from app.pipeline.types import VALENCES, Analysis, FrameResult
+from app.pipeline.types import VALENCES, Analysis, FrameResult, Valence
 
 #: photos listed one per line at most; the rest are counted (the CSV and JSON list every one)
 MAX_PHOTO_ROWS = 25
@@ -74,7 +74,7 @@ def print_summary(analysis: Analysis) -> None:
         )
     video = f"video emotion: {analysis.emotion or 'no face'}"
     if analysis.shares is not None and analysis.shares.with_face:
-        video += f" - {sh.text(analysis.shares)}{_interval(analysis.shares)}"
+        video += f" - {sh.text(analysis.shares)}{_interval(analysis.shares, analysis.emotion)}"
     print(video)
     if analysis.people:
         people = ", ".join(
@@ -86,9 +86,10 @@ def print_summary(analysis: Analysis) -> None:
         print(f"{n} {'person' if n == 1 else 'people'} (tracks): {people}")
 
 
-def _interval(s: sh.Shares) -> str:
-    """`` (95% over 3 people: positive 20-80%)`` for the top share; empty without people."""
-    top = s.predominant
+def _interval(s: sh.Shares, emotion: Valence | None) -> str:
+    """`` (95% over 3 people: positive 20-80%)`` for the share of ``emotion``, the answer shown
+    (on a tie of shares the top share may be another valence), else the top share; empty without people."""
+    top = emotion or s.predominant
     bounds = s.interval(top) if top is not None else None
     if bounds is None:
         return ""
