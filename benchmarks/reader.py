@@ -84,6 +84,12 @@ class Confusion:
                         sum(cells[(t, t, b)] for t in ("pos", "neu", "neg")) / n, 3
                     )
             out[f"faces by height, {who}"] = by_bin
+            out[f"missed by height, {who}"] = {
+                label: round(sum(cells[(t, "none", b)] for t in ("pos", "neu", "neg")) / n, 3)
+                for b in HEIGHT_BINS
+                if (n := sum(cells[(t, r, b)] for t in ("pos", "neu", "neg") for r in ("pos", "neu", "neg", "none")))
+                for label in [f"{b}+" if b == HEIGHT_BINS[-1] else f"{b}-{b + 19}"]
+            }
         return out
 
 
@@ -126,7 +132,7 @@ def main() -> None:
                         f"after {r['frames after a change']:.1%}); faces {r['faces all']:.1%} "
                         f"(steady {r['faces steady']:.1%}, changing {r['faces changes']:.1%}); neutral read negative "
                         f"{r['neutral read negative, all']:.1%} (steady {r['neutral read negative, steady']:.1%}); "
-                        f"by height {r['faces by height, all']}",
+                        f"by height {r['faces by height, all']}; missed by height {r['missed by height, all']}",
                         flush=True,
                     )
                     print(f"   confusion {r['confusion all']}", flush=True)
