@@ -63,10 +63,11 @@ def views(crop: Image, n: int, rng: np.random.Generator) -> list[Image]:
 
 
 @torch.inference_mode()
-def features(net: FaceRecEmotionNet, crops: list[Image], batch: int = 32) -> np.ndarray:
-    parts = [
-        net.features(_prepare(crops[k : k + batch], PREPROCESS["facerec"])).numpy() for k in range(0, len(crops), batch)
-    ]
+def features(
+    net: FaceRecEmotionNet, crops: list[Image], batch: int = 32, size: int = PREPROCESS["facerec"]["size"]
+) -> np.ndarray:
+    preprocess = {**PREPROCESS["facerec"], "size": size}
+    parts = [net.features(_prepare(crops[k : k + batch], preprocess)).numpy() for k in range(0, len(crops), batch)]
     return np.concatenate(parts) if parts else np.empty((0, net.head.in_features), np.float32)
 
 
@@ -112,6 +113,12 @@ def main() -> None:
     parser.add_argument("--l2", type=float, default=0.01, help="L2 on the standardised features' weights")
     parser.add_argument("--depth", type=int, default=DEFAULT_DEPTH, help="residual blocks of the trunk")
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID, help="pooling grid (grid x grid)")
+    parser.add_argument(
+        "--size",
+        type=int,
+        default=PREPROCESS["facerec"]["size"],
+        help="input side in px (the recognition network's own is 150; smaller is cheaper)",
+    )
     parser.add_argument("--fer", type=int, default=0, help="FER2013 training faces to add (each seen plain and far)")
     parser.add_argument("--fer-weight", type=float, default=0.5, help="what a FER2013 face counts against a photo")
     parser.add_argument("--seed", type=int, default=7)
@@ -142,7 +149,7 @@ def main() -> None:
             crops += [plain, far(images[i], rng)]
             labels += [int(fer_y[i])] * 2
             weights += [args.fer_weight * float(per_face[i])] * 2
-    x = features(trunk, crops)
+    x = features(trunk, crops, size=args.size)
     print(
         f"{len(crops)} views of {len(chosen)} photos, features {x.shape[1]}: {time.time() - started:.0f} s", flush=True
     )
@@ -157,6 +164,7 @@ def main() -> None:
         "fer2013_faces": args.fer,
         "fer2013_weight": args.fer_weight,
         "seed": args.seed,
+        "size": args.size,
     }
     save_model(
         args.out,
@@ -166,6 +174,7 @@ def main() -> None:
         name=args.out.stem,
         meta=meta,
         arch_args={"depth": args.depth, "grid": args.grid},
+        preprocess={**PREPROCESS["facerec"], "size": args.size},
     )
     print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.2f} MB) in {time.time() - started:.0f} s")
 

@@ -200,15 +200,17 @@ def save_model(
     name: str,
     meta: dict[str, Any],
     arch_args: dict[str, int] | None = None,
+    preprocess: dict[str, Any] | None = None,
 ) -> None:
     """Write a model file atomically: a reader never sees half a file. ``arch_args``: what the
-    architecture is built with besides its classes (a ``facerec`` model's depth and grid)."""
+    architecture is built with besides its classes (a ``facerec`` model's depth and grid);
+    ``preprocess``: how crops become its input, if not the architecture's own (e.g. a smaller side)."""
     blob = {
         "format": MODEL_FORMAT,
         "arch": arch,
         "labels": list(labels),
         "name": name,
-        "preprocess": PREPROCESS[arch],
+        "preprocess": dict(preprocess or PREPROCESS[arch]),
         "meta": meta,
         "arch_args": dict(arch_args or {}),
         "state_dict": net.state_dict(),
