@@ -12,6 +12,7 @@ from torch.nn import functional as F
 
 from app.pipeline.classify import make_classifier, save_model
 from app.pipeline.classify.facerec import FaceRecEmotionNet
+from app.pipeline.classify.runtime import PREPROCESS, TorchEmotionClassifier, _prepare
 from app.pipeline.identity import load_quantised
 from app.pipeline.models import ModelError
 from app.pipeline.types import EMOTIONS
@@ -57,3 +58,21 @@ def test_a_model_file_keeps_its_depth_and_grid(tmp_path: Path) -> None:
     torch.save(blob, path)
     with pytest.raises(ModelError, match="cannot be built"):
         make_classifier(str(path))
+
+
+def test_a_model_file_saved_at_a_smaller_side_reads_crops_at_that_side(tmp_path: Path) -> None:
+    recognition = load_quantised()
+    net = FaceRecEmotionNet.from_recognition(recognition, nn.Linear(576, len(EMOTIONS)), depth=7, grid=3)
+    crops = [np.random.default_rng(2).integers(0, 255, (70, 56, 3), dtype=np.uint8) for _ in range(2)]
+    read = {}
+    for side in (150, 112):
+        path = tmp_path / f"fr{side}.pt"
+        preprocess = {**PREPROCESS["facerec"], "size": side}
+        save_model(path, net, arch="facerec", labels=EMOTIONS, name="fr", meta={}, preprocess=preprocess)
+        classifier = make_classifier(str(path))
+        assert isinstance(classifier, TorchEmotionClassifier) and classifier.preprocess["size"] == side
+        read[side] = classifier.predict(crops)
+        with torch.inference_mode():  # the same as the network on crops prepared at that side
+            expected = torch.softmax(net(_prepare(crops, preprocess)), dim=1).numpy()
+        assert np.allclose(read[side], expected, atol=1e-5)
+    assert not np.allclose(read[150], read[112], atol=1e-4)
