@@ -18,8 +18,8 @@ BENCHMARK = {
     DEFAULT_MODEL: (0.6923, 0.7692),
     "faceapi-ft": (0.5769, 0.7308),
     "minixception-ft": (0.5000, 0.6154),
-    "facerec-ft": (0.4231, 0.6154),
-    f"{DEFAULT_MODEL}+facerec-ft": (0.6538, 0.7308),
+    "facerec-ft": (0.5000, 0.6923),
+    f"{DEFAULT_MODEL}+facerec-ft": (0.7308, 0.8077),
 }
 
 
