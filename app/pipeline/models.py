@@ -15,7 +15,9 @@ DEFAULT_MODEL = "faceapi-ft+minixception-ft"
 #: what a user picks from (the dashboard's lists), the default first: name -> what it is
 CHOICES: dict[str, str] = {
     DEFAULT_MODEL: "both fine-tuned networks together (default)",
-    f"{DEFAULT_MODEL}+facerec-ft": "the default's two and the face recognition head: far faces read better, slower",
+    f"{DEFAULT_MODEL}+facerec-ft": (
+        "the default's two and the face recognition head: unseen people's walk-ups read better, a little slower"
+    ),
     "faceapi-ft": "face-api.js network, fine-tuned",
     "minixception-ft": "mini-Xception, fine-tuned",
     "faceapi": "face-api.js network, as published",
