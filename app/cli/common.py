@@ -35,7 +35,7 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         help="emotion model: faceapi-ft+minixception-ft (default: an ensemble of the two fine-tuned models), "
         "faceapi-ft, minixception-ft, minixception (FER2013, the paper method's), faceapi (face-api.js as "
         "published), facerec-ft (a head on the face recognition network; faceapi-ft+minixception-ft+facerec-ft "
-        "reads held-out people's walk-ups better, far faces most, and is a little slower), a file, a registered "
+        "reads held-out people's walk-ups better, far faces most, and is about a fifth slower), a file, a registered "
         "name, or several joined by + (an ensemble)",
     )
     p.add_argument(

@@ -16,7 +16,7 @@ DEFAULT_MODEL = "faceapi-ft+minixception-ft"
 CHOICES: dict[str, str] = {
     DEFAULT_MODEL: "both fine-tuned networks together (default)",
     f"{DEFAULT_MODEL}+facerec-ft": (
-        "the default's two and the face recognition head: unseen people's walk-ups read better, a little slower"
+        "the default's two and the face recognition head: unseen people's walk-ups read better, a fifth slower"
     ),
     "faceapi-ft": "face-api.js network, fine-tuned",
     "minixception-ft": "mini-Xception, fine-tuned",
