@@ -191,3 +191,23 @@ def test_an_ensemble_reads_the_normalised_geometric_mean_of_its_members() -> Non
     assert got.shape == (5, 7) and ensemble.predict([]).shape == (0, 7)
     with pytest.raises(ModelError, match="unknown emotion model 'nosuch'"):
         make_classifier("minixception+nosuch")
+
+
+def test_ensemble_members_with_one_input_prepare_it_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """face-api and facerec-ft both take 112 px padded RGB: the ensemble prepares it once, and
+    reads what each member reads alone."""
+    from app.pipeline.classify import runtime
+
+    rng = np.random.default_rng(5)
+    crops = [rng.integers(0, 255, (30 + 7 * i, 28 + 5 * i, 3), dtype=np.uint8) for i in range(3)]
+    ensemble = make_classifier("faceapi-ft+minixception-ft+facerec-ft")
+    members = [m.predict(crops).astype(np.float64) for m in ensemble.members]
+    keys = [m.input_key for m in ensemble.members]
+    assert keys[0] == keys[2] != keys[1]
+    calls: list[int] = []
+    real = runtime._prepare
+    monkeypatch.setattr(runtime, "_prepare", lambda c, pre: calls.append(pre["size"]) or real(c, pre))
+    got = ensemble.predict(crops)
+    assert sorted(calls) == [64, 112]  # two preparations for three networks
+    expected = np.exp(np.mean([np.log(np.maximum(p, 1e-6)) for p in members], axis=0))
+    np.testing.assert_allclose(got, expected / expected.sum(axis=1, keepdims=True), atol=1e-5)

@@ -149,20 +149,34 @@ class TorchEmotionClassifier:
             preprocess=dict(blob.get("preprocess") or PREPROCESS[arch]),
         )
 
-    @torch.inference_mode()
-    def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
-        """Probabilities for ``crops``. The network always sees a power-of-two batch (padded with
-        zeros): oneDNN builds and caches kernels and scratch memory per input shape, so arbitrary
+    @property
+    def input_key(self) -> tuple[tuple[str, Any], ...]:
+        """What this network's input depends on: two networks with one key read the same
+        :meth:`prepare` (an ensemble prepares it once; face-api and facerec both take 112 px)."""
+        return tuple(sorted(self.preprocess.items()))
+
+    def prepare(self, crops: Sequence[Image]) -> torch.Tensor:
+        """The network's input for ``crops``: a power-of-two batch (padded with zeros), channels
+        last. oneDNN builds and caches kernels and scratch memory per input shape, so arbitrary
         batch sizes made memory grow with each new size met (measured: +41 MB over a 10-minute video)."""
         n = len(crops)
-        out = np.zeros((n, len(EMOTIONS)), dtype=np.float32)
-        if not crops:
-            return out
         batch = _prepare(crops, self.preprocess)
         size = padded_batch(n)
         if size > n:
             batch = torch.cat([batch, batch.new_zeros((size - n, *batch.shape[1:]))])
-        batch = batch.contiguous(memory_format=torch.channels_last)
+        return batch.contiguous(memory_format=torch.channels_last)
+
+    def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        """Probabilities for ``crops``, (n, 7) in the engine's label order."""
+        if not crops:
+            return np.zeros((0, len(EMOTIONS)), dtype=np.float32)
+        return self.predict_prepared(self.prepare(crops), len(crops))
+
+    @torch.inference_mode()
+    def predict_prepared(self, batch: torch.Tensor, n: int) -> npt.NDArray[np.float32]:
+        """Probabilities for the first ``n`` crops of a :meth:`prepare`'d batch (the network
+        does not change its input)."""
+        out = np.zeros((n, len(EMOTIONS)), dtype=np.float32)
         probs = torch.softmax(self.net(batch), dim=1)[:n]
         if self.flip:
             mirrored = batch.flip(3).contiguous(memory_format=torch.channels_last)
