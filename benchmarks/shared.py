@@ -28,7 +28,7 @@ def faces_dev() -> Path:
 #: use_heldout_models() has registered this folder
 HELDOUT_MODELS = ROOT / "benchmarks" / "models"
 #: the default ensemble's held-out twin, what the accuracy benchmarks read held-out people with
-HELDOUT_DEFAULT = "faceapi-ft-heldout+minixception-ft-heldout"
+HELDOUT_DEFAULT = "faceapi-ft-heldout+minixception-ft-heldout+facerec-heldout"
 
 
 def use_heldout_models() -> None:

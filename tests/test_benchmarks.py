@@ -166,7 +166,7 @@ def test_heldout_benchmark_scores_each_part(tmp_path: Path) -> None:
 def test_the_benchmarks_read_held_out_people_with_the_held_out_twins(monkeypatch: pytest.MonkeyPatch) -> None:
     """The shipped fine-tuned weights saw every person; the benchmarks' held-out scores come from
     twins trained without the held-out side, each with its reliability fit, loadable by name."""
-    from app.pipeline.assets import FACEAPI_FT, MINIXCEPTION_FT
+    from app.pipeline.assets import FACEAPI_FT, FACEREC_FT, MINIXCEPTION_FT
     from app.pipeline.models import resolve_model
     from app.pipeline.reliability import load_reliability
     from benchmarks.shared import HELDOUT_DEFAULT, HELDOUT_MODELS, use_heldout_models
@@ -175,7 +175,7 @@ def test_the_benchmarks_read_held_out_people_with_the_held_out_twins(monkeypatch
     use_heldout_models()
     twins = HELDOUT_DEFAULT.split("+")
     assert [resolve_model(name) for name in twins] == [HELDOUT_MODELS / f"{name}.pt" for name in twins]
-    for twin, shipped in zip(twins, (FACEAPI_FT, MINIXCEPTION_FT), strict=True):
+    for twin, shipped in zip(twins, (FACEAPI_FT, MINIXCEPTION_FT, FACEREC_FT), strict=True):
         assert (HELDOUT_MODELS / f"{twin}.pt").read_bytes() != shipped.read_bytes()
     assert load_reliability(HELDOUT_DEFAULT).model == HELDOUT_DEFAULT
     assert load_reliability("minixception-ft-heldout").model == "minixception-ft-heldout"
@@ -197,11 +197,12 @@ def test_everyone_benchmark_scores_the_twin_against_the_recipe_with_more_people(
     assert set(rows) == {f"faces-dev B, {k}, {m}" for k in ("alone", "ensemble") for m in ("twin", "plus A")}
     assert len({r["n"] for r in rows.values()}) == 1 and rows["faces-dev B, alone, twin"]["n"] > 0
     # the new ensemble reads with the twin ensemble's reliability fit
+    from benchmarks.shared import HELDOUT_DEFAULT
+
     models = tmp_path / "out" / "models"
-    fits = [
-        models / f"reliability-{n}.json"
-        for n in ("faceapi-ft-heldout_minixception-plus-a", "faceapi-ft-heldout_minixception-ft-heldout")
-    ]
+    twin = HELDOUT_DEFAULT.replace("+", "_")  # faceapi-ft-heldout_minixception-ft-heldout_facerec-heldout
+    plus = twin.replace("minixception-ft-heldout", "minixception-plus-a")
+    fits = [models / f"reliability-{n}.json" for n in (plus, twin)]
     assert fits[0].read_text() == fits[1].read_text()
     assert (models / "minixception-plus-a.pt").is_file()
 

@@ -93,6 +93,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "app/assets/models/face_expression_model.bin",
         "app/assets/models/reliability-default.json",
         "app/assets/models/anchors-faceapi-ft_minixception-ft.npz",
+        "app/assets/models/anchors-faceapi-ft_minixception-ft_facerec-ft.npz",
         "app/assets/models/face_recognition_int8.1.npz",
         "app/assets/models/face_recognition_int8.3.npz",
         "app/assets/demo/walkthrough.mp4",
@@ -110,6 +111,7 @@ def test_the_wheel_holds_what_the_product_needs_at_run_time(release: Release) ->
         "LICENSE.face-api",
         "LICENSE.faceapi-ft",
         "LICENSE.anchors-faceapi-ft_minixception-ft",
+        "LICENSE.anchors-faceapi-ft_minixception-ft_facerec-ft",
         "LICENSE.face-recognition",
         "LICENSE.facerec-ft",
     }

@@ -82,8 +82,8 @@ class AnalysisSettings(BaseModel):
     model: str | None = Field(
         None,
         max_length=200,
-        description="faceapi-ft+minixception-ft (default), faceapi-ft, minixception-ft, minixception, faceapi, "
-        "facerec-ft, a registered name, or names joined by + (an ensemble)",
+        description="faceapi-ft+minixception-ft+facerec-ft (default), faceapi-ft+minixception-ft, faceapi-ft, "
+        "minixception-ft, minixception, faceapi, facerec-ft, a registered name, or names joined by + (an ensemble)",
     )
     smooth_tau_s: Number = Field(
         None,

@@ -32,10 +32,10 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--model",
         default=None,
-        help="emotion model: faceapi-ft+minixception-ft (default: an ensemble of the two fine-tuned models), "
-        "faceapi-ft, minixception-ft, minixception (FER2013, the paper method's), faceapi (face-api.js as "
-        "published), facerec-ft (a head on the face recognition network; faceapi-ft+minixception-ft+facerec-ft "
-        "reads held-out people's walk-ups better, far faces most, and is about a fifth slower), a file, a registered "
+        help="emotion model: faceapi-ft+minixception-ft+facerec-ft (default: the two fine-tuned networks and a "
+        "head on the face recognition network), faceapi-ft+minixception-ft (the default before: about 14%% faster, "
+        "reads unseen people's walk-ups worse, far faces most), faceapi-ft, minixception-ft, facerec-ft, "
+        "minixception (FER2013, the paper method's), faceapi (face-api.js as published), a file, a registered "
         "name, or several joined by + (an ensemble)",
     )
     p.add_argument(

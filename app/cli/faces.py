@@ -8,6 +8,7 @@ from typing import Any
 
 from app.cli.common import run_analysis
 from app.pipeline.config import PipelineConfig
+from app.pipeline.models import DEFAULT_MODEL
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -20,9 +21,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     ef.add_argument("images", type=Path, nargs="?")
     ef.add_argument(
         "--model",
-        default="faceapi-ft+minixception-ft",
-        help="faceapi-ft+minixception-ft (the default method's), faceapi-ft, minixception-ft, minixception, "
-        "faceapi, facerec-ft, a name or a file",
+        default=DEFAULT_MODEL,
+        help=f"{DEFAULT_MODEL} (the default method's), faceapi-ft+minixception-ft, faceapi-ft, minixception-ft, "
+        "minixception, faceapi, facerec-ft, a name or a file",
     )
     ef.add_argument("--out", type=Path, default=Path("evaluation"), help="folder for the confusion matrix PNG")
 

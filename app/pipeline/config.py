@@ -59,11 +59,12 @@ class PipelineConfig:
     method: Method = Method.DEFAULT
     #: the face detector: yunet, or haar (Viola-Jones, the paper's)
     detector: DetectorName = DetectorName.YUNET
-    #: faceapi-ft+minixception-ft: an ensemble of the face-api.js network fine-tuned whole (on
-    #: faces-dev + faces-extra) and the FER2013 mini-Xception with its head fine-tuned (faces-dev);
-    #: the recipe chosen by measurement on held-out people's photos and walkthroughs (docs/benchmarks/reader.md, with
-    #: twins trained without them), then trained on every person. The paper's method keeps the
-    #: original FER2013 weights.
+    #: faceapi-ft+minixception-ft+facerec-ft: an ensemble of the face-api.js network fine-tuned
+    #: whole (on faces-dev + faces-extra), the FER2013 mini-Xception with its head fine-tuned
+    #: (faces-dev) and a linear head on the face recognition network's early layers; the recipe
+    #: chosen by measurement on held-out people's photos and walkthroughs (docs/benchmarks/reader.md,
+    #: with twins trained without them), then trained on every person. The paper's method keeps
+    #: the original FER2013 weights.
     model: str = DEFAULT_MODEL
     fusion: Fusion = Fusion.PREDOMINANT
     #: Frames per block of frames (BOF) for scene segmentation (the paper's beta).
@@ -90,9 +91,10 @@ class PipelineConfig:
     #: A frame's confidence (how likely its emotion is right) is the fused mass of its emotion
     #: through the logistic map ``1 / (1 + exp(-(a * mass + b)))`` fitted on walkthroughs of half
     #: the held-out people at 15 and 30 fps (benchmarks/calibration.py); (0, 0): the mass itself.
-    #: On the other half's it took the calibration error from 0.28 (the figure frames carried
-    #: before, fuse.frame_weight) to 0.092 (docs/benchmarks/group-emotion.md).
-    frame_calibration: tuple[float, float] = (4.2703, -1.4401)
+    #: On the other half's it took the calibration error from 0.30 (the figure frames carried
+    #: before, fuse.frame_weight) to 0.089 (docs/benchmarks/group-emotion.md; the default reader
+    #: with the face recognition head).
+    frame_calibration: tuple[float, float] = (5.3952, -1.9144)
     #: With ``scene_rule="weighted"``: each frame weighs fuse.frame_weight (the mean of its faces'
     #: reliability times mass; False: every frame with a face counts the same).
     weigh_frames_by_confidence: bool = True

@@ -11,13 +11,11 @@ from app.pipeline.assets import FACEAPI_FT, FACEAPI_MANIFEST, FACEREC_FT, MINIXC
 #: names that need no file: the bundled models
 BUNDLED = ("minixception", "minixception-ft", "faceapi", "faceapi-ft", "facerec-ft")
 #: the default method's model (PipelineConfig.model; the paper's method reads with minixception)
-DEFAULT_MODEL = "faceapi-ft+minixception-ft"
+DEFAULT_MODEL = "faceapi-ft+minixception-ft+facerec-ft"
 #: what a user picks from (the dashboard's lists), the default first: name -> what it is
 CHOICES: dict[str, str] = {
-    DEFAULT_MODEL: "both fine-tuned networks together (default)",
-    f"{DEFAULT_MODEL}+facerec-ft": (
-        "the default's two and the face recognition head: unseen people's walk-ups read better, a fifth slower"
-    ),
+    DEFAULT_MODEL: "the two fine-tuned networks and the face recognition head together (default)",
+    "faceapi-ft+minixception-ft": "the two fine-tuned networks without the head (the default before): about 14% faster",
     "faceapi-ft": "face-api.js network, fine-tuned",
     "minixception-ft": "mini-Xception, fine-tuned",
     "faceapi": "face-api.js network, as published",

@@ -1,12 +1,13 @@
 """Teach the reader a site: a small adapter on the parent model's output, fitted on faces that the
 site's staff labelled, kept only when it reads the site's people better than the parent does.
 
-The parent model (by default ``faceapi-ft+minixception-ft``) reads each face as it always does; the
-adapter maps the parent's 7 log-probabilities ``z`` to ``softmax(W z + b)`` (W starts at the
-identity, b at zero, so the untrained adapter *is* the parent). It is fitted with an L2 pull towards
-(I, 0) on the site's labelled faces together with *anchors*: the parent's readings of its own base
-training photos with their true labels (``app/assets/models/anchors-<parent>.npz``), so that the
-adapter learns what is particular to the site without forgetting the rest.
+The parent model (by default the default method's, ``faceapi-ft+minixception-ft+facerec-ft``)
+reads each face as it always does; the adapter maps the parent's 7 log-probabilities ``z`` to
+``softmax(W z + b)`` (W starts at the identity, b at zero, so the untrained adapter *is* the
+parent). It is fitted with an L2 pull towards (I, 0) on the site's labelled faces together with
+*anchors*: the parent's readings of its own base training photos with their true labels
+(``app/assets/models/anchors-<parent>.npz``), so that the adapter learns what is particular to
+the site without forgetting the rest.
 
 Scoring is cross-validated by (recording, person): a person is never in the fold that fits and the
 fold that scores. The headline is the balanced valence accuracy (mean recall over the valences the

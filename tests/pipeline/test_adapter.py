@@ -21,7 +21,7 @@ from app.pipeline.model_store import (
     remove_model,
     site_model_name,
 )
-from app.pipeline.models import REGISTERED_NAME, ModelError, check_model_name
+from app.pipeline.models import DEFAULT_MODEL, REGISTERED_NAME, ModelError, check_model_name
 from app.pipeline.reliability import load_reliability
 from tests.conftest import FACES
 
@@ -128,7 +128,7 @@ class Result:
 
 def test_the_store_lists_registers_and_removes(registry: Path) -> None:
     names = [m.name for m in list_models(registry)]
-    assert names[0] == "faceapi-ft+minixception-ft" and all(m.bundled for m in list_models(registry))
+    assert names[0] == DEFAULT_MODEL and all(m.bundled for m in list_models(registry))
     info = register_adapter(registry, "site-e", Result(), PARENT, "E", {"recordings": [3]})
     assert json.loads((registry / "site-e.json").read_text())["recordings"] == [3]
     assert (info.kind, info.parent, info.site, info.score, info.bundled) == (

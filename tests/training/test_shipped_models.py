@@ -10,16 +10,16 @@ from app.resources import assets_dir
 from benchmarks.fertrain import FIXTURES, fixture_scores
 
 #: (7-class, valence) on the 26 photos of tests/data/faces, as measured by
-#: `python -m benchmarks.fertrain --fixtures faceapi-ft+minixception-ft faceapi-ft minixception-ft facerec-ft
-#: faceapi-ft+minixception-ft+facerec-ft`
+#: `python -m benchmarks.fertrain --fixtures faceapi-ft+minixception-ft+facerec-ft faceapi-ft+minixception-ft
+#: faceapi-ft minixception-ft facerec-ft`
 #: (docs/model-card.md). These photos are faces-dev photos the shipped weights trained on: a check
 #: that the packaged files are the benchmarked ones, not a held-out score.
 BENCHMARK = {
-    DEFAULT_MODEL: (0.6923, 0.7692),
+    DEFAULT_MODEL: (0.7308, 0.8077),  # faceapi-ft+minixception-ft+facerec-ft
+    "faceapi-ft+minixception-ft": (0.6923, 0.7692),
     "faceapi-ft": (0.5769, 0.7308),
     "minixception-ft": (0.5000, 0.6154),
     "facerec-ft": (0.5000, 0.6923),
-    f"{DEFAULT_MODEL}+facerec-ft": (0.7308, 0.8077),
 }
 
 

@@ -13,7 +13,7 @@ import torch
 from app.cli import main
 from app.pipeline.classify import MODEL_FORMAT, TorchEmotionClassifier, VGGFace, make_classifier
 from app.pipeline.model_store import model_info
-from app.pipeline.models import ModelError
+from app.pipeline.models import DEFAULT_MODEL, ModelError
 from app.pipeline.types import EMOTIONS
 from app.training.data import DatasetError, Sample, import_labels, read_folder, split
 from app.training.train import TrainConfig, train
@@ -158,7 +158,7 @@ def test_evaluate_faces_and_stats_cli(tmp_path: Path, capsys) -> None:  # type: 
     assert main(["evaluate-faces", str(data), "--out", str(tmp_path / "ev")]) == 0
     out = capsys.readouterr().out
     assert "7-class accuracy" in out and "macro-F1" in out
-    assert (tmp_path / "ev" / "confusion_faceapi-ft+minixception-ft.png").is_file()
+    assert (tmp_path / "ev" / f"confusion_{DEFAULT_MODEL}.png").is_file()
 
 
 def test_dataset_extract_from_a_real_video(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from app.pipeline.labels import StaffLabel, to_csv
+from app.pipeline.models import DEFAULT_MODEL
 from tests.service.serve_process import multipart
 from tests.web.conftest import Server, shot, wait_js
 from tests.web.test_labels import api, wait_done
@@ -206,7 +207,7 @@ def test_label_adapt_reanalyse_compare(server: Server, page, tmp_path: Path, sha
     page.goto(f"{server.url}/models")
     row = page.locator(f"#models tr[data-model='{model}']")
     row.wait_for()
-    assert row.get_attribute("data-kind") == "adapted" and "faceapi-ft+minixception-ft" in row.inner_text()
+    assert row.get_attribute("data-kind") == "adapted" and DEFAULT_MODEL in row.inner_text()
     assert f"{adapted_score:.1f}%" in row.locator(".score").inner_text()
     row.locator("button.use-default").click()
     wait_js(page, f"document.getElementById('status').textContent.includes('now reads with {model}')")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import cv2
 
-from app.pipeline.models import CHOICES
+from app.pipeline.models import CHOICES, DEFAULT_MODEL
 from tests.conftest import VIDEOS
 from tests.web.conftest import Server, shot, wait_js
 
@@ -196,7 +196,7 @@ def test_reanalyse_from_the_page_and_compare_two_analyses(server: Server, page) 
     page.click("#reanalyze button[type=submit]")
     page.wait_for_selector("#compare-box:not([hidden])", timeout=90_000)
     options = page.locator("#compare option").all_inner_texts()
-    assert len(options) == 2 and "β=10" in options[1] and "faceapi-ft+minixception-ft" in options[1]
+    assert len(options) == 2 and "β=10" in options[1] and DEFAULT_MODEL in options[1]
     assert "smoothing 2 s" in options[1] and "no smoothing" in page.locator("#facts").inner_text()
     page.select_option("#compare", index=1)
     wait_js(page, "document.getElementById('timeline').data.some(t => t.y && t.y[0] === 'earlier valence')")
