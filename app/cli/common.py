@@ -33,7 +33,7 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         "--model",
         default=None,
         help="emotion model: faceapi-ft+minixception-ft+facerec-ft (default: the two fine-tuned networks and a "
-        "head on the face recognition network), faceapi-ft+minixception-ft (the default before: about 14%% faster, "
+        "head on the face recognition network), faceapi-ft+minixception-ft (the default before: about 10%% faster, "
         "reads unseen people's walk-ups worse, far faces most), faceapi-ft, minixception-ft, facerec-ft, "
         "minixception (FER2013, the paper method's), faceapi (face-api.js as published), a file, a registered "
         "name, or several joined by + (an ensemble)",

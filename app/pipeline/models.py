@@ -15,7 +15,7 @@ DEFAULT_MODEL = "faceapi-ft+minixception-ft+facerec-ft"
 #: what a user picks from (the dashboard's lists), the default first: name -> what it is
 CHOICES: dict[str, str] = {
     DEFAULT_MODEL: "the two fine-tuned networks and the face recognition head together (default)",
-    "faceapi-ft+minixception-ft": "the two fine-tuned networks without the head (the default before): about 14% faster",
+    "faceapi-ft+minixception-ft": "the two fine-tuned networks without the head (the default before): about 10% faster",
     "faceapi-ft": "face-api.js network, fine-tuned",
     "minixception-ft": "mini-Xception, fine-tuned",
     "faceapi": "face-api.js network, as published",

@@ -2,7 +2,7 @@
 labelled by keyboard on the site's label page, the site adapted (a worker job), the recording
 analysed again with the site's model from its page, and both analyses compared side by side.
 
-The site's recording is made of 32 faces-dev photos (32 people, each seen for a second, in turn in
+The site's recording is made of 48 faces-dev photos (48 people, each seen for a second, in turn in
 two far corners: one face track each). Its staff read faces their own way, the same way every time:
 what the parent model reads as neutral or surprise they call sad (the other faces as the parent reads
 them). Most of their labels come through the labels import API; five
@@ -30,8 +30,10 @@ SITE_URL = urllib.parse.quote(SITE)
 KEY = {e: str(i + 1) for i, e in enumerate(("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"))}
 #: labels the page gives by keyboard; the rest of the site's faces are imported
 ON_THE_PAGE = 5
-#: faces-dev photos a label: mostly neutral, so the site's way of reading has much to change
-PEOPLE = {"neutral": 16, "happiness": 8, "sadness": 8}
+#: faces-dev photos a label: mostly neutral, so the site's way of reading has much to change. With
+#: 32 people (16/8/8) the default reader's adapter gained 5 points but was no better in 24% of
+#: resamples of the people, and was rightly not registered; with 48 it gains 7, in none.
+PEOPLE = {"neutral": 24, "happiness": 12, "sadness": 12}
 #: how this site's staff read what the parent model reads
 SITE_READING = {"neutral": "sad", "surprise": "sad"}
 
