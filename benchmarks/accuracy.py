@@ -75,13 +75,16 @@ def walkthroughs(
     first: int = 1,
 ) -> list[Walkthrough]:
     """n videos of 3 groups each (numbers ``first``.., each its own seed), made once and reused
-    (delete them to remake them). The same seeds at another ``fps``: the same people and walks,
-    filmed at that rate."""
+    (delete them to remake them; one made before its groups were set up at 15 fps is remade). The
+    same seeds at another ``fps``: the same people, groups and scenes, filmed at that rate."""
     walks = []
     rate = "" if fps == 15.0 else f"_{fps:g}fps"
     for v in range(first, first + n_videos):
         path = out / f"{prefix}_{v}_{seconds_per_group:g}s{rate}.mp4"
         walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
+        if walk is not None and not walk.current:
+            print(f"{path.name}: made before the groups were set up as at 15 fps; made again", flush=True)
+            walk = None
         walks.append(
             walk
             or make_walkthrough(people, path, groups=3, seed=1000 * v, seconds_per_group=seconds_per_group, fps=fps)

@@ -261,12 +261,16 @@ class Walkthrough:
     fps: float
     frames: list[WalkFrame]
     changes: list[Change]
+    #: the rate whose draws set the groups up (GroupSetup); None: a walkthrough made before that
+    #: (at a rate other than 15 fps its groups 2-3 are set up unlike the same seed's at 15 fps)
+    setup_fps: float | None = None
 
     def to_json(self) -> str:
         return json.dumps(
             {
                 "video": self.path.name,
                 "fps": self.fps,
+                "setup_fps": self.setup_fps,
                 "frames": [
                     {"number": f.number, "time_s": f.time_s, "group": f.group, "faces": [asdict(x) for x in f.faces]}
                     for f in self.frames
@@ -283,7 +287,15 @@ class Walkthrough:
             WalkFrame(f["number"], f["time_s"], f["group"], tuple(FaceTruth(**x) for x in f["faces"]))
             for f in doc["frames"]
         ]
-        return cls(video, float(doc["fps"]), frames, [Change(**c) for c in doc["changes"]])
+        setup = doc.get("setup_fps")
+        changes = [Change(**c) for c in doc["changes"]]
+        return cls(video, float(doc["fps"]), frames, changes, None if setup is None else float(setup))
+
+    @property
+    def current(self) -> bool:
+        """Made as make_walkthrough makes it now: at 15 fps always, at another rate only if its
+        groups were set up at 15 fps (files made before that are remade)."""
+        return self.fps == SETUP_FPS or self.setup_fps == SETUP_FPS
 
 
 def _change_partner(person: Person, pool: list[Person], rng: np.random.Generator) -> tuple[Person, bool]:
@@ -293,6 +305,53 @@ def _change_partner(person: Person, pool: list[Person], rng: np.random.Generator
         return own[int(rng.integers(len(own)))], True
     other = [p for p in pool if p.valence is not person.valence]
     return other[int(rng.integers(len(other)))], False
+
+
+#: the frame rate whose random draws set up each group (see GroupSetup)
+SETUP_FPS = 15.0
+
+
+@dataclass(frozen=True)
+class GroupSetup:
+    """How one group is placed and what happens in it: drawn once, at :data:`SETUP_FPS`, so the
+    same seed filmed at another rate shows the same scene (the same background, heights, tilts,
+    hidden person, change and partner, at the same times); only the per-frame shake, noise and
+    light are drawn anew at each rate. Times are in seconds from the group's start."""
+
+    background: np.ndarray
+    heights: tuple[float, ...]
+    tilts: tuple[float, ...]
+    hidden: int
+    hide_from_s: float
+    hide_to_s: float
+    changer: int
+    change_at_s: float
+    partner: Person
+    same_identity: bool
+    sweep_px: float
+    sweep_phase: float
+
+
+def _draw_setup(
+    group: Group, pool: list[Person], rng: np.random.Generator, width: int, height: int, n_frames: int, fps: float
+) -> GroupSetup:
+    """The group's setup, drawn from ``rng`` as the walkthroughs always drew it at ``fps``."""
+    bg = scene_background(width, height, rng)
+    n = len(group.people)
+    heights = tuple(0.42 + 0.07 * float(rng.standard_normal()) for _ in range(n))
+    tilts = tuple(float(rng.normal(0, 10.0)) for _ in range(n))
+    hidden = int(rng.integers(n))
+    hide_from = int(rng.integers(int(0.2 * n_frames), int(0.6 * n_frames)))
+    hide_to = hide_from + int(rng.integers(int(0.3 * fps), int(0.8 * fps) + 1))
+    changer = int(rng.integers(n))
+    change_at = int(rng.integers(int(0.5 * n_frames), int(0.75 * n_frames)))
+    partner, same = _change_partner(group.people[changer], pool, rng)
+    sweep_px = float(rng.uniform(80, 160))
+    sweep_phase = float(rng.uniform(0, 2 * np.pi))
+    return GroupSetup(
+        bg, heights, tilts, hidden, hide_from / fps, hide_to / fps, changer, change_at / fps, partner, same,
+        sweep_px, sweep_phase,
+    )  # fmt: skip
 
 
 def walkthrough_frames(
@@ -308,51 +367,54 @@ def walkthrough_frames(
     light: float = 1.0,
     change: bool = True,
     sweep: float = 1.0,
+    setups: list[GroupSetup] | None = None,
+    drawn: list[GroupSetup] | None = None,
 ) -> Iterator[tuple[np.ndarray, WalkFrame, list[Change]]]:
     """Frames of a robot walking up to each group in turn, sweeping its camera across it.
 
     Per group: faces grow from ``face_px[0]`` to ``face_px[1]`` px while the camera pans across
     the group and back; one person is hidden for 0.3-0.8 s (someone passes in front); one person
     changes expression once, in the second half of the approach. Yields (image, truth, changes
-    starting on that frame).
+    starting on that frame). ``setups``: the groups' setups to film (else drawn from the seed's
+    stream, between the frames, and appended to ``drawn`` if given).
     """
     rng = np.random.default_rng(seed)
     width, height = size
     n_frames = int(round(seconds_per_group * fps))
     number = 0
     for gi, group in enumerate(groups, start=1):
-        bg = scene_background(width, height, rng)
+        if setups is None:
+            setup = _draw_setup(group, pool, rng, width, height, n_frames, fps)
+            if drawn is not None:
+                drawn.append(setup)
+        else:
+            setup = setups[gi - 1]
         n = len(group.people)
         shown = list(group.people)
-        heights = [0.42 + 0.07 * float(rng.standard_normal()) for _ in range(n)]
-        tilts = [float(rng.normal(0, 10.0)) for _ in range(n)]
-        hidden = int(rng.integers(n))
-        hide_from = int(rng.integers(int(0.2 * n_frames), int(0.6 * n_frames)))
-        hide_to = hide_from + int(rng.integers(int(0.3 * fps), int(0.8 * fps) + 1))
-        changer = int(rng.integers(n))
-        change_at = int(rng.integers(int(0.5 * n_frames), int(0.75 * n_frames)))
-        partner, same = _change_partner(group.people[changer], pool, rng)
-        sweep_px = float(rng.uniform(80, 160)) * sweep
-        sweep_phase = float(rng.uniform(0, 2 * np.pi))
+        hide_from, hide_to = int(round(setup.hide_from_s * fps)), int(round(setup.hide_to_s * fps))
+        change_at = int(round(setup.change_at_s * fps))
+        sweep_px = setup.sweep_px * sweep
         for i in range(n_frames):
             number += 1
             t = i / max(1, n_frames - 1)
             side = face_px[0] * (face_px[1] / face_px[0]) ** t  # the robot walks at a steady pace
             changes = []
             if change and i == change_at:
-                before = shown[changer]
-                shown[changer] = partner
-                changes.append(Change(f"g{gi}p{changer + 1}", number, before.label, partner.label, same))
-            frame = bg.copy()
-            pan = sweep_px * np.sin(2 * np.pi * i / (n_frames / 1.5) + sweep_phase)  # the camera's sweep
+                before = shown[setup.changer]
+                shown[setup.changer] = setup.partner
+                changes.append(
+                    Change(f"g{gi}p{setup.changer + 1}", number, before.label, setup.partner.label, setup.same_identity)
+                )
+            frame = setup.background.copy()
+            pan = sweep_px * np.sin(2 * np.pi * i / (n_frames / 1.5) + setup.sweep_phase)  # the camera's sweep
             shake = rng.normal(0, 1.5, 2)
             truth = []
-            for k, (person, sy, tilt) in enumerate(zip(shown, heights, tilts, strict=True)):
+            for k, (person, sy, tilt) in enumerate(zip(shown, setup.heights, setup.tilts, strict=True)):
                 cx = width / 2 + (k - (n - 1) / 2) * side * 1.5 + pan + shake[0]
                 cy = height * sy + shake[1]
                 box = (float(cx - side * 0.4), float(cy - side / 2), float(side * 0.8), float(side))
                 inside = box[0] >= 0 and box[0] + box[2] <= width and box[1] >= 0 and box[1] + box[3] <= height
-                occluded = k == hidden and hide_from <= i < hide_to
+                occluded = k == setup.hidden and hide_from <= i < hide_to
                 if not occluded:
                     s = max(2, int(round(side)))
                     face = cv2.resize(person.image, (s, s), interpolation=cv2.INTER_AREA)
@@ -363,7 +425,7 @@ def walkthrough_frames(
                     )
                 )
             if hide_from <= i < hide_to:  # the passer-by who hides the person
-                x = int(width / 2 + (hidden - (n - 1) / 2) * side * 1.5 + pan)
+                x = int(width / 2 + (setup.hidden - (n - 1) / 2) * side * 1.5 + pan)
                 cv2.rectangle(frame, (x - int(side), 0), (x + int(side), height), (60, 60, 70), -1)
             yield (
                 degrade_frame(frame, rng, noise, light),
@@ -384,11 +446,21 @@ def make_walkthrough(
     **looks: float | bool,
 ) -> Walkthrough:
     """Write one walkthrough video (MPEG-4) and return its ground truth (also written beside it as
-    JSON). ``chosen``: these groups rather than random ones; ``looks``: noise, light, change."""
+    JSON). ``chosen``: these groups rather than random ones; ``looks``: noise, light, change. At a
+    rate other than :data:`SETUP_FPS` the groups are set up as the same seed sets them at that rate
+    (the frames at that rate are drawn first, and dropped), so that only the rate differs."""
     rng = np.random.default_rng(seed)
     chosen = chosen or make_groups(people, groups, rng)
     frames: list[WalkFrame] = []
     changes: list[Change] = []
+    setups: list[GroupSetup] | None = None
+    if fps != SETUP_FPS:
+        setups = []
+        for _ in walkthrough_frames(
+            chosen, people, seconds_per_group=seconds_per_group, fps=SETUP_FPS, seed=seed + 1, drawn=setups,
+            **looks,  # type: ignore[arg-type]
+        ):  # fmt: skip
+            pass
 
     def images() -> Iterator[tuple[np.ndarray, TruthFrame]]:
         for image, truth, started in walkthrough_frames(
@@ -397,6 +469,7 @@ def make_walkthrough(
             seconds_per_group=seconds_per_group,
             fps=fps,
             seed=seed + 1,
+            setups=setups,
             **looks,  # type: ignore[arg-type]
         ):
             frames.append(truth)
@@ -404,6 +477,6 @@ def make_walkthrough(
             yield image, TruthFrame(truth.number, truth.group, truth.valence or Valence.NEUTRAL)
 
     write_video(images(), path, fps)
-    walk = Walkthrough(path, fps, frames, changes)
+    walk = Walkthrough(path, fps, frames, changes, SETUP_FPS)
     path.with_suffix(".json").write_text(walk.to_json())
     return walk

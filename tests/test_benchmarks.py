@@ -221,3 +221,57 @@ def test_identity_benchmark_scores_distances_as_roc_and_error_rates() -> None:
     small = shrink(crop, 24)
     assert small.shape == crop.shape and not np.array_equal(small, crop)
     assert shrink(crop, 0) is crop
+
+
+def test_a_walkthrough_at_30_fps_films_the_same_scenes_as_at_15(tmp_path: Path) -> None:
+    """The same seed at two rates: the same groups, changes (who, to whom, when) and face heights (a
+    benchmark comparing 15 and 30 fps then compares the rates, not two scene draws)."""
+    import numpy as np
+
+    from benchmarks.synth import Person, make_walkthrough
+
+    rng = np.random.default_rng(3)
+    people = [
+        Person(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8), label, f"p{i}_{label}.jpg")
+        for i, label in enumerate(["happy", "sad", "neutral", "angry", "happy", "neutral", "fear", "surprise"] * 2)
+    ]
+    walks = {
+        fps: make_walkthrough(people, tmp_path / f"w{fps}.mp4", seed=5, seconds_per_group=1.0, fps=fps)
+        for fps in (15.0, 30.0)
+    }
+
+    def scene(walk, fps: float) -> tuple[object, ...]:  # type: ignore[no-untyped-def]
+        changes = tuple(
+            (c.person, c.before, c.after, c.same_identity, round((c.frame - 1) / fps, 1)) for c in walk.changes
+        )
+        firsts = [next(f for f in walk.frames if f.group == g) for g in (1, 2, 3)]
+        heights = tuple(tuple(round(x.y + x.h / 2, -1) for x in f.faces) for f in firsts)
+        return changes, heights
+
+    assert len(walks[30.0].frames) == 2 * len(walks[15.0].frames)
+    assert scene(walks[15.0], 15.0) == scene(walks[30.0], 30.0)
+    assert walks[30.0].current and walks[15.0].current
+    assert len(walks[15.0].changes) == 3
+
+
+def test_share_estimators_count_soften_and_correct() -> None:
+    import numpy as np
+
+    from app.pipeline.types import FrameResult, Valence
+    from benchmarks.share_estimators import adjusted, counted, predominant, soft
+
+    def frame(emotion: Valence | None, mass: tuple[float, float, float]) -> FrameResult:
+        return FrameResult(1, 0.0, None, (), emotion, mass)
+
+    frames = [frame(Valence.POSITIVE, (0.6, 0.3, 0.1))] * 3 + [frame(Valence.NEGATIVE, (0.2, 0.3, 0.5))]
+    frames.append(frame(None, (0.0, 0.0, 0.0)))  # no face: not counted by any estimator
+    assert np.allclose(counted(frames), [0.75, 0.0, 0.25])
+    assert np.allclose(soft(1.0)(frames), [0.5, 0.3, 0.2])
+    sharp = soft(0.05)(frames)  # a low temperature tends to the count
+    assert sharp is not None and np.allclose(sharp, [0.75, 0.0, 0.25], atol=0.01)
+    assert np.allclose(adjusted(np.eye(3))(frames), [0.75, 0.0, 0.25])  # a perfect reader: nothing to correct
+    # a reader that reads half the negative frames as positive: the count is corrected back
+    reader = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.5, 0.0, 0.5]])
+    assert np.allclose(adjusted(reader)(frames), [0.5, 0.0, 0.5])
+    assert counted([frame(None, (0.0, 0.0, 0.0))]) is None
+    assert predominant((0.4, 0.2, 0.4)) is Valence.POSITIVE  # ties as the product breaks them
