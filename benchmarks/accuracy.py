@@ -73,12 +73,15 @@ def walkthroughs(
     seconds_per_group: float = 6.0,
     fps: float = 15.0,
     first: int = 1,
+    noise_seed: int = 0,
 ) -> list[Walkthrough]:
     """n videos of 3 groups each (numbers ``first``.., each its own seed), made once and reused
     (delete them to remake them; one made before its groups were set up at 15 fps is remade). The
-    same seeds at another ``fps``: the same people, groups and scenes, filmed at that rate."""
+    same seeds at another ``fps``: the same people, groups and scenes, filmed at that rate; with
+    ``noise_seed`` (not 0) the same scenes with other per-frame noise (synth.make_walkthrough)."""
     walks = []
     rate = "" if fps == 15.0 else f"_{fps:g}fps"
+    rate += f"_noise{noise_seed}" if noise_seed else ""
     for v in range(first, first + n_videos):
         path = out / f"{prefix}_{v}_{seconds_per_group:g}s{rate}.mp4"
         walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
@@ -87,7 +90,15 @@ def walkthroughs(
             walk = None
         walks.append(
             walk
-            or make_walkthrough(people, path, groups=3, seed=1000 * v, seconds_per_group=seconds_per_group, fps=fps)
+            or make_walkthrough(
+                people,
+                path,
+                groups=3,
+                seed=1000 * v,
+                seconds_per_group=seconds_per_group,
+                fps=fps,
+                noise_seed=noise_seed,
+            )
         )
     return walks
 
@@ -579,6 +590,14 @@ def main() -> None:
     )
     parser.add_argument("--seconds-per-group", type=float, default=6.0, help="length of each group's walk-up")
     parser.add_argument("--fps", type=float, default=15.0, help="frame rate of the walkthroughs (default 15)")
+    parser.add_argument(
+        "--noise-seed",
+        type=int,
+        default=0,
+        metavar="K",
+        help="the same walkthroughs (people, groups, scenes) with the per-frame shake, noise and light drawn from "
+        "another seed K: how much those draws alone move the figures",
+    )
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
     parser.add_argument(
         "--crossval",
@@ -615,6 +634,7 @@ def main() -> None:
             seconds_per_group=args.seconds_per_group,
             fps=args.fps,
             first=args.first_video,
+            noise_seed=args.noise_seed,
         )
         frames = sum(len(w.frames) for w in walks)
         print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames at {args.fps:g} fps")

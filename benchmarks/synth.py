@@ -309,6 +309,8 @@ def _change_partner(person: Person, pool: list[Person], rng: np.random.Generator
 
 #: the frame rate whose random draws set up each group (see GroupSetup)
 SETUP_FPS = 15.0
+#: how far apart the per-frame draws' seeds of two noise seeds lie (make_walkthrough)
+NOISE_STRIDE = 7919
 
 
 @dataclass(frozen=True)
@@ -443,18 +445,21 @@ def make_walkthrough(
     seconds_per_group: float = 6.0,
     fps: float = 15.0,
     chosen: list[Group] | None = None,
+    noise_seed: int = 0,
     **looks: float | bool,
 ) -> Walkthrough:
     """Write one walkthrough video (MPEG-4) and return its ground truth (also written beside it as
     JSON). ``chosen``: these groups rather than random ones; ``looks``: noise, light, change. At a
     rate other than :data:`SETUP_FPS` the groups are set up as the same seed sets them at that rate
-    (the frames at that rate are drawn first, and dropped), so that only the rate differs."""
+    (the frames at that rate are drawn first, and dropped), so that only the rate differs.
+    ``noise_seed`` other than 0: the same scenes, with the per-frame shake, noise and light drawn
+    from another seed (how much those draws alone move a benchmark's figure)."""
     rng = np.random.default_rng(seed)
     chosen = chosen or make_groups(people, groups, rng)
     frames: list[WalkFrame] = []
     changes: list[Change] = []
     setups: list[GroupSetup] | None = None
-    if fps != SETUP_FPS:
+    if fps != SETUP_FPS or noise_seed:
         setups = []
         for _ in walkthrough_frames(
             chosen, people, seconds_per_group=seconds_per_group, fps=SETUP_FPS, seed=seed + 1, drawn=setups,
@@ -468,7 +473,7 @@ def make_walkthrough(
             people,
             seconds_per_group=seconds_per_group,
             fps=fps,
-            seed=seed + 1,
+            seed=seed + 1 + NOISE_STRIDE * noise_seed,
             setups=setups,
             **looks,  # type: ignore[arg-type]
         ):

@@ -226,6 +226,7 @@ def test_identity_benchmark_scores_distances_as_roc_and_error_rates() -> None:
 def test_a_walkthrough_at_30_fps_films_the_same_scenes_as_at_15(tmp_path: Path) -> None:
     """The same seed at two rates: the same groups, changes (who, to whom, when) and face heights (a
     benchmark comparing 15 and 30 fps then compares the rates, not two scene draws)."""
+    import cv2
     import numpy as np
 
     from benchmarks.synth import Person, make_walkthrough
@@ -239,19 +240,28 @@ def test_a_walkthrough_at_30_fps_films_the_same_scenes_as_at_15(tmp_path: Path) 
         fps: make_walkthrough(people, tmp_path / f"w{fps}.mp4", seed=5, seconds_per_group=1.0, fps=fps)
         for fps in (15.0, 30.0)
     }
+    noisy = make_walkthrough(people, tmp_path / "noisy.mp4", seed=5, seconds_per_group=1.0, noise_seed=1)
 
     def scene(walk, fps: float) -> tuple[object, ...]:  # type: ignore[no-untyped-def]
         changes = tuple(
             (c.person, c.before, c.after, c.same_identity, round((c.frame - 1) / fps, 1)) for c in walk.changes
         )
         firsts = [next(f for f in walk.frames if f.group == g) for g in (1, 2, 3)]
-        heights = tuple(tuple(round(x.y + x.h / 2, -1) for x in f.faces) for f in firsts)
-        return changes, heights
+        heights = [x.y + x.h / 2 for f in firsts for x in f.faces]  # where each face sits as its group comes into view
+        return changes, np.array(heights)
+
+    def same(a, b) -> bool:  # type: ignore[no-untyped-def]
+        # the shake moves a face a few pixels from frame to frame; the groups' heights differ by tens
+        return bool(a[0] == b[0] and a[1].shape == b[1].shape and np.allclose(a[1], b[1], atol=8))
 
     assert len(walks[30.0].frames) == 2 * len(walks[15.0].frames)
-    assert scene(walks[15.0], 15.0) == scene(walks[30.0], 30.0)
+    assert same(scene(walks[15.0], 15.0), scene(walks[30.0], 30.0))
     assert walks[30.0].current and walks[15.0].current
     assert len(walks[15.0].changes) == 3
+    # another noise seed: the same scenes, other pixels
+    assert same(scene(noisy, 15.0), scene(walks[15.0], 15.0))
+    first = [cv2.VideoCapture(str(w.path)).read()[1].astype(int) for w in (walks[15.0], noisy)]
+    assert np.abs(first[0] - first[1]).mean() > 1.0
 
 
 def test_share_estimators_count_soften_and_correct() -> None:
