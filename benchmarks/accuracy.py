@@ -48,7 +48,7 @@ from app.pipeline.types import VALENCE_OF, VALENCES, Analysis, Face, FaceBox, Im
 from app.training.data import Sample, split
 from benchmarks.finetune import HELD_OUT, SPLIT_SEED
 from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
-from benchmarks.synth import FaceTruth, Person, Walkthrough, load_people, make_walkthrough
+from benchmarks.synth import MOODS, FaceTruth, Person, Walkthrough, load_people, make_walkthrough
 
 OUT = Path(__file__).resolve().parent / "out"
 DEFAULT_FACES = faces_dev()
@@ -74,14 +74,17 @@ def walkthroughs(
     fps: float = 15.0,
     first: int = 1,
     noise_seed: int = 0,
+    moods: str = "turns",
 ) -> list[Walkthrough]:
     """n videos of 3 groups each (numbers ``first``.., each its own seed), made once and reused
     (delete them to remake them; one made before its groups were set up at 15 fps is remade). The
     same seeds at another ``fps``: the same people, groups and scenes, filmed at that rate; with
-    ``noise_seed`` (not 0) the same scenes with other per-frame noise (synth.make_walkthrough)."""
+    ``noise_seed`` (not 0) the same scenes with other per-frame noise; ``moods`` "random": groups
+    whose moods are drawn at random, not in turns (synth.make_walkthrough; files ``walkmoods_*``)."""
     walks = []
     rate = "" if fps == 15.0 else f"_{fps:g}fps"
     rate += f"_noise{noise_seed}" if noise_seed else ""
+    prefix += "moods" if moods == "random" else ""
     for v in range(first, first + n_videos):
         path = out / f"{prefix}_{v}_{seconds_per_group:g}s{rate}.mp4"
         walk = Walkthrough.read(path) if path.is_file() and path.with_suffix(".json").is_file() else None
@@ -98,6 +101,7 @@ def walkthroughs(
                 seconds_per_group=seconds_per_group,
                 fps=fps,
                 noise_seed=noise_seed,
+                moods=moods,
             )
         )
     return walks
@@ -598,6 +602,13 @@ def main() -> None:
         help="the same walkthroughs (people, groups, scenes) with the per-frame shake, noise and light drawn from "
         "another seed K: how much those draws alone move the figures",
     )
+    parser.add_argument(
+        "--moods",
+        choices=MOODS,
+        default="turns",
+        help="the groups' moods: taking turns (each walkthrough has a smiling, a negative and a neutral group) or "
+        "drawn at random (recordings whose predominant emotion differs)",
+    )
     parser.add_argument("--photos", type=int, default=1000, help="held-out photos to read (0: skip the photo part)")
     parser.add_argument(
         "--crossval",
@@ -635,6 +646,7 @@ def main() -> None:
             fps=args.fps,
             first=args.first_video,
             noise_seed=args.noise_seed,
+            moods=args.moods,
         )
         frames = sum(len(w.frames) for w in walks)
         print(f"walkthroughs of held-out people: {args.videos} videos x 3 groups, {frames} frames at {args.fps:g} fps")

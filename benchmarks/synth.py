@@ -72,17 +72,25 @@ def load_people(faces_dir: Path, *, limit: int | None = None) -> list[Person]:
     return people
 
 
-def make_groups(people: list[Person], n_groups: int, rng: np.random.Generator) -> list[Group]:
-    """Groups whose members mostly share one valence, the valences taking turns."""
+#: how the groups' moods are chosen: taking turns (positive, negative, neutral: every recording of
+#: 3 groups has one of each) or at random (recordings whose moods differ: two sad groups and a
+#: neutral one, three smiling ones...)
+MOODS = ("turns", "random")
+
+
+def make_groups(people: list[Person], n_groups: int, rng: np.random.Generator, moods: str = "turns") -> list[Group]:
+    """Groups whose members mostly share one valence, the valences taking turns (or drawn at random)."""
+    if moods not in MOODS:
+        raise ValueError(f"moods is one of {MOODS}, got {moods!r}")
     by_valence: dict[Valence, list[Person]] = {v: [p for p in people if p.valence is v] for v in Valence}
     groups = []
     order = [Valence.POSITIVE, Valence.NEGATIVE, Valence.NEUTRAL]
     for g in range(n_groups):
-        target = order[g % 3]
+        target = order[g % 3] if moods == "turns" else order[int(rng.integers(3))]
         size = int(rng.integers(2, 5))
         members = [by_valence[target][int(rng.integers(len(by_valence[target])))] for _ in range(size)]
         if size >= 3:  # one bystander of another valence, as in real groups
-            other = order[(g + 1) % 3]
+            other = order[(order.index(target) + 1) % 3]
             members[-1] = by_valence[other][int(rng.integers(len(by_valence[other])))]
         groups.append(Group(tuple(members)))
     return groups
@@ -446,6 +454,7 @@ def make_walkthrough(
     fps: float = 15.0,
     chosen: list[Group] | None = None,
     noise_seed: int = 0,
+    moods: str = "turns",
     **looks: float | bool,
 ) -> Walkthrough:
     """Write one walkthrough video (MPEG-4) and return its ground truth (also written beside it as
@@ -453,9 +462,10 @@ def make_walkthrough(
     rate other than :data:`SETUP_FPS` the groups are set up as the same seed sets them at that rate
     (the frames at that rate are drawn first, and dropped), so that only the rate differs.
     ``noise_seed`` other than 0: the same scenes, with the per-frame shake, noise and light drawn
-    from another seed (how much those draws alone move a benchmark's figure)."""
+    from another seed (how much those draws alone move a benchmark's figure). ``moods``: how the
+    groups' moods are chosen (:data:`MOODS`)."""
     rng = np.random.default_rng(seed)
-    chosen = chosen or make_groups(people, groups, rng)
+    chosen = chosen or make_groups(people, groups, rng, moods)
     frames: list[WalkFrame] = []
     changes: list[Change] = []
     setups: list[GroupSetup] | None = None

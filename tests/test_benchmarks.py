@@ -285,3 +285,21 @@ def test_share_estimators_count_soften_and_correct() -> None:
     assert np.allclose(adjusted(reader)(frames), [0.5, 0.0, 0.5])
     assert counted([frame(None, (0.0, 0.0, 0.0))]) is None
     assert predominant((0.4, 0.2, 0.4)) is Valence.POSITIVE  # ties as the product breaks them
+
+
+def test_walkthrough_groups_take_turns_or_draw_their_moods() -> None:
+    import numpy as np
+
+    from app.pipeline.types import Valence
+    from benchmarks.synth import Person, make_groups
+
+    labels = ["happy", "sad", "neutral", "angry", "surprise", "fear"]
+    people = [Person(np.zeros((8, 8, 3), np.uint8), label, f"p{i}.jpg") for i, label in enumerate(labels * 4)]
+    turns = [g.valence for g in make_groups(people, 9, np.random.default_rng(1))]
+    assert turns == [Valence.POSITIVE, Valence.NEGATIVE, Valence.NEUTRAL] * 3
+    drawn = [g.valence for g in make_groups(people, 30, np.random.default_rng(1), "random")]
+    assert set(drawn) == set(Valence) and drawn[:9] != turns  # every mood, not in turns
+    runs = [drawn[i : i + 3] for i in range(0, 30, 3)]
+    assert any(len(set(r)) < 3 for r in runs)  # some recordings have two groups of one mood
+    with pytest.raises(ValueError, match="moods"):
+        make_groups(people, 3, np.random.default_rng(1), "sorted")
