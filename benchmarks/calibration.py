@@ -240,7 +240,10 @@ def calibrate(
     span_map = fit_logistic(*_xy(span_x))
     calibrated = replace(default, span_calibration=span_map)
     before = score(test_runs, test_walks, raw, None)
-    current = score(test_runs, test_walks, replace(default, span_calibration=PipelineConfig().span_calibration), None)
+    shipped = PipelineConfig()
+    current = score(
+        test_runs, test_walks, replace(default, span_calibration=shipped.span_calibration), shipped.frame_calibration
+    )
     after = score(test_runs, test_walks, calibrated, frame_map)
     by_fps = {}
     n = args.fit_videos
@@ -267,6 +270,7 @@ def calibrate(
             "frame_ece_before": ece(weight_pairs(test_runs, test_walks)),
             "frame_ece_raw_mass": ece(before.frame_confidence),
             "frame_ece_after": ece(after.frame_confidence),
+            "frame_ece_current_default": ece(current.frame_confidence),
             "span_ece_before": ece(before.span_confidence),
             "span_ece_current_default": ece(current.span_confidence),
             "span_ece_after": ece(after.span_confidence),
