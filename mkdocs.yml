@@ -59,6 +59,7 @@ nav:
   - How it works: how-it-works.md
   - Benchmarks:
       - Overview: benchmarks/index.md
+      - Each choice on its own: benchmarks/ablation.md
       - Speed: benchmarks/speed.md
       - Reading groups: benchmarks/group-emotion.md
       - Reading faces: benchmarks/reader.md
