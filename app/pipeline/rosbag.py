@@ -229,7 +229,8 @@ def raw_to_bgr(encoding: str, width: int, height: int, step: int, data: np.ndarr
     rows = data[: step * height].reshape(height, step)[:, :row]
     if enc in ("mono16", "16uc1"):
         wide = rows.copy().view(">u2" if bigendian else "<u2").reshape(height, width)
-        return cv2.cvtColor((wide >> 8).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+        grey: Image = cv2.cvtColor((wide >> 8).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+        return grey
     pixels = np.ascontiguousarray(rows).reshape(height, width, bpp)
     converters: dict[str, Callable[[np.ndarray], np.ndarray]] = {
         "bgr8": lambda a: a,
