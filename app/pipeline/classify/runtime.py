@@ -25,6 +25,7 @@ from app.pipeline.classify.faceapi import FACEAPI_LABELS, FaceApiExpressionNet, 
 from app.pipeline.classify.facerec import FaceRecEmotionNet
 from app.pipeline.classify.minixception import MiniXception, fold_batchnorm
 from app.pipeline.classify.vggface import VGGFACE_MEAN_RGB, VGGFace
+from app.pipeline.classify.xception import BigXception
 from app.pipeline.crops import to_input
 from app.pipeline.models import ModelError, resolve_model
 from app.pipeline.protocols import EmotionClassifier
@@ -36,6 +37,7 @@ ARCHS: dict[str, type[nn.Module]] = {
     "vggface": VGGFace,
     "faceapi": FaceApiExpressionNet,
     "facerec": FaceRecEmotionNet,
+    "bigxception": BigXception,
 }
 #: how crops become network input. face-api pads the crop to a centred square itself (zeros), so
 #: it sees the face box at its true aspect ratio; the others stretch the crop to a square.
@@ -44,6 +46,7 @@ PREPROCESS = {
     "vggface": {"size": 224, "color": "rgb", "scale": "vggface_mean"},
     "faceapi": {"size": 112, "color": "rgb", "scale": "faceapi", "square": "pad"},
     "facerec": {"size": 150, "color": "rgb", "scale": "faceapi", "square": "pad"},
+    "bigxception": {"size": 64, "color": "gray", "scale": "minus1_1"},
 }
 
 
@@ -83,7 +86,13 @@ class TorchEmotionClassifier:
     #: face-api (112x112 RGB), measured on a loaded machine (`--model faceapi`): fastest a crop at
     #: 16 (177 ms against 215 at 8 and 250 at 32, minixception-ft 52 ms then), +38 MB at 16, +20 MB
     #: at 8, +55 MB at 32. VGG-16 at 224x224 takes tens of MB a crop.
-    BATCH_SIZE = {"MiniXception": 16, "VGGFace": 8, "FaceApiExpressionNet": 16, "FaceRecEmotionNet": 16}
+    BATCH_SIZE = {
+        "MiniXception": 16,
+        "BigXception": 16,
+        "VGGFace": 8,
+        "FaceApiExpressionNet": 16,
+        "FaceRecEmotionNet": 16,
+    }
 
     def __init__(
         self,
