@@ -303,3 +303,27 @@ def test_walkthrough_groups_take_turns_or_draw_their_moods() -> None:
     assert any(len(set(r)) < 3 for r in runs)  # some recordings have two groups of one mood
     with pytest.raises(ValueError, match="moods"):
         make_groups(people, 3, np.random.default_rng(1), "sorted")
+
+
+def test_a_far_photo_keeps_its_surroundings_and_its_face_is_the_height_asked() -> None:
+    import numpy as np
+
+    from app.pipeline.types import FaceBox
+    from benchmarks.far_photos import far
+
+    photo = np.random.default_rng(0).integers(0, 255, (250, 250, 3), dtype=np.uint8)
+    small, box = far(photo, FaceBox(70, 60, 100, 125, 0.9), 25, np.random.default_rng(1))
+    assert small.shape == (50, 50, 3)  # the whole photo shrunk by 25 / 125
+    assert (box.x, box.y, box.w, box.h) == pytest.approx((14, 12, 20, 25))
+
+
+@pytest.mark.slow
+def test_far_photos_benchmark_reads_every_height_and_margin(tmp_path: Path, shared: Path) -> None:
+    out = run(
+        "benchmarks.far_photos", "--heights", "24", "--margins", "0", "0.2", "--extra", "20",
+        "--faces", str(FACES_DEV), "--out", str(tmp_path / "far.json"),
+    )  # fmt: skip
+    doc = json.loads((tmp_path / "far.json").read_text())
+    assert set(doc["results"]) == {"24px margin 0", "24px margin 0.2"}
+    assert doc["photos"]["faces-extra"] == 20 and doc["photos"]["faces-dev"] > 400
+    assert "24      0" in out
