@@ -1,16 +1,18 @@
-"""The crop margin on far faces with their real surroundings: held-out photos shrunk as a robot sees them.
+"""The crop margin on far faces cut from their own photo: held-out photos shrunk as a robot sees them.
 
     python -m benchmarks.far_photos                       # the default's twin, margins 0 / 0.1 / 0.2
     python -m benchmarks.far_photos --heights 24 48 --margins 0 0.2 --extra 300
 
 The walkthroughs (benchmarks/synth.py) paste each person's photo as a tilted square over a
-blurred scene, so beyond the photo's edge a crop with a margin shows that scene, never hair, ears
-or a collar. A camera's face has its real surroundings. Here each held-out photo (faces-dev's
-held-out people, and --extra of faces-extra's) keeps its own: its biggest YuNet face is found on the
-photo as it is, then the whole photo is shrunk until that face is --heights px high, blurred a
-little, given sensor noise and compressed (JPEG, quality 60), and the face is cut at the shrunk box
-grown by each --margin. Every crop is read by --model; 7-class and valence accuracy by height and
-margin, and by source (faces-dev's negative-heavy photos, faces-extra's neutral and happy ones).
+blurred scene, so a crop with a margin reaches past the photo into that scene. Here nothing is
+pasted: each held-out photo (faces-dev's held-out people, and --extra of faces-extra's) has its
+biggest YuNet face found on the photo as it is, then the whole photo is shrunk until that face is
+--heights px high, blurred a little, given sensor noise and compressed (JPEG, quality 60), and the
+face is cut at the shrunk box grown by each --margin, clipped at the photo's edge. These photos are
+tight face crops (YuNet's box spans about their whole height), so a margin adds the photo's sides
+and little else: this separates "a margin costs" from "a margin that reaches a pasted scene costs",
+it does not show a face's real surroundings. Every crop is read by --model; 7-class and valence
+accuracy by height and margin, and by source.
 """
 
 from __future__ import annotations

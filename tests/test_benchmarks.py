@@ -305,7 +305,7 @@ def test_walkthrough_groups_take_turns_or_draw_their_moods() -> None:
         make_groups(people, 3, np.random.default_rng(1), "sorted")
 
 
-def test_a_far_photo_keeps_its_surroundings_and_its_face_is_the_height_asked() -> None:
+def test_a_far_photo_is_the_whole_photo_shrunk_until_its_face_is_the_height_asked() -> None:
     import numpy as np
 
     from app.pipeline.types import FaceBox
