@@ -327,3 +327,20 @@ def test_far_photos_benchmark_reads_every_height_and_margin(tmp_path: Path, shar
     assert set(doc["results"]) == {"24px margin 0", "24px margin 0.2"}
     assert doc["photos"]["faces-extra"] == 20 and doc["photos"]["faces-dev"] > 400
     assert "24      0" in out
+
+
+def test_the_real_clips_labels_leave_the_unclear_frames_out() -> None:
+    from benchmarks.real_clip import truth
+
+    assert [truth(n) for n in (1, 144, 145, 246, 247, 472, 473)] == [
+        "negative", "negative", None, None, "positive", "positive", None,
+    ]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_real_clip_benchmark_scores_each_half(tmp_path: Path, shared: Path) -> None:
+    out = run("benchmarks.real_clip", "--scales", "0.3", "--margins", "0", "--out", str(tmp_path / "real.json"))
+    (row,) = json.loads((tmp_path / "real.json").read_text())["rows"]
+    assert row["negative"].endswith("/144") and row["positive"].endswith("/226")
+    assert 60 < row["face_px"] < 120  # the clip's ~300 px face at 0.3
+    assert "0.3" in out
