@@ -332,15 +332,35 @@ def test_far_photos_benchmark_reads_every_height_and_margin(tmp_path: Path, shar
 def test_the_real_clips_labels_leave_the_unclear_frames_out() -> None:
     from benchmarks.real_clip import truth
 
-    assert [truth(n) for n in (1, 144, 145, 246, 247, 472, 473)] == [
+    assert [truth("WolfgangLanger_Pexels.mp4", n) for n in (1, 144, 145, 246, 247, 472, 473)] == [
         "negative", "negative", None, None, "positive", "positive", None,
     ]  # fmt: skip
+    assert [truth("single_face.mp4", n) for n in (17, 18, 19, 20)] == ["neutral", None, None, "positive"]
+
+
+def test_a_real_clip_config_names_pipeline_fields() -> None:
+    from app.pipeline.config import PipelineConfig
+    from benchmarks.real_clip import parse_config
+
+    name, config = parse_config("tight:frame_crop_margin=0.1,smooth_tau_s=0", PipelineConfig())
+    assert name == "tight" and config.frame_crop_margin == 0.1 and config.smooth_tau_s == 0.0
+    assert parse_config("default", PipelineConfig())[1] == PipelineConfig()
+    with pytest.raises(AttributeError):
+        parse_config("x:no_such_field=1", PipelineConfig())
 
 
 @pytest.mark.slow
-def test_real_clip_benchmark_scores_each_half(tmp_path: Path, shared: Path) -> None:
-    out = run("benchmarks.real_clip", "--scales", "0.3", "--margins", "0", "--out", str(tmp_path / "real.json"))
-    (row,) = json.loads((tmp_path / "real.json").read_text())["rows"]
-    assert row["negative"].endswith("/144") and row["positive"].endswith("/226")
-    assert 60 < row["face_px"] < 120  # the clip's ~300 px face at 0.3
-    assert "0.3" in out
+def test_real_clip_benchmark_scores_each_label(tmp_path: Path, shared: Path) -> None:
+    out = run(
+        "benchmarks.real_clip", "--scales", "0.3", "--configs", "default", "off:smooth_tau_s=0",
+        "--out", str(tmp_path / "real.json"),
+    )  # fmt: skip
+    rows = json.loads((tmp_path / "real.json").read_text())["rows"]
+    assert [(r["clip"], r["config"]) for r in rows] == [
+        ("WolfgangLanger_Pexels.mp4", "default"), ("WolfgangLanger_Pexels.mp4", "off"),
+        ("single_face.mp4", "default"), ("single_face.mp4", "off"),
+    ]  # fmt: skip
+    assert rows[0]["negative"].endswith("/144") and rows[0]["positive"].endswith("/226")
+    assert rows[2]["neutral"].endswith("/17") and rows[2]["positive"].endswith("/53")
+    assert 60 < rows[0]["face_px"] < 120  # the clip's ~300 px face at 0.3
+    assert "single_face.mp4" in out
