@@ -522,6 +522,7 @@ def ablation(default: PipelineConfig) -> dict[str, PipelineConfig]:
             default, smooth_change_penalty=0.0, smooth_tau_s=1.0
         ),
         "change penalty 3": replace(default, smooth_change_penalty=3.0),
+        "change penalty 8 (the default before 2026-12-25)": replace(default, smooth_change_penalty=8.0),
         "change penalty 12": replace(default, smooth_change_penalty=12.0),
         "forward smoothing only, no change cuts (live before)": replace(
             default, smooth_two_sided=False, smooth_change_penalty=0.0, smooth_tau_s=1.0

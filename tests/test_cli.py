@@ -87,7 +87,7 @@ def test_analyze_one_face_video_writes_every_output(tmp_path: Path, capsys) -> N
     doc = json.loads(out.read_text())
     check_contract(doc, 72)
     assert doc["settings"]["method"] == "default" and doc["settings"]["detector"] == "yunet"
-    assert doc["settings"]["smooth_tau_s"] == 2.0 and doc["settings"]["smooth_change_penalty"] == 8.0
+    assert doc["settings"]["smooth_tau_s"] == 2.0 and doc["settings"]["smooth_change_penalty"] == 4.0
     assert "smoothing 2 s" in printed
     with_face = [f for f in doc["frames"] if f["faces"]]
     assert len(with_face) >= 60  # one clearly visible face through the clip

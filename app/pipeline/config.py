@@ -159,9 +159,10 @@ class PipelineConfig:
     smooth_two_sided: bool = True
     #: Where a track's valence changes, the smoother restarts (app/pipeline/smooth.py: a Viterbi path
     #: over the three valences): the evidence (reliability-weighted log-likelihood) a switch needs.
-    #: Higher: fewer, later switches. 0: off (the kernel runs across changes). With the cuts a
-    #: longer kernel pays (docs/benchmarks/group-emotion.md): 8 and 2 s, chosen on three sets of walkthroughs.
-    smooth_change_penalty: float = 8.0
+    #: Higher: fewer, later switches. 0: off (the kernel runs across changes). 4: the smallest penalty
+    #: that cuts at most 0.5 times a track-minute where nothing changed, on half A of the held-out
+    #: people (docs/benchmarks/changes.md); 8 before 2026-12-25.
+    smooth_change_penalty: float = 4.0
     #: Where a track's *person* changes (two people passing through one place), the smoother
     #: restarts and the rest of the track becomes a new person (app/pipeline/appearance.py): each
     #: track's face is described (a face-recognition descriptor, app/pipeline/identity.py) at most
