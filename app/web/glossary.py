@@ -25,7 +25,7 @@ TERMS = {
     "far search": "Far search: when no face of 40 px or more is found, the frame is searched again scaled up "
     "(2x for recordings, 1.5x live), where far faces of 10-20 px become findable.",
     "change penalty": "Change penalty: the evidence a face track needs before its valence switches; the "
-    "smoothing restarts at each switch. Higher: fewer, later changes (default 8).",
+    "smoothing restarts at each switch. Higher: fewer, later changes (default 4).",
     "track": "Track: one face followed from frame to frame (a Kalman filter), so its readings can be smoothed "
     "and the people of a scene counted.",
     "key frame": "Key frame: the frame of a scene with its biggest face, drawn with the faces' boxes and emotions.",
