@@ -4,6 +4,7 @@ for people who change expression and people who do not; each person's own baseli
     python -m benchmarks.reader                                   # the default's held-out twin
     python -m benchmarks.reader --model A.pt+B.pt --fps 30 --baseline 0 1.5
     python -m benchmarks.reader --walks DIR                       # reuse walkthroughs made there
+    python -m benchmarks.reader --walks DIR --first-video 9 --videos 10   # another set of people
 
 The walkthroughs are benchmarks.accuracy's (same seeds, same held-out people; made once under
 --walks and reused). Per frame: valence right (a frame with a face in sight but no emotion is
@@ -97,6 +98,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", nargs="+", default=[HELDOUT_DEFAULT], help="models (held-out twins by default)")
     parser.add_argument("--videos", type=int, default=8)
+    parser.add_argument(
+        "--first-video", type=int, default=1, help="number the walkthroughs from K (as benchmarks.accuracy's option)"
+    )
     parser.add_argument("--fps", type=float, default=15.0)
     parser.add_argument("--baseline", type=float, nargs="+", default=[0.0], help="baseline_max_shift values (0: off)")
     parser.add_argument("--smooth", type=float, nargs="+", default=[2.0], help="smooth_tau_s values (0: off)")
@@ -107,7 +111,7 @@ def main() -> None:
     use_heldout_models()
     args.walks.mkdir(parents=True, exist_ok=True)
     people = held_out(load_people(faces_dev()))
-    walks = walkthroughs(people, args.videos, args.walks, fps=args.fps)
+    walks = walkthroughs(people, args.videos, args.walks, fps=args.fps, first=args.first_video)
     engines = Engines()
     results = {}
     for model in args.model:
@@ -137,7 +141,8 @@ def main() -> None:
                     )
                     print(f"   confusion {r['confusion all']}", flush=True)
     if args.json:
-        args.json.write_text(json.dumps({"fps": args.fps, "videos": args.videos, "runs": results}, indent=2))
+        meta = {"fps": args.fps, "first video": args.first_video, "videos": args.videos}
+        args.json.write_text(json.dumps({**meta, "runs": results}, indent=2))
 
 
 if __name__ == "__main__":
