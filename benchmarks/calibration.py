@@ -119,7 +119,7 @@ def diagram(curves: dict[str, dict[str, list[tuple[float, bool]]]], path: Path) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4.6))
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 5.6))
     for ax, (title, series) in zip(np.atleast_1d(axes), curves.items(), strict=True):
         ax.plot([0, 1], [0, 1], color="#999", linestyle="--", linewidth=1, label="perfect")
         for name, pairs in series.items():
@@ -128,11 +128,12 @@ def diagram(curves: dict[str, dict[str, list[tuple[float, bool]]]], path: Path) 
             for x, y, n in zip(xs, ys, ns, strict=True):
                 ax.annotate(str(n), (x, y), fontsize=7, textcoords="offset points", xytext=(3, -9))
         ax.set_xlim(0, 1)
-        ax.set_ylim(0, 1)
-        ax.set_xlabel("confidence")
+        ax.set_ylim(0, 1.04)
+        ax.set_xlabel("confidence (numbers: frames or spans in the bin)")
         ax.set_ylabel("share right")
         ax.set_title(title)
-        ax.legend(loc="upper left", fontsize=8)
+        # The curves fill the square (most bins sit high, a few spans fall to 0): the legend goes below it.
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
