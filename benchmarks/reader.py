@@ -17,14 +17,20 @@ the neutral faces read negative, by height; for the people who change and those 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+import numpy.typing as npt
+
 from app.pipeline.config import PipelineConfig
+from app.pipeline.protocols import EmotionClassifier
 from app.pipeline.run import analyze
 from app.pipeline.sources import open_source
-from app.pipeline.types import Analysis, Valence
+from app.pipeline.types import EMOTIONS, VALENCE_OF, Analysis, Image, Valence
 from benchmarks.accuracy import HEIGHT_BINS, Engines, held_out, match, walkthroughs
 from benchmarks.shared import HELDOUT_DEFAULT, faces_dev, use_heldout_models
 from benchmarks.synth import Walkthrough, load_people
@@ -64,7 +70,7 @@ class Confusion:
             n = self.frames[(part, True)] + self.frames[(part, False)]
             out[f"frames {part}"] = round(self.frames[(part, True)] / max(1, n), 4)
         for who in ("all", "steady", "changes"):
-            cells = Counter()
+            cells: Counter[tuple[object, ...]] = Counter()
             for (w, t, r, b), n in self.cells.items():
                 if who in ("all", w):
                     cells[(t, r)] += n
@@ -94,6 +100,21 @@ class Confusion:
         return out
 
 
+class PriorShifted:
+    """A reader whose negative labels' probabilities are multiplied by ``factor`` (then
+    renormalised): a class prior moved towards negative (factor > 1) or away from it, for every
+    reading, before reliability and smoothing see it. A measurement, not a product option."""
+
+    def __init__(self, inner: EmotionClassifier, factor: float) -> None:
+        self.inner, self.name, self.labels, self.batch_size = inner, inner.name, inner.labels, inner.batch_size
+        self.scale = np.array([factor if VALENCE_OF[label] is Valence.NEGATIVE else 1.0 for label in EMOTIONS])
+
+    def predict(self, crops: Sequence[Image]) -> npt.NDArray[np.float32]:
+        p = self.inner.predict(crops) * self.scale
+        out: npt.NDArray[np.float32] = (p / p.sum(axis=1, keepdims=True)).astype(np.float32)
+        return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", nargs="+", default=[HELDOUT_DEFAULT], help="models (held-out twins by default)")
@@ -105,6 +126,13 @@ def main() -> None:
     parser.add_argument("--baseline", type=float, nargs="+", default=[0.0], help="baseline_max_shift values (0: off)")
     parser.add_argument("--smooth", type=float, nargs="+", default=[2.0], help="smooth_tau_s values (0: off)")
     parser.add_argument("--forward", action="store_true", help="also forward-only smoothing (a live stream)")
+    parser.add_argument(
+        "--negative-prior",
+        type=float,
+        nargs="+",
+        default=[1.0],
+        help="multiply the negative labels' probabilities by each factor (1: as read; a measurement only)",
+    )
     parser.add_argument("--walks", type=Path, default=Path("/work/cache-reader/walks"))
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     args = parser.parse_args()
@@ -117,19 +145,20 @@ def main() -> None:
     for model in args.model:
         for tau in args.smooth:
             for shift in args.baseline:
-                for two in (True, False) if args.forward and tau > 0 else (True,):
+                for two, prior in itertools.product(
+                    (True, False) if args.forward and tau > 0 else (True,), args.negative_prior
+                ):
                     config = PipelineConfig.for_method(
                         "default", model=model, smooth_tau_s=tau, baseline_max_shift=shift, smooth_two_sided=two
                     )
                     total = Confusion()
+                    classifier = engines.classifier(config)
+                    if prior != 1.0:
+                        classifier = PriorShifted(classifier, prior)
                     for walk in walks:
-                        total.add(
-                            analyze(
-                                open_source(walk.path), config, engines.detector(config), engines.classifier(config)
-                            ),
-                            walk,
-                        )
+                        total.add(analyze(open_source(walk.path), config, engines.detector(config), classifier), walk)
                     name = f"{model} τ {tau:g}{'' if two else ' forward'} baseline {shift:g}"
+                    name += f" negative prior {prior:g}" if prior != 1.0 else ""
                     results[name] = r = total.summary()
                     print(
                         f"{name}: frames {r['frames all']:.1%} (before a change {r['frames before a change']:.1%}, "

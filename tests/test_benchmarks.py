@@ -364,3 +364,32 @@ def test_real_clip_benchmark_scores_each_label(tmp_path: Path, shared: Path) -> 
     assert rows[2]["neutral"].endswith("/17") and rows[2]["positive"].endswith("/53")
     assert 60 < rows[0]["face_px"] < 120  # the clip's ~300 px face at 0.3
     assert "single_face.mp4" in out
+
+
+def test_the_readers_negative_prior_moves_mass_to_the_negative_labels_and_keeps_rows_summing_to_one() -> None:
+    import numpy as np
+
+    from app.pipeline.classify.runtime import make_classifier
+    from app.pipeline.types import EMOTIONS, VALENCE_OF, Valence
+    from app.training.faces import FaceCropper
+    from benchmarks.reader import PriorShifted
+
+    crops, unreadable = FaceCropper().crops(sorted((FACES / "images").iterdir()))
+    assert crops and not unreadable
+    reader = make_classifier("minixception")
+    plain = reader.predict(crops)
+    np.testing.assert_allclose(PriorShifted(reader, 1.0).predict(crops), plain, atol=1e-6)
+    shifted = PriorShifted(reader, 3.0).predict(crops)
+    assert shifted.shape == plain.shape and shifted.dtype == np.float32
+    np.testing.assert_allclose(shifted.sum(1), 1, atol=1e-5)
+    negative = np.array([VALENCE_OF[label] is Valence.NEGATIVE for label in EMOTIONS])
+    assert (shifted[:, negative].sum(1) >= plain[:, negative].sum(1) - 1e-6).all()
+    assert (shifted[:, negative].sum(1) > plain[:, negative].sum(1) + 1e-3).any()
+    # the ratios within each valence are the same: only the prior between them moved
+    np.testing.assert_allclose(
+        shifted[:, negative] / shifted[:, negative].sum(1, keepdims=True),
+        plain[:, negative] / plain[:, negative].sum(1, keepdims=True),
+        atol=1e-5,
+    )
+    # a factor below 1 moves mass the other way
+    assert (PriorShifted(reader, 0.5).predict(crops)[:, negative].sum(1) <= plain[:, negative].sum(1) + 1e-6).all()
