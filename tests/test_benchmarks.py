@@ -393,3 +393,48 @@ def test_the_readers_negative_prior_moves_mass_to_the_negative_labels_and_keeps_
     )
     # a factor below 1 moves mass the other way
     assert (PriorShifted(reader, 0.5).predict(crops)[:, negative].sum(1) <= plain[:, negative].sum(1) + 1e-6).all()
+
+
+def test_the_equal_stacker_is_the_engines_ensemble_and_a_fitted_one_leans_on_the_informative_network() -> None:
+    import numpy as np
+
+    from app.pipeline.classify.runtime import make_classifier
+    from app.pipeline.types import EMOTIONS
+    from app.training.faces import FaceCropper
+    from benchmarks.stacking import StackedReader, Stacker, fit_stacker
+
+    crops, unreadable = FaceCropper().crops(sorted((FACES / "images").iterdir()))
+    assert crops and not unreadable
+    ensemble = make_classifier("minixception+minixception-ft")
+    np.testing.assert_allclose(
+        StackedReader(ensemble, Stacker.equal(2)).predict(crops), ensemble.predict(crops), atol=1e-5
+    )
+    # network 0 sees the label (with noise), network 1 is noise: the fit must trust network 0
+    rng = np.random.default_rng(0)
+    labels = rng.integers(0, len(EMOTIONS), 3000)
+    informative = rng.normal(0, 1, (3000, len(EMOTIONS)))
+    informative[np.arange(3000), labels] += 2.0
+    noise = rng.normal(0, 1, (3000, len(EMOTIONS))) * 3
+    logp = np.stack([informative, noise], axis=1)
+    logp -= np.log(np.exp(logp).sum(axis=2, keepdims=True))
+    for kind in ("member", "class"):
+        fitted = fit_stacker(logp, labels, kind)
+        assert (fitted.weights[0] > fitted.weights[1] + 0.1).all(), (kind, fitted.weights)
+        right = np.mean(fitted.combine(logp).argmax(1) == labels)
+        assert right > np.mean(Stacker.equal(2).combine(logp).argmax(1) == labels) + 0.05
+        np.testing.assert_allclose(fitted.combine(logp).sum(1), 1, atol=1e-9)
+    with pytest.raises(ValueError, match="kind"):
+        fit_stacker(logp, labels, "matrix")
+
+
+def test_stacking_halves_keep_each_identity_on_one_side() -> None:
+    import numpy as np
+
+    from benchmarks.stacking import identity_halves
+    from benchmarks.synth import Person
+
+    blank = np.zeros((4, 4, 3), np.uint8)
+    people = [Person(blank, "happy", f) for f in ("Ann_0001.jpg", "Ann_0002.jpg", "Bob_0001.jpg", "Cy_0003.jpg")]
+    halves = identity_halves(people, ["Ann", "Bob", "Cy"])
+    assert [p.file for p in halves["A"]] == ["Ann_0001.jpg", "Ann_0002.jpg", "Cy_0003.jpg"]
+    assert [p.file for p in halves["B"]] == ["Bob_0001.jpg"]
